@@ -1,0 +1,47 @@
+"""crowdnav_env: Gymnasium and PettingZoo crowd-navigation environments over one simulator core.
+
+``import crowdnav_env`` registers ``CrowdCircle-v0`` (the MP-RGL paper's benchmark) and
+``CrowdSquare-v0``; ``gym.make("crowdnav_env:CrowdCircle-v0")`` works without the import.
+"""
+
+from __future__ import annotations
+
+from .config import ConfigError, CrowdNavConfig, ORCAParams, RewardConfig
+from .kinematics import N_ACTIONS, action_table
+from .reward import EVENTS, RewardFunction
+from .seeds import TRAIN_SEED_RANGE, benchmark_seeds
+
+__all__ = [
+    "ConfigError",
+    "CrowdNavConfig",
+    "ORCAParams",
+    "RewardConfig",
+    "RewardFunction",
+    "EVENTS",
+    "N_ACTIONS",
+    "action_table",
+    "benchmark_seeds",
+    "TRAIN_SEED_RANGE",
+    "register_envs",
+    "ENV_IDS",
+]
+
+__version__ = "0.1.0"
+
+#: Registered ids and the settings that distinguish them.
+ENV_IDS = {
+    "CrowdCircle-v0": {"scenario": "circle_crossing"},
+    "CrowdSquare-v0": {"scenario": "square_crossing"},
+}
+
+
+def register_envs() -> None:
+    """Register the Gymnasium ids (idempotent: called on import)."""
+    import gymnasium as gym
+
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="crowdnav_env.gym_env:CrowdNavEnv", kwargs=dict(kwargs))
+
+
+register_envs()

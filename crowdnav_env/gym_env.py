@@ -1,0 +1,206 @@
+"""The Gymnasium face of the simulator: one robot crossing an ORCA crowd."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .config import CrowdNavConfig
+from .kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table
+from .observation import observation_slots, observation_space, observe
+from .reward import EVENT_SUCCESS
+from .sim import CrowdSim
+
+__all__ = ["CrowdNavEnv", "validate_action"]
+
+
+def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray | None) -> np.ndarray:
+    """Turn one action of ``action_space`` into a continuous (2,) float64 action, or raise.
+
+    Discrete: an integer (Python or NumPy, shape () or (1,)) in [0, 81). Continuous: a finite
+    (2,) array inside the Box (tolerance 1e-6 for float32 rounding).
+    """
+    if isinstance(action_space, spaces.Discrete):
+        a = np.asarray(action)
+        if a.shape not in ((), (1,)) or not (np.issubdtype(a.dtype, np.integer) or _is_integral_float(a)):
+            raise ValueError(f"action must be an integer in [0, {action_space.n}), got {action!r}")
+        index = int(a.reshape(()))
+        if not 0 <= index < action_space.n:
+            raise ValueError(f"action must be an integer in [0, {action_space.n}), got {index}")
+        return table[index]
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != action_space.shape:
+        raise ValueError(f"action must have shape {action_space.shape}, got shape {a.shape}: {action!r}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {a.tolist()}")
+    low, high = action_space.low, action_space.high
+    if np.any(a < low - 1e-6) or np.any(a > high + 1e-6):
+        raise ValueError(f"action {a.tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]")
+    return a
+
+
+def _is_integral_float(a: np.ndarray) -> bool:
+    return np.issubdtype(a.dtype, np.floating) and bool(np.all(np.isfinite(a))) and bool(np.all(a == np.round(a)))
+
+
+class CrowdNavEnv(gym.Env):
+    """Crowd navigation: a robot crosses a crowd of ORCA-driven humans to reach its goal.
+
+    ## Description
+    The benchmark of CrowdNav and of MP-RGL (Chen et al., IROS 2020). The robot starts at
+    (0, -R) and must reach (0, R) without touching any human. Humans are driven by ORCA (RVO2)
+    and by default do not see the robot, so avoidance is entirely up to the robot.
+    ``CrowdCircle-v0`` is the paper's setting: circle crossing, R = 4 m, 5 humans, dt = 0.25 s,
+    30 s limit, holonomic robot, invisible to the humans.
+
+    ## Action Space
+    ``action_type="discrete"`` (default): ``Discrete(81)``. Index 0 stops; index ``1 + h*5 + s``
+    moves at speed number s (0..4: 0.129, 0.286, 0.478, 0.713, 1.0 m/s times v_pref) along heading
+    number h (0..15, every 22.5 deg in the world frame from +x; for a unicycle robot: heading
+    change ``-60 + h*8`` deg, evenly in [-60, 60]). ``CrowdNavEnv.action_table`` gives all 81.
+
+    ``action_type="continuous"``: ``Box(2,)``. Holonomic: world-frame velocity (vx, vy) in m/s,
+    each in [-v_pref, v_pref]; a command faster than v_pref moves at v_pref in its direction
+    (the robot's speed limit). Unicycle: (speed in [0, v_pref] m/s, heading change in
+    [-pi/3, pi/3] rad).
+
+    An action outside the space, of the wrong shape, or with NaN raises ``ValueError``.
+
+    ## Observation Space
+    ``Dict`` of float32 boxes, world frame:
+
+    | key | shape | content | unit |
+    |---|---|---|---|
+    | robot | (9,) | px, py, vx, vy, radius, gx, gy, v_pref, theta | m, m/s, m, m, m/s, rad |
+    | humans | (max(1, human_num), 5) | per human: px, py, vx, vy, radius | m, m/s, m |
+    | mask | (max(1, human_num),) | 1 for a real human, 0 for padding | - |
+
+    Velocities are those of the last step (0 after reset). Holonomic robots keep theta = pi/2.
+
+    ## Rewards
+    Success (end position within the robot radius of the goal): ``success_reward`` (+1).
+    Collision (the discs touch at any time during the step, closest approach in continuous
+    time): ``collision_penalty`` (-0.25). Otherwise, if the smallest boundary distance d_min to
+    any human during the step is below ``discomfort_dist`` (0.2 m):
+    ``(d_min - discomfort_dist) * discomfort_penalty_factor * dt``. Nothing else (no progress or
+    time reward). ``info["reward_terms"]`` holds the three named terms.
+
+    ## Starting State
+    Drawn by the scenario from ``reset(seed=...)``: circle crossing places humans on the circle
+    of radius R with +-0.5 m noise, goals opposite; square crossing across a W x W square. See
+    :mod:`crowdnav_env.scenarios`. ``crowdnav_env.benchmark_seeds("test")`` gives the 500 test seeds.
+
+    ## Episode End
+    Terminated on success or collision (collision wins when both happen in a step). Truncated
+    when the clock reaches ``time_limit`` (120 steps by default) without either.
+
+    ## Info
+    ``is_success`` (bool), ``event`` ("success", "collision", "timeout" or "none"),
+    ``reward_terms`` (dict), ``min_dist`` (smallest boundary distance in m to any human during the
+    step; ``inf`` with no humans), ``time`` (clock in s after the step), ``step`` (step count).
+
+    ## Arguments
+    Every field of :class:`~crowdnav_env.config.CrowdNavConfig` except ``robot_num``, as a keyword
+    of ``gym.make``: ``human_num``, ``time_step``, ``time_limit``, ``circle_radius``,
+    ``square_width``, ``randomize_attributes``, ``nonstop_human``, ``robot_visible``,
+    ``kinematics`` ("holonomic", "unicycle"), ``human_policy`` ("orca", "orca_decentralized"),
+    ``action_type`` ("discrete", "continuous"), ``success_reward``, ``collision_penalty``,
+    ``discomfort_dist``, ``discomfort_penalty_factor``, agent radii and speeds, ``gamma``,
+    ``spawn_max_attempts``, ``orca`` (dict of ORCA parameters); plus ``render_mode``
+    ("rgb_array" or "human"). Unknown or invalid values raise ``ConfigError``.
+
+    ## Version History
+    - v0: first version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if "robot_num" in kwargs:
+            raise TypeError("robot_num is not a setting of the single-robot env; use crowdnav_env.parallel_env")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config = CrowdNavConfig.from_kwargs(**kwargs)
+        self.render_mode = render_mode
+        self.sim = CrowdSim(self.config)
+        cfg = self.config
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.time_step)}
+        self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
+        if cfg.action_type == "discrete":
+            self.action_space = spaces.Discrete(N_ACTIONS)
+        elif cfg.kinematics == "holonomic":
+            v = cfg.robot_v_pref
+            self.action_space = spaces.Box(-v, v, (2,), np.float32)
+        else:
+            self.action_space = spaces.Box(
+                np.array([0.0, -UNICYCLE_MAX_TURN], np.float32), np.array([cfg.robot_v_pref, UNICYCLE_MAX_TURN], np.float32)
+            )
+        self._slots = observation_slots(cfg.human_num, 1)
+        self.observation_space = observation_space(self._slots)
+        self._renderer = None
+        self._done = True
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.sim.reset(self.np_random)
+        self._done = False
+        info = {"time": 0.0, "step": 0}
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), info
+
+    def step(self, action: Any):
+        if self._done:
+            raise RuntimeError("the episode has ended; call reset() before step()")
+        a = validate_action(action, self.action_space, self.action_table)
+        r = self.sim.step(a[None, :])
+        event = r.event[0]
+        terminated = bool(r.terminated[0])
+        truncated = bool(r.truncated and not terminated)
+        self._done = terminated or truncated
+        info = {
+            "is_success": event == EVENT_SUCCESS,
+            "event": event,
+            "reward_terms": {name: float(v[0]) for name, v in r.terms.items()},
+            "min_dist": float(r.min_dist[0]),
+            "time": self.sim.time,
+            "step": self.sim.step_count,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), float(r.reward[0]), terminated, truncated, info
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, 0, self._slots)
+
+    @property
+    def gamma_step(self) -> float:
+        """Per-step discount gamma ** (dt * v_pref) (0.974004 in the benchmark)."""
+        return self.config.gamma_step
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        if self._renderer is None:
+            from .render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.config, interactive=self.render_mode == "human")
+        frame = self._renderer.draw(self.sim)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        return state

@@ -1,0 +1,126 @@
+"""Human policies: ORCA through the RVO2 library (``pyrvo``), REFERENCE section 2.
+
+Both policies map the state at time t to the humans' velocities for the step; neither knows the
+robots' actions. Fidelity rules: the simulator state stays float64 here; each step every agent's
+position, velocity and preferred velocity is written to RVO2 before ``do_step`` and only the new
+velocities are read back (RVO2's own positions are single precision). One RVO2 simulation per
+env is built on reset (so per-episode radii and speeds are never stale) and reused across steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyrvo
+
+from .config import CrowdNavConfig
+from .state import AgentArrays
+
+__all__ = ["preferred_velocity", "CentralizedORCA", "DecentralizedORCA", "make_human_policy"]
+
+
+def preferred_velocity(position: np.ndarray, goal: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+    """(n, 2) preferred velocities in m/s: towards the goal at v_pref when farther than 1 m,
+    (goal - position) * v_pref when closer (slowing down on arrival)."""
+    d = goal - position
+    dist = np.hypot(d[:, 0], d[:, 1])
+    scale = np.where(dist > 1.0, v_pref / np.maximum(dist, 1.0), v_pref)
+    return d * scale[:, None]
+
+
+class _ORCABase:
+    """Shared construction of RVO2 simulations."""
+
+    def __init__(self, config: CrowdNavConfig) -> None:
+        self.config = config
+        self.orca = config.orca
+
+    def _new_sim(self, radii: np.ndarray, max_speeds: np.ndarray) -> pyrvo.RVOSimulator:
+        o = self.orca
+        sim = pyrvo.RVOSimulator(
+            self.config.time_step, o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst,
+            float(self.config.human_radius + o.radius_margin), float(self.config.human_v_pref),
+        )
+        for r, s in zip(radii.tolist(), max_speeds.tolist()):
+            sim.add_agent(
+                (0.0, 0.0), o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst,
+                r + o.radius_margin, s,
+            )
+        return sim
+
+
+class CentralizedORCA(_ORCABase):
+    """One shared ORCA simulation: every human knows its own goal and reciprocates with the others.
+
+    Visible robots are extra RVO2 agents whose preferred velocity is their current velocity
+    (the humans cannot know the robots' actions); their computed velocities are discarded.
+    """
+
+    def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
+        self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
+        radii = np.concatenate([humans.radius, robots.radius[self._visible]])
+        speeds = np.concatenate([humans.v_pref, robots.v_pref[self._visible]])
+        self._sim = self._new_sim(radii, speeds)
+        self._n = len(humans)
+
+    def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
+        """(n_humans, 2) velocities for the next step, m/s."""
+        if self.config.robot_visible and not np.array_equal(np.flatnonzero(robot_active), self._visible):
+            self.reset(humans, robots, robot_active)  # a robot left the world
+        n = self._n
+        if n == 0:
+            return np.zeros((0, 2))
+        sim = self._sim
+        pref = preferred_velocity(humans.position, humans.goal, humans.v_pref)
+        pos, vel, prf = humans.position.tolist(), humans.velocity.tolist(), pref.tolist()
+        if self._visible.size:
+            pos += robots.position[self._visible].tolist()
+            vel += robots.velocity[self._visible].tolist()
+            prf += robots.velocity[self._visible].tolist()
+        for i, (p, v, w) in enumerate(zip(pos, vel, prf)):
+            sim.set_agent_position(i, p)
+            sim.set_agent_velocity(i, v)
+            sim.set_agent_pref_velocity(i, w)
+        sim.do_step()
+        get = sim.get_agent_velocity
+        return np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64)
+
+
+class DecentralizedORCA(_ORCABase):
+    """CN's variant: each human runs its own ORCA and assumes every other agent (humans and
+    visible robots) keeps zero preferred velocity. One RVO2 simulation per human."""
+
+    def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
+        self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
+        n = len(humans)
+        radii = np.concatenate([humans.radius, robots.radius[self._visible]])
+        speeds = np.concatenate([humans.v_pref, robots.v_pref[self._visible]])
+        self._n = n
+        # Simulation i holds human i first, then every other agent in index order.
+        self._order = [np.array([i] + [j for j in range(len(radii)) if j != i]) for i in range(n)]
+        self._sims = [self._new_sim(radii[o], speeds[o]) for o in self._order]
+
+    def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
+        if self.config.robot_visible and not np.array_equal(np.flatnonzero(robot_active), self._visible):
+            self.reset(humans, robots, robot_active)
+        n = self._n
+        if n == 0:
+            return np.zeros((0, 2))
+        pref = preferred_velocity(humans.position, humans.goal, humans.v_pref)
+        pos = np.concatenate([humans.position, robots.position[self._visible]])
+        vel = np.concatenate([humans.velocity, robots.velocity[self._visible]])
+        out = np.empty((n, 2))
+        for i, (sim, order) in enumerate(zip(self._sims, self._order)):
+            for k, (p, v) in enumerate(zip(pos[order].tolist(), vel[order].tolist())):
+                sim.set_agent_position(k, p)
+                sim.set_agent_velocity(k, v)
+                sim.set_agent_pref_velocity(k, (0.0, 0.0))
+            sim.set_agent_pref_velocity(0, tuple(pref[i].tolist()))
+            sim.do_step()
+            out[i] = sim.get_agent_velocity(0).to_tuple()
+        return out
+
+
+def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:
+    if config.human_policy == "orca":
+        return CentralizedORCA(config)
+    return DecentralizedORCA(config)

@@ -1,0 +1,91 @@
+"""Robot kinematics and the discrete action set (REFERENCE section 4).
+
+An *action* is what the policy outputs; a *velocity* is what the robot moves with during the
+step. Holonomic robots: the action is a world-frame velocity (vx, vy) in m/s. Unicycle robots:
+the action is (speed in m/s, heading change in rad); the heading turns first, then the robot
+moves along it.
+
+Discrete index order (81 actions, the original CrowdNav order): index 0 is the stop action;
+index ``1 + h * 5 + s`` is heading number ``h`` (0..15) at speed number ``s`` (0..4).
+Speeds are ``(exp((s + 1) / 5) - 1) / (e - 1) * v_pref`` = 0.129, 0.286, 0.478, 0.713, 1.0 m/s
+for v_pref = 1. Holonomic headings are ``h * 22.5`` degrees in the world frame; unicycle heading
+changes are 16 values evenly spaced in [-60, +60] degrees.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "N_SPEEDS",
+    "N_HEADINGS",
+    "N_ACTIONS",
+    "UNICYCLE_MAX_TURN",
+    "speed_samples",
+    "heading_samples",
+    "action_table",
+    "action_to_velocity",
+]
+
+N_SPEEDS = 5
+N_HEADINGS = 16
+N_ACTIONS = 1 + N_SPEEDS * N_HEADINGS
+UNICYCLE_MAX_TURN = math.pi / 3  # rad, largest heading change of one unicycle step
+
+
+def speed_samples(v_pref: float) -> np.ndarray:
+    """The 5 exponentially spaced speeds in m/s, shape (5,)."""
+    i = np.arange(N_SPEEDS, dtype=np.float64)
+    return (np.exp((i + 1) / N_SPEEDS) - 1.0) / (math.e - 1.0) * v_pref
+
+
+def heading_samples(kinematics: str) -> np.ndarray:
+    """The 16 headings (holonomic, world frame) or heading changes (unicycle), rad, shape (16,)."""
+    if kinematics == "holonomic":
+        return np.arange(N_HEADINGS, dtype=np.float64) * (2.0 * math.pi / N_HEADINGS)
+    if kinematics == "unicycle":
+        return np.linspace(-UNICYCLE_MAX_TURN, UNICYCLE_MAX_TURN, N_HEADINGS)
+    raise ValueError(f"kinematics must be 'holonomic' or 'unicycle', got {kinematics!r}")
+
+
+def action_table(kinematics: str, v_pref: float) -> np.ndarray:
+    """All 81 discrete actions as continuous actions, shape (81, 2), float64.
+
+    Holonomic rows are (vx, vy) in m/s; unicycle rows are (speed m/s, heading change rad).
+    """
+    speeds = speed_samples(v_pref)
+    headings = heading_samples(kinematics)
+    h, s = np.meshgrid(headings, speeds, indexing="ij")  # (16, 5): heading-major order
+    h, s = h.reshape(-1), s.reshape(-1)
+    table = np.zeros((N_ACTIONS, 2), dtype=np.float64)
+    if kinematics == "holonomic":
+        table[1:, 0] = s * np.cos(h)
+        table[1:, 1] = s * np.sin(h)
+    else:
+        table[1:, 0] = s
+        table[1:, 1] = h
+    return table
+
+
+def action_to_velocity(
+    kinematics: str, action: np.ndarray, theta: np.ndarray, v_pref: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Map continuous actions to world-frame velocities and new headings.
+
+    action: (..., 2) holonomic (vx, vy) or unicycle (speed, heading change).
+    theta: (...) current headings in rad. v_pref: (...) preferred speeds in m/s.
+    Returns (velocity (..., 2) in m/s, new theta (...)). A holonomic command faster than
+    v_pref is scaled down to v_pref (the robot's speed limit); holonomic robots keep their
+    heading, as in the original code.
+    """
+    action = np.asarray(action, dtype=np.float64)
+    if kinematics == "holonomic":
+        speed = np.hypot(action[..., 0], action[..., 1])
+        scale = np.where(speed > v_pref, v_pref / np.maximum(speed, 1e-12), 1.0)
+        return action * scale[..., None], np.asarray(theta, dtype=np.float64)
+    new_theta = np.mod(theta + action[..., 1], 2.0 * math.pi)
+    speed = action[..., 0]
+    velocity = np.stack([speed * np.cos(new_theta), speed * np.sin(new_theta)], axis=-1)
+    return velocity, new_theta

@@ -1,0 +1,56 @@
+"""The observation builder shared by the Gymnasium and PettingZoo adapters.
+
+An observation of robot i is a dict of fixed-shape float32 arrays (world frame):
+
+- ``robot`` (9,): i's full state px, py (m), vx, vy (m/s), radius (m), gx, gy (m), v_pref (m/s),
+  theta (rad).
+- ``humans`` (slots, 5): observable states px, py, vx, vy, radius of the humans, then of the other
+  robots (multi-robot env), then zero padding. Velocities are those of the last step.
+- ``mask`` (slots,): 1.0 for a real agent, 0.0 for padding or a robot that has left.
+
+``slots`` is at least 1, so an empty crowd keeps fixed, non-empty shapes (all masked out).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
+
+__all__ = ["observation_space", "observation_slots", "observe"]
+
+
+def observation_slots(human_num: int, robot_num: int) -> int:
+    """Rows of the ``humans`` array: every human and every other robot, at least 1."""
+    return max(1, human_num + robot_num - 1)
+
+
+def observation_space(slots: int) -> spaces.Dict:
+    inf = np.float32(np.inf)
+    return spaces.Dict(
+        {
+            "robot": spaces.Box(-inf, inf, (ROBOT_STATE_DIM,), np.float32),
+            "humans": spaces.Box(-inf, inf, (slots, HUMAN_STATE_DIM), np.float32),
+            "mask": spaces.Box(0.0, 1.0, (slots,), np.float32),
+        }
+    )
+
+
+def observe(robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, index: int, slots: int) -> dict[str, np.ndarray]:
+    """Observation of robot ``index``: itself, then humans, then the other robots (masked if gone)."""
+    others = np.zeros((slots, HUMAN_STATE_DIM), dtype=np.float32)
+    mask = np.zeros(slots, dtype=np.float32)
+    n = len(humans)
+    if n:
+        others[:n] = humans.observable_state()
+        mask[:n] = 1.0
+    k = len(robots)
+    if k > 1:
+        other = [j for j in range(k) if j != index]
+        others[n : n + k - 1] = robots.observable_state()[other]
+        live = robot_active[other]
+        mask[n : n + k - 1] = live
+        others[n : n + k - 1][~live] = 0.0
+    robot = robots.full_state()[index].astype(np.float32)
+    return {"robot": robot, "humans": others, "mask": mask}

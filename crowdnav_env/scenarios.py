@@ -1,0 +1,159 @@
+"""Scenario generators: the starts and goals of robots and humans, drawn from one RNG.
+
+Circle crossing (REFERENCE section 1): robot 0 starts at (0, -R) with goal (0, R), heading +y.
+Every other agent (extra robots of the multi-robot env first, then humans) gets an angle
+a ~ U[0, 2pi) and starts at R (cos a, sin a) plus noise U[-0.5, 0.5] * v_pref on x and on y; its goal
+is the start reflected through the origin. A candidate is rejected when its start or its goal is
+closer than r + r_other + discomfort_dist to any placed agent's start or goal.
+
+Square crossing: robot 0 as above. Other agents start at (U * W/2 * sign, (U - 0.5) * W) with a
+random sign and aim at a goal drawn the same way on the opposite half; starts keep the clearance
+from other starts and goals from other goals.
+
+Rejection sampling is bounded: ``config.spawn_max_attempts`` candidates per agent, drawn in small
+vectorised batches; past that a :class:`~crowdnav_env.config.ConfigError` says which setting
+to change.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import ConfigError, CrowdNavConfig
+from .state import AgentArrays
+
+__all__ = ["spawn", "respawn_human"]
+
+_BATCH = 16  # candidates drawn per vectorised rejection-sampling round
+
+
+def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n candidate (start, goal) pairs for one agent, each (n, 2)."""
+    if config.scenario == "circle_crossing":
+        u = rng.random((n, 3))
+        angle = u[:, 0] * (2.0 * math.pi)
+        start = np.stack(
+            [
+                config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
+                config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
+            ],
+            axis=1,
+        )
+        return start, -start
+    u = rng.random((n, 5))
+    sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
+    w = config.square_width
+    start = np.stack([u[:, 1] * w * 0.5 * sign, (u[:, 2] - 0.5) * w], axis=1)
+    goal = np.stack([u[:, 3] * w * 0.5 * -sign, (u[:, 4] - 0.5) * w], axis=1)
+    return start, goal
+
+
+def _too_close(points: np.ndarray, refs: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """(B,) True where a candidate point (B, 2) is within clearance (M,) of any ref (M, 2)."""
+    if refs.shape[0] == 0:
+        return np.zeros(points.shape[0], dtype=bool)
+    d = np.hypot(points[:, None, 0] - refs[None, :, 0], points[:, None, 1] - refs[None, :, 1])
+    return (d < clearance[None, :]).any(axis=1)
+
+
+def _place(
+    config: CrowdNavConfig,
+    rng: np.random.Generator,
+    radius: float,
+    v_pref: float,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    radii: np.ndarray,
+    what: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Draw a start and goal for one agent that keep clearance from the placed ones."""
+    clearance = radius + radii + config.human_separation
+    if config.scenario == "circle_crossing":
+        refs = np.concatenate([starts, goals])
+        ref_clear = np.concatenate([clearance, clearance])
+    tried = 0
+    while tried < config.spawn_max_attempts:
+        n = min(_BATCH, config.spawn_max_attempts - tried)
+        tried += n
+        start, goal = _draw_candidates(config, rng, v_pref, n)
+        if config.scenario == "circle_crossing":
+            bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
+        else:
+            bad = _too_close(start, starts, clearance) | _too_close(goal, goals, clearance)
+        ok = np.flatnonzero(~bad)
+        if ok.size:
+            return start[ok[0]], goal[ok[0]]
+    size = "circle_radius" if config.scenario == "circle_crossing" else "square_width"
+    raise ConfigError(
+        f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
+        f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, "
+        f"{size}={getattr(config, size)}): lower human_num or robot_num, raise {size}, "
+        f"or raise spawn_max_attempts"
+    )
+
+
+def _human_attributes(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[float, float]:
+    """(radius m, v_pref m/s) of a new human."""
+    if config.randomize_attributes:
+        v_pref, radius = rng.uniform(0.5, 1.5), rng.uniform(0.3, 0.5)
+        return float(radius), float(v_pref)
+    return config.human_radius, config.human_v_pref
+
+
+def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
+    """Starts, goals and attributes of all robots and humans for a new episode.
+
+    Returns (robots, humans) with zero velocities. Robot 0 always has the benchmark start
+    (0, -R) and goal (0, R), so a one-robot episode does not depend on ``robot_num``'s code path.
+    """
+    k, n = config.robot_num, config.human_num
+    robots, humans = AgentArrays.empty(k), AgentArrays.empty(n)
+    r = config.circle_radius
+    starts = np.zeros((k + n, 2))
+    goals = np.zeros((k + n, 2))
+    radii = np.zeros(k + n)
+    starts[0], goals[0], radii[0] = (0.0, -r), (0.0, r), config.robot_radius
+    for i in range(1, k):
+        starts[i], goals[i] = _place(
+            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}"
+        )
+        radii[i] = config.robot_radius
+    robots.radius[:] = config.robot_radius
+    robots.v_pref[:] = config.robot_v_pref
+    for j in range(n):
+        i = k + j
+        radius, v_pref = _human_attributes(config, rng)
+        starts[i], goals[i] = _place(config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}")
+        radii[i] = radius
+        humans.radius[j], humans.v_pref[j] = radius, v_pref
+    robots.position[:], robots.goal[:] = starts[:k], goals[:k]
+    humans.position[:], humans.goal[:] = starts[k:], goals[k:]
+    # Robots face their goal (robot 0: +y, theta = pi/2); humans too.
+    for agents in (robots, humans):
+        d = agents.goal - agents.position
+        agents.theta[:] = np.arctan2(d[:, 1], d[:, 0])
+    return robots, humans
+
+
+def respawn_human(
+    config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays
+) -> None:
+    """Give human ``index`` a new start and goal (nonstop humans), in place.
+
+    The new start keeps the spawn clearance from every other agent's current position and
+    goal; its velocity is reset to zero.
+    """
+    others = np.ones(len(humans), dtype=bool)
+    others[index] = False
+    pos = np.concatenate([robots.position, humans.position[others]])
+    goal = np.concatenate([robots.goal, humans.goal[others]])
+    radii = np.concatenate([robots.radius, humans.radius[others]])
+    start, new_goal = _place(
+        config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)"
+    )
+    humans.position[index], humans.goal[index] = start, new_goal
+    humans.velocity[index] = 0.0
+    d = new_goal - start
+    humans.theta[index] = math.atan2(d[1], d[0])
