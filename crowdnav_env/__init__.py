@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from .config import ConfigError, CrowdNavConfig, ORCAParams, RewardConfig
 from .kinematics import N_ACTIONS, action_table
+from .parallel_env import env, parallel_env
 from .reward import EVENTS, RewardFunction
 from .seeds import TRAIN_SEED_RANGE, benchmark_seeds
 
@@ -24,6 +25,8 @@ __all__ = [
     "TRAIN_SEED_RANGE",
     "register_envs",
     "ENV_IDS",
+    "parallel_env",
+    "env",
 ]
 
 __version__ = "0.1.0"

@@ -1,0 +1,247 @@
+"""The PettingZoo face of the simulator: K robots crossing one ORCA crowd.
+
+A thin adapter over :class:`crowdnav_env.sim.CrowdSim`, like the Gymnasium env: physics, spawn,
+reward and outcomes all live in the core; this module only maps agent names to robot indices,
+validates action dicts, and builds the per-agent dicts.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from .config import CrowdNavConfig
+from .gym_env import CrowdNavEnv, validate_action
+from .observation import observation_slots, observation_space, observe
+from .reward import EVENT_SUCCESS
+from .sim import CrowdSim
+
+__all__ = ["CrowdNavParallelEnv", "parallel_env", "env"]
+
+
+class CrowdNavParallelEnv(ParallelEnv):
+    """Multi-robot crowd navigation: K robots cross a crowd of ORCA-driven humans.
+
+    ## Description
+    The CrowdNav / MP-RGL benchmark with several robots in the same crowd. Robot ``robot_0`` has
+    the benchmark start (0, -R) and goal (0, R); every other robot gets a start and goal drawn by
+    the scenario with the same rules and separation as the humans (circle crossing: on the circle,
+    goal opposite; square crossing: across the square). Robots always see each other; whether the
+    humans see (and avoid) the robots follows ``robot_visible`` (False by default, the paper's
+    setting). With ``robot_num=1`` the env reproduces the single-robot ``CrowdCircle-v0`` exactly
+    (same seed, same actions, same trajectory).
+
+    ## Agents
+    ``robot_0`` ... ``robot_{K-1}``, K = ``robot_num`` (default 2). A robot that reaches its goal
+    or collides (with a human or another robot) leaves ``agents`` and the world: it no longer
+    moves, collides or is seen. At the time limit every remaining robot is truncated.
+
+    ## Action Space (per agent)
+    The single-robot env's, for the same settings: ``Discrete(81)`` (index 0 stops, ``1 + h*5 + s``
+    is speed s along heading h) or, with ``action_type="continuous"``, its ``Box``; see
+    :class:`~crowdnav_env.gym_env.CrowdNavEnv`.
+    ``step`` needs an action for every live agent and for nobody else; a missing, unknown or
+    finished agent, or an invalid action, raises ``ValueError`` naming it.
+
+    ## Observation Space (per agent)
+    The single-robot layout, so one single-robot policy can drive every robot. ``Dict`` of
+    float32 boxes, world frame, slots = max(1, human_num + K - 1):
+
+    | key | shape | content | unit |
+    |---|---|---|---|
+    | robot | (9,) | own px, py, vx, vy, radius, gx, gy, v_pref, theta | m, m/s, m, m, m/s, rad |
+    | humans | (slots, 5) | px, py, vx, vy, radius of each human, then of each other robot | m, m/s, m |
+    | mask | (slots,) | 1 for a real agent, 0 for padding or a robot that has left | - |
+
+    ## Rewards
+    Per robot, the single env's reward function: success ``success_reward`` (+1), collision
+    ``collision_penalty`` (-0.25), discomfort ``(d_min - discomfort_dist) * factor * dt`` when
+    the smallest boundary distance to any human or other live robot is below ``discomfort_dist``.
+
+    ## Episode End
+    Per robot: terminated on success or collision (collision wins), truncated at ``time_limit``.
+    The episode ends when ``agents`` is empty.
+
+    ## Info (per agent)
+    After ``step``: ``is_success``, ``event`` ("success", "collision", "timeout", "none"),
+    ``reward_terms``, ``min_dist`` (m, to humans and other live robots), ``time`` (s), ``step``.
+    After ``reset``: ``time`` and ``step``.
+
+    ## Arguments
+    ``robot_num`` (K >= 1, default 2), ``render_mode`` (None or "rgb_array"), and every setting
+    of :class:`~crowdnav_env.config.CrowdNavConfig` as a keyword (unknown or invalid values raise
+    ``ConfigError``). A crowd too dense for the scenario to place raises ``ConfigError`` on
+    ``reset`` after ``spawn_max_attempts`` tries per agent.
+
+    ## Version History
+    - v0 (``crowdnav_parallel_v0``): first version.
+    """
+
+    metadata = {
+        "name": "crowdnav_parallel_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 4,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, render_mode: str | None = None, robot_num: int = 2, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config = cfg = CrowdNavConfig.from_kwargs(robot_num=robot_num, **kwargs)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.time_step)}
+        self.sim = CrowdSim(cfg)
+        # The single-robot env of the same settings defines the action space and table, so the
+        # two faces cannot drift apart (nothing is reset or stepped on it).
+        single = CrowdNavEnv(**{k: v for k, v in cfg.to_dict().items() if k != "robot_num"})
+        self.action_table = single.action_table
+        self.possible_agents = [f"robot_{i}" for i in range(cfg.robot_num)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._slots = observation_slots(cfg.human_num, cfg.robot_num)
+        # One space object per agent, made once: observation_space(a) is observation_space(a).
+        self._observation_spaces = {a: observation_space(cfg, self._slots) for a in self.possible_agents}
+        self._action_spaces = {a: copy.deepcopy(single.action_space) for a in self.possible_agents}
+        self._final_event: dict[str, str] = {}
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
+        self._renderer = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Dict:
+        return self._observation_spaces[self._check_name(agent)]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_spaces[self._check_name(agent)]
+
+    def _check_name(self, agent: str) -> str:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; the agents are {self.possible_agents}")
+        return agent
+
+    # ------------------------------------------------------------------ seeding (as gymnasium.Env)
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's RNG, seeded by ``reset(seed=...)`` exactly as ``gymnasium.Env`` does."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @property
+    def np_random_seed(self) -> int | None:
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random_seed
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        self.sim.reset(self.np_random)
+        self.agents = self.possible_agents[:]
+        self._final_event = {}
+        obs = {a: self._observe(a) for a in self.agents}
+        infos = {a: {"time": 0.0, "step": 0} for a in self.agents}
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("every robot's episode has ended; call reset() before step()")
+        robot_actions = self._validate(actions)
+        r = self.sim.step(robot_actions)
+        acted = self.agents
+        obs, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for a in acted:
+            i = self._index[a]
+            event = r.event[i]
+            terminated = bool(r.terminated[i])
+            obs[a] = self._observe(a)
+            rewards[a] = float(r.reward[i])
+            terminations[a] = terminated
+            truncations[a] = bool(r.truncated and not terminated)
+            infos[a] = {
+                "is_success": event == EVENT_SUCCESS,
+                "event": event,
+                "reward_terms": {name: float(v[i]) for name, v in r.terms.items()},
+                "min_dist": float(r.min_dist[i]),
+                "time": self.sim.time,
+                "step": self.sim.step_count,
+            }
+            if terminations[a] or truncations[a]:
+                self._final_event[a] = event
+        self.agents = [a for a in acted if not (terminations[a] or truncations[a])]
+        return obs, rewards, terminations, truncations, infos
+
+    def _validate(self, actions: Any) -> np.ndarray:
+        """The (K, 2) continuous robot actions of an action dict, or a ValueError naming the fault."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+        live = set(self.agents)
+        for a in actions:
+            if a not in self._index:
+                raise ValueError(f"action for unknown agent {a!r}; the live agents are {self.agents}")
+            if a not in live:
+                raise ValueError(
+                    f"action for {a!r}, whose episode has ended ({self._final_event.get(a, 'done')}); "
+                    f"the live agents are {self.agents}"
+                )
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent(s) {missing}; every live agent in {self.agents} needs one")
+        cfg = self.config
+        out = np.zeros((cfg.robot_num, 2))
+        for a in self.agents:
+            try:
+                out[self._index[a]] = validate_action(
+                    actions[a], self._action_spaces[a], self.action_table, cfg.kinematics, cfg.robot_v_pref
+                )
+            except ValueError as exc:
+                raise ValueError(f"{a}: {exc}") from exc
+        return out
+
+    def _observe(self, agent: str) -> dict[str, np.ndarray]:
+        return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots)
+
+    @property
+    def gamma_step(self) -> float:
+        """Per-step discount gamma ** (dt * v_pref) (0.974004 in the benchmark)."""
+        return self.config.gamma_step
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from .render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.config)
+        return self._renderer.draw(self.sim)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        return state
+
+
+def parallel_env(**kwargs: Any) -> CrowdNavParallelEnv:
+    """The PettingZoo ``ParallelEnv`` (``robot_num`` robots, default 2); see :class:`CrowdNavParallelEnv`."""
+    return CrowdNavParallelEnv(**kwargs)
+
+
+def env(**kwargs: Any):
+    """The PettingZoo AEC version of :func:`parallel_env` (``parallel_to_aec``)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(CrowdNavParallelEnv(**kwargs))
