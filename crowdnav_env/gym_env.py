@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .config import CrowdNavConfig
-from .kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table
+from .kinematics import N_ACTIONS, action_table, normalized_to_action
 from .observation import observation_slots, observation_space, observe
 from .reward import EVENT_SUCCESS
 from .sim import CrowdSim
@@ -18,11 +18,12 @@ from .sim import CrowdSim
 __all__ = ["CrowdNavEnv", "validate_action"]
 
 
-def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray | None) -> np.ndarray:
-    """Turn one action of ``action_space`` into a continuous (2,) float64 action, or raise.
+def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, kinematics: str, v_pref: float) -> np.ndarray:
+    """Turn one action of ``action_space`` into a physical (2,) float64 action, or raise.
 
-    Discrete: an integer (Python or NumPy, shape () or (1,)) in [0, 81). Continuous: a finite
-    (2,) array inside the Box (tolerance 1e-6 for float32 rounding).
+    Discrete: an integer (Python or NumPy, shape () or (1,)) in [0, 81), looked up in ``table``.
+    Continuous: a finite (2,) normalised command inside the Box (tolerance 1e-6 for float32
+    rounding), mapped by :func:`~crowdnav_env.kinematics.normalized_to_action`.
     """
     if isinstance(action_space, spaces.Discrete):
         a = np.asarray(action)
@@ -40,7 +41,7 @@ def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray |
     low, high = action_space.low, action_space.high
     if np.any(a < low - 1e-6) or np.any(a > high + 1e-6):
         raise ValueError(f"action {a.tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]")
-    return a
+    return normalized_to_action(kinematics, a, v_pref)
 
 
 def _is_integral_float(a: np.ndarray) -> bool:
@@ -63,10 +64,10 @@ class CrowdNavEnv(gym.Env):
     number h (0..15, every 22.5 deg in the world frame from +x; for a unicycle robot: heading
     change ``-60 + h*8`` deg, evenly in [-60, 60]). ``CrowdNavEnv.action_table`` gives all 81.
 
-    ``action_type="continuous"``: ``Box(2,)``. Holonomic: world-frame velocity (vx, vy) in m/s,
-    each in [-v_pref, v_pref]; a command faster than v_pref moves at v_pref in its direction
-    (the robot's speed limit). Unicycle: (speed in [0, v_pref] m/s, heading change in
-    [-pi/3, pi/3] rad).
+    ``action_type="continuous"``: ``Box(-1, 1, (2,))``, a normalised command (as SB3 recommends).
+    Holonomic: world-frame velocity (vx, vy) = command * v_pref in m/s; a command longer than 1
+    moves at v_pref in its direction (the robot's speed limit). Unicycle: speed
+    (command[0] + 1) / 2 * v_pref in m/s and heading change command[1] * 60 deg.
 
     An action outside the space, of the wrong shape, or with NaN raises ``ValueError``.
 
@@ -132,15 +133,10 @@ class CrowdNavEnv(gym.Env):
         self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
         if cfg.action_type == "discrete":
             self.action_space = spaces.Discrete(N_ACTIONS)
-        elif cfg.kinematics == "holonomic":
-            v = cfg.robot_v_pref
-            self.action_space = spaces.Box(-v, v, (2,), np.float32)
         else:
-            self.action_space = spaces.Box(
-                np.array([0.0, -UNICYCLE_MAX_TURN], np.float32), np.array([cfg.robot_v_pref, UNICYCLE_MAX_TURN], np.float32)
-            )
+            self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._slots = observation_slots(cfg.human_num, 1)
-        self.observation_space = observation_space(self._slots)
+        self.observation_space = observation_space(cfg, self._slots)
         self._renderer = None
         self._done = True
 
@@ -157,7 +153,7 @@ class CrowdNavEnv(gym.Env):
     def step(self, action: Any):
         if self._done:
             raise RuntimeError("the episode has ended; call reset() before step()")
-        a = validate_action(action, self.action_space, self.action_table)
+        a = validate_action(action, self.action_space, self.action_table, self.config.kinematics, self.config.robot_v_pref)
         r = self.sim.step(a[None, :])
         event = r.event[0]
         terminated = bool(r.terminated[0])

@@ -27,6 +27,7 @@ __all__ = [
     "heading_samples",
     "action_table",
     "action_to_velocity",
+    "normalized_to_action",
 ]
 
 N_SPEEDS = 5
@@ -89,3 +90,13 @@ def action_to_velocity(
     speed = action[..., 0]
     velocity = np.stack([speed * np.cos(new_theta), speed * np.sin(new_theta)], axis=-1)
     return velocity, new_theta
+
+
+def normalized_to_action(kinematics: str, command: np.ndarray, v_pref: float) -> np.ndarray:
+    """Map a normalised continuous command in [-1, 1]^2 (the env's continuous action space) to a
+    physical action. Holonomic: (vx, vy) = command * v_pref. Unicycle: speed =
+    (command[0] + 1) / 2 * v_pref, heading change = command[1] * pi / 3."""
+    command = np.asarray(command, dtype=np.float64)
+    if kinematics == "holonomic":
+        return command * v_pref
+    return np.stack([(command[..., 0] + 1.0) * 0.5 * v_pref, command[..., 1] * UNICYCLE_MAX_TURN], axis=-1)

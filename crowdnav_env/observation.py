@@ -16,9 +16,12 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+import math
+
+from .config import CrowdNavConfig
 from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 
-__all__ = ["observation_space", "observation_slots", "observe"]
+__all__ = ["observation_space", "observation_slots", "observe", "state_bounds"]
 
 
 def observation_slots(human_num: int, robot_num: int) -> int:
@@ -26,12 +29,32 @@ def observation_slots(human_num: int, robot_num: int) -> int:
     return max(1, human_num + robot_num - 1)
 
 
-def observation_space(slots: int) -> spaces.Dict:
-    inf = np.float32(np.inf)
+def state_bounds(config: CrowdNavConfig) -> tuple[float, float, float]:
+    """Physical bounds (position m, speed m/s, radius m) that no state of an episode can exceed.
+
+    Positions stay within the spawn region's extent plus the farthest any agent can travel in
+    ``time_limit`` at its top speed (ORCA and the kinematics cap every speed at v_pref).
+    """
+    v_max = max(config.robot_v_pref, config.human_v_pref, 1.5 if config.randomize_attributes else 0.0)
+    r_max = max(config.robot_radius, config.human_radius, 0.5 if config.randomize_attributes else 0.0)
+    if config.scenario == "circle_crossing":
+        extent = config.circle_radius + v_max
+    else:
+        extent = max(config.square_width, config.circle_radius)
+    return extent + v_max * config.time_limit + 1.0, v_max, r_max
+
+
+def observation_space(config: CrowdNavConfig, slots: int) -> spaces.Dict:
+    """The Dict space of :func:`observe` with finite bounds from :func:`state_bounds`."""
+    p, v, r = state_bounds(config)
+    robot_low = np.float32([-p, -p, -v, -v, 0.0, -p, -p, 0.0, -math.pi])
+    robot_high = np.float32([p, p, v, v, r, p, p, v, 2.0 * math.pi])
+    human_low = np.broadcast_to(np.float32([-p, -p, -v, -v, 0.0]), (slots, HUMAN_STATE_DIM))
+    human_high = np.broadcast_to(np.float32([p, p, v, v, r]), (slots, HUMAN_STATE_DIM))
     return spaces.Dict(
         {
-            "robot": spaces.Box(-inf, inf, (ROBOT_STATE_DIM,), np.float32),
-            "humans": spaces.Box(-inf, inf, (slots, HUMAN_STATE_DIM), np.float32),
+            "robot": spaces.Box(robot_low, robot_high, dtype=np.float32),
+            "humans": spaces.Box(human_low.copy(), human_high.copy(), dtype=np.float32),
             "mask": spaces.Box(0.0, 1.0, (slots,), np.float32),
         }
     )

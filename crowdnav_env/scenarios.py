@@ -26,7 +26,8 @@ from .state import AgentArrays
 
 __all__ = ["spawn", "respawn_human"]
 
-_BATCH = 16  # candidates drawn per vectorised rejection-sampling round
+_FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
+_MAX_BATCH = 4096  # each failed round doubles the batch, up to this
 
 
 def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -73,10 +74,11 @@ def _place(
     if config.scenario == "circle_crossing":
         refs = np.concatenate([starts, goals])
         ref_clear = np.concatenate([clearance, clearance])
-    tried = 0
+    tried, batch = 0, _FIRST_BATCH
     while tried < config.spawn_max_attempts:
-        n = min(_BATCH, config.spawn_max_attempts - tried)
+        n = min(batch, config.spawn_max_attempts - tried)
         tried += n
+        batch = min(2 * batch, _MAX_BATCH)
         start, goal = _draw_candidates(config, rng, v_pref, n)
         if config.scenario == "circle_crossing":
             bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
@@ -102,12 +104,26 @@ def _human_attributes(config: CrowdNavConfig, rng: np.random.Generator) -> tuple
     return config.human_radius, config.human_v_pref
 
 
+_SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often
+
+
 def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
     """Starts, goals and attributes of all robots and humans for a new episode.
 
     Returns (robots, humans) with zero velocities. Robot 0 always has the benchmark start
     (0, -R) and goal (0, R), so a one-robot episode does not depend on ``robot_num``'s code path.
+    When an agent cannot be placed after ``spawn_max_attempts`` candidates, the whole scene is
+    drawn again, at most 20 times; then the :class:`ConfigError` of the last try is raised.
     """
+    for restart in range(_SCENE_RESTARTS):
+        try:
+            return _spawn_once(config, rng)
+        except ConfigError as error:
+            last = error
+    raise ConfigError(f"{last} (the whole scene was drawn {_SCENE_RESTARTS} times)")
+
+
+def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
     k, n = config.robot_num, config.human_num
     robots, humans = AgentArrays.empty(k), AgentArrays.empty(n)
     r = config.circle_radius
