@@ -279,3 +279,13 @@ def test_render_rgb_array():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     env.close()
+
+
+def test_multi_robot_example_runs(capsys):
+    import runpy
+    from pathlib import Path
+
+    example = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "multi_robot.py"))
+    example["main"](["--robots", "2", "--humans", "3", "--episodes", "1"])
+    out = capsys.readouterr().out
+    assert "episode 0 (seed 0): robot_0:" in out and "robot_1:" in out and "robot outcomes:" in out
