@@ -289,3 +289,19 @@ def test_multi_robot_example_runs(capsys):
     example["main"](["--robots", "2", "--humans", "3", "--episodes", "1"])
     out = capsys.readouterr().out
     assert "episode 0 (seed 0): robot_0:" in out and "robot_1:" in out and "robot outcomes:" in out
+
+
+@pytest.mark.parametrize("visible", [False, True])
+def test_humans_see_the_robots_only_when_visible(visible):
+    env = crowdnav_env.parallel_env(robot_num=2, human_num=1, robot_visible=visible)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    # The human walks along +y at x = 0; robot_1 stands 1 m ahead of it, robot_0 is far away.
+    sim.humans.position[0], sim.humans.goal[0], sim.humans.velocity[0] = (0.0, 0.0), (0.0, 4.0), 0.0
+    _place_robots(env, [(3.0, -3.0), (0.0, 1.0)], [(3.0, 3.0), (0.0, -3.0)])
+    env.step({"robot_0": STOP, "robot_1": STOP})
+    v = sim.humans.velocity[0]
+    if visible:
+        assert v[1] < 0.5  # it gives way to robot_1
+    else:
+        np.testing.assert_allclose(v, [0.0, 1.0], atol=1e-6)  # straight through, as in the paper
