@@ -1,0 +1,124 @@
+"""State features of the baselines: the robot-centric transform and the LM-SARL local map.
+
+Everything is vectorised in torch over a batch of states and over humans. A *state* here is the
+world-frame observation layout of ``crowdnav_env`` (REFERENCE section 4):
+
+- ``robot`` (B, 9): px, py (m), vx, vy (m/s), radius (m), gx, gy (m), v_pref (m/s), theta (rad);
+- ``humans`` (B, N, 5): px, py (m), vx, vy (m/s), radius (m);
+- ``mask`` (B, N): 1.0 for a real human, 0.0 for padding.
+
+Padded humans produce features too (the networks mask them out), but they never enter another
+human's local map.
+"""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = [
+    "SELF_DIM",
+    "HUMAN_DIM",
+    "JOINT_DIM",
+    "LOCAL_MAP_CELLS",
+    "LOCAL_MAP_CHANNELS",
+    "LOCAL_MAP_DIM",
+    "robot_frame_features",
+    "robot_centric",
+    "local_map",
+]
+
+#: Robot-centric self features: dg, v_pref, theta, radius, vx', vy'.
+SELF_DIM = 6
+#: Robot-centric per-human features: px1', py1', vx1', vy1', radius1, da, radius_sum.
+HUMAN_DIM = 7
+#: Both, the 13 features of one (robot, human) pair in the original order.
+JOINT_DIM = SELF_DIM + HUMAN_DIM
+LOCAL_MAP_CELLS = 4
+LOCAL_MAP_CHANNELS = 3
+LOCAL_MAP_DIM = LOCAL_MAP_CHANNELS * LOCAL_MAP_CELLS * LOCAL_MAP_CELLS  # 48
+
+
+def robot_frame_features(
+    robot: torch.Tensor, humans: torch.Tensor, unicycle: bool = False
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The robot-centric transform of CN's ``rotate``, split into self and per-human parts.
+
+    The frame has its origin at the robot and its x axis from the robot to its goal
+    (rot = atan2(gy - py, gx - px)).
+
+    robot: (B, 9). humans: (B, N, 5). unicycle: theta feature is theta - rot (else 0).
+    Returns ``self_feats`` (B, 6) = dg, v_pref, theta, radius, vx', vy' and ``human_feats``
+    (B, N, 7) = px1', py1', vx1', vy1', radius1, da (centre distance, m), radius_sum (m).
+    """
+    px, py, vx, vy, r = robot[:, 0], robot[:, 1], robot[:, 2], robot[:, 3], robot[:, 4]
+    dx, dy = robot[:, 5] - px, robot[:, 6] - py
+    rot = torch.atan2(dy, dx)
+    c, s = torch.cos(rot), torch.sin(rot)
+    dg = torch.sqrt(dx * dx + dy * dy)
+    theta = robot[:, 8] - rot if unicycle else torch.zeros_like(dg)
+    self_feats = torch.stack([dg, robot[:, 7], theta, r, vx * c + vy * s, vy * c - vx * s], dim=-1)
+
+    c, s = c[:, None], s[:, None]
+    hx, hy = humans[..., 0] - px[:, None], humans[..., 1] - py[:, None]
+    hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
+    human_feats = torch.stack(
+        [
+            hx * c + hy * s,
+            hy * c - hx * s,
+            hvx * c + hvy * s,
+            hvy * c - hvx * s,
+            hr,
+            torch.sqrt(hx * hx + hy * hy),
+            hr + r[:, None],
+        ],
+        dim=-1,
+    )
+    return self_feats, human_feats
+
+
+def robot_centric(robot: torch.Tensor, humans: torch.Tensor, unicycle: bool = False) -> torch.Tensor:
+    """The 13 features per (robot, human) pair, REFERENCE section 4 order: (B, N, 13)."""
+    self_feats, human_feats = robot_frame_features(robot, humans, unicycle)
+    n = humans.shape[1]
+    return torch.cat([self_feats[:, None, :].expand(-1, n, -1), human_feats], dim=-1)
+
+
+def local_map(
+    humans: torch.Tensor, mask: torch.Tensor, cell_size: float = 1.0, cell_num: int = LOCAL_MAP_CELLS
+) -> torch.Tensor:
+    """LM-SARL's local map of every human: (B, N, 3 * cell_num**2).
+
+    For human i, a cell_num x cell_num grid of ``cell_size`` m cells centred on it, in a frame
+    whose x axis is i's velocity direction (world x when i stands still). Each cell holds
+    [occupancy (1 if any other real human's centre is in it), mean vx, mean vy of those humans,
+    their velocities expressed in i's frame (m/s)], 0 for an empty cell.
+
+    Layout (channel-major): value ``c * cell_num**2 + iy * cell_num + ix`` is channel c
+    (0 occupancy, 1 vx, 2 vy) of the cell with column ix (along i's heading, 0 = behind) and
+    row iy (0 = right-hand side), so ``out.view(B, N, 3, cell_num, cell_num)[..., c, iy, ix]``.
+    The originals interleaved the channels per cell and indexed them inconsistently; here each
+    channel has its own block. Padded humans (mask 0) are never counted and get an all-zero map.
+    """
+    b, n, _ = humans.shape
+    pos, vel = humans[..., 0:2], humans[..., 2:4]
+    heading = torch.atan2(vel[..., 1], vel[..., 0])  # (B, N); atan2(0, 0) = 0
+    c, s = torch.cos(heading)[:, :, None], torch.sin(heading)[:, :, None]  # (B, N, 1): frame of i
+    rel = pos[:, None, :, :] - pos[:, :, None, :]  # (B, i, j, 2): j relative to i
+    x = rel[..., 0] * c + rel[..., 1] * s
+    y = rel[..., 1] * c - rel[..., 0] * s
+    vx = vel[:, None, :, 0] * c + vel[:, None, :, 1] * s
+    vy = vel[:, None, :, 1] * c - vel[:, None, :, 0] * s
+    ix = torch.floor(x / cell_size + cell_num / 2)
+    iy = torch.floor(y / cell_size + cell_num / 2)
+    real = mask > 0.5
+    not_self = ~torch.eye(n, dtype=torch.bool, device=humans.device)
+    valid = (ix >= 0) & (ix < cell_num) & (iy >= 0) & (iy < cell_num) & not_self & real[:, None, :] & real[:, :, None]
+    cell = (iy * cell_num + ix).clamp(0, cell_num * cell_num - 1).long()
+    onehot = torch.nn.functional.one_hot(cell, cell_num * cell_num).to(humans.dtype)
+    onehot = onehot * valid[..., None].to(humans.dtype)  # (B, i, j, cells)
+    count = onehot.sum(dim=2)  # (B, i, cells)
+    denom = count.clamp(min=1.0)
+    mean_vx = (onehot * vx[..., None]).sum(dim=2) / denom
+    mean_vy = (onehot * vy[..., None]).sum(dim=2) / denom
+    occupancy = (count > 0).to(humans.dtype)
+    return torch.cat([occupancy, mean_vx, mean_vy], dim=-1)

@@ -1,0 +1,238 @@
+"""Networks: the relational graph, MP-RGL's value and motion networks, RGL-Linear and LM-SARL.
+
+Shapes use M for a batch of *nodes* (states whose humans are shared) and K for the robot
+states evaluated per node (the candidate actions of a planner node; K = 1 for plain states).
+Every value network takes world-frame states (``crowdnav_env`` observation layout, see
+:mod:`rgl_agent.features`) and does its own feature transform:
+
+- ``robot``  (M, K, 9): px, py, vx, vy, radius, gx, gy, v_pref, theta;
+- ``humans`` (M, N, 5): px, py, vx, vy, radius, the same for the K robot states of a node;
+- ``mask``   (M, N): 1.0 real human, 0.0 padding.
+
+and returns values (M, K) plus, from :meth:`explain`, what a visualisation shows (the relation
+matrix A, SARL attention weights). Padded humans are excluded from every softmax, mean and sum,
+so they change nothing; zero real humans is valid.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from .features import HUMAN_DIM, JOINT_DIM, LOCAL_MAP_DIM, SELF_DIM, local_map, robot_frame_features
+
+__all__ = [
+    "mlp",
+    "RelationalGraph",
+    "MPRGLValueNetwork",
+    "MotionNetwork",
+    "RGLLinearValueNetwork",
+    "SARLValueNetwork",
+    "ROBOT_STATE_DIM",
+    "HUMAN_STATE_DIM",
+]
+
+ROBOT_STATE_DIM = 9
+HUMAN_STATE_DIM = 5
+
+
+def mlp(input_dim: int, dims: Sequence[int], last_relu: bool = False) -> nn.Sequential:
+    """Linear layers of the given output sizes with ReLU between them (and after the last one
+    if ``last_relu``), as the originals' ``mlp``."""
+    layers: list[nn.Module] = []
+    sizes = [input_dim, *dims]
+    for i in range(len(dims)):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(dims) - 1 or last_relu:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def _node_mask(mask: torch.Tensor) -> torch.Tensor:
+    """(..., N) human mask -> (..., N + 1) bool node mask, the robot node (index 0) always real."""
+    real = mask > 0.5
+    return torch.cat([torch.ones_like(real[..., :1]), real], dim=-1)
+
+
+class RelationalGraph(nn.Module):
+    """The relational graph model of MP-RGL (paper section III-B, REFERENCE section 6).
+
+    X = [f_r(robot); f_h(humans)] (N + 1 nodes, x_dim features), relation matrix
+    A = row-softmax(X W_a X^T) (embedded Gaussian; padded humans' columns excluded), then
+    ``num_layers`` GCN layers H(l+1) = relu(A H(l) W(l)) + H(l) with H(0) = X.
+    f_r: robot_dim -> 64 -> x_dim, f_h: human_dim -> 64 -> x_dim (ReLU after each layer).
+    """
+
+    def __init__(self, robot_dim: int, human_dim: int, x_dim: int = 32, hidden: int = 64, num_layers: int = 2) -> None:
+        super().__init__()
+        self.robot_dim, self.human_dim, self.x_dim, self.num_layers = robot_dim, human_dim, x_dim, num_layers
+        self.f_r = mlp(robot_dim, [hidden, x_dim], last_relu=True)
+        self.f_h = mlp(human_dim, [hidden, x_dim], last_relu=True)
+        self.w_a = nn.Parameter(torch.empty(x_dim, x_dim))
+        self.w = nn.ParameterList([nn.Parameter(torch.empty(x_dim, x_dim)) for _ in range(num_layers)])
+        nn.init.xavier_normal_(self.w_a)
+        for p in self.w:
+            nn.init.xavier_normal_(p)
+
+    def forward(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, robot_row_only: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """robot: (*L, robot_dim); humans: (*Lh, N, human_dim) and mask (*Lh, N) with Lh
+        broadcastable to L (humans shared by several robot states are embedded once).
+
+        Returns H (*L, N + 1, x_dim) (only the robot row, (*L, 1, x_dim), when
+        ``robot_row_only``: the value heads need nothing else, and the last layer's other rows
+        do not influence it) and A (*L, N + 1, N + 1), rows summing to 1 over real nodes.
+        """
+        lead = robot.shape[:-1]
+        xr = self.f_r(robot)[..., None, :]  # (*L, 1, x)
+        xh = self.f_h(humans)  # (*Lh, N, x)
+        xh = xh.expand(*lead, *xh.shape[-2:])
+        x = torch.cat([xr, xh], dim=-2)  # (*L, N+1, x)
+        logits = (x @ self.w_a) @ x.transpose(-1, -2)
+        real = _node_mask(mask)[..., None, :]  # (*Lh, 1, N+1)
+        logits = logits.masked_fill(~real, torch.finfo(logits.dtype).min)
+        a = torch.softmax(logits, dim=-1)
+        h = x
+        for i, w in enumerate(self.w):
+            if robot_row_only and i == self.num_layers - 1:
+                h = torch.relu((a[..., :1, :] @ h) @ w) + h[..., :1, :]
+            else:
+                h = torch.relu(a @ (h @ w)) + h
+        return h, a
+
+
+class MPRGLValueNetwork(nn.Module):
+    """f_V of MP-RGL: relational graph on raw world-frame states, value head on the robot row
+    (32 -> 32 -> 100 -> 100 -> 1, RGL's code)."""
+
+    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1)) -> None:
+        super().__init__()
+        self.graph = RelationalGraph(ROBOT_STATE_DIM, HUMAN_STATE_DIM, x_dim)
+        self.head = mlp(x_dim, value_dims)
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K)."""
+        h, _ = self.graph(robot, humans[:, None], mask[:, None], robot_row_only=True)
+        return self.head(h[..., 0, :])[..., 0]
+
+    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """robot (B, 9), humans (B, N, 5), mask (B, N) -> {"value": (B,), "relation": (B, N+1, N+1)}."""
+        h, a = self.graph(robot, humans, mask, robot_row_only=True)
+        return {"value": self.head(h[..., 0, :])[..., 0], "relation": a}
+
+
+class MotionNetwork(nn.Module):
+    """f_P of MP-RGL: its own relational graph (not shared with f_V) and a motion head
+    (32 -> 64 -> 5) predicting every human's next (px, py, vx, vy, radius) from its node feature."""
+
+    def __init__(self, x_dim: int = 32, motion_dims: Sequence[int] = (64, HUMAN_STATE_DIM)) -> None:
+        super().__init__()
+        self.graph = RelationalGraph(ROBOT_STATE_DIM, HUMAN_STATE_DIM, x_dim)
+        self.head = mlp(x_dim, motion_dims)
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """robot (M, 9), humans (M, N, 5), mask (M, N) -> (next humans (M, N, 5), A (M, N+1, N+1)).
+
+        Rows of padded humans are returned unchanged (their prediction is meaningless)."""
+        h, a = self.graph(robot, humans, mask)
+        pred = self.head(h[..., 1:, :])
+        return torch.where(mask[..., None] > 0.5, pred, humans), a
+
+
+class RGLLinearValueNetwork(nn.Module):
+    """RGL-Linear's value network: the relational graph on robot-centric features (robot node
+    6 self features, human nodes 7 features each, :func:`~rgl_agent.features.robot_frame_features`)
+    and the value head 32 -> 32 -> 100 -> 100 -> 1 on the robot row."""
+
+    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1), unicycle: bool = False) -> None:
+        super().__init__()
+        self.unicycle = unicycle
+        self.graph = RelationalGraph(SELF_DIM, HUMAN_DIM, x_dim)
+        self.head = mlp(x_dim, value_dims)
+
+    def _features(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m, k, _ = robot.shape
+        n = humans.shape[1]
+        r = robot.reshape(m * k, -1)
+        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, -1)
+        self_f, human_f = robot_frame_features(r, hs, self.unicycle)
+        return self_f.view(m, k, SELF_DIM), human_f.view(m, k, n, HUMAN_DIM)
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K)."""
+        self_f, human_f = self._features(robot, humans)
+        h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
+        return self.head(h[..., 0, :])[..., 0]
+
+    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """robot (B, 9) ... -> {"value": (B,), "relation": (B, N+1, N+1)}."""
+        self_f, human_f = self._features(robot[:, None], humans)
+        h, a = self.graph(self_f[:, 0], human_f[:, 0], mask, robot_row_only=True)
+        return {"value": self.head(h[..., 0, :])[..., 0], "relation": a}
+
+
+class SARLValueNetwork(nn.Module):
+    """LM-SARL's value network (CN): per-human MLP embeddings of [13 robot-centric features,
+    48 local-map values], attention pooling against the mean embedding, value MLP on
+    [6 robot self features, pooled feature].
+
+    Sizes: mlp1 (150, 100) (ReLU after both), mlp2 (100, 50), attention (100, 100, 1) on
+    [mlp1 output, mean mlp1 output], value (150, 100, 100, 1) on 6 + 50 inputs.
+    ``with_local_map=False`` gives plain SARL (13 inputs per human).
+    """
+
+    def __init__(
+        self,
+        mlp1_dims: Sequence[int] = (150, 100),
+        mlp2_dims: Sequence[int] = (100, 50),
+        attention_dims: Sequence[int] = (100, 100, 1),
+        value_dims: Sequence[int] = (150, 100, 100, 1),
+        with_local_map: bool = True,
+        unicycle: bool = False,
+    ) -> None:
+        super().__init__()
+        self.with_local_map, self.unicycle = with_local_map, unicycle
+        input_dim = JOINT_DIM + (LOCAL_MAP_DIM if with_local_map else 0)
+        self.mlp1 = mlp(input_dim, mlp1_dims, last_relu=True)
+        self.mlp2 = mlp(mlp1_dims[-1], mlp2_dims)
+        self.attention = mlp(2 * mlp1_dims[-1], attention_dims)
+        self.mlp3 = mlp(SELF_DIM + mlp2_dims[-1], value_dims)
+
+    def _core(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> (values (M, K), weights (M, K, N))."""
+        m, k, _ = robot.shape
+        n = humans.shape[1]
+        r = robot.reshape(m * k, -1)
+        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, -1)
+        self_f, human_f = robot_frame_features(r, hs, self.unicycle)
+        self_f, human_f = self_f.view(m, k, SELF_DIM), human_f.view(m, k, n, HUMAN_DIM)
+        parts = [self_f[:, :, None, :].expand(m, k, n, SELF_DIM), human_f]
+        if self.with_local_map:
+            lm = local_map(humans, mask)  # (M, N, 48): once per node, shared by its K robot states
+            parts.append(lm[:, None].expand(m, k, n, LOCAL_MAP_DIM))
+        e1 = self.mlp1(torch.cat(parts, dim=-1))  # (M, K, N, 100)
+        e2 = self.mlp2(e1)  # (M, K, N, 50)
+        real = (mask > 0.5)[:, None, :]  # (M, 1, N)
+        realf = real.to(e1.dtype)[..., None]
+        count = realf.sum(dim=-2, keepdim=True).clamp(min=1.0)
+        mean = (e1 * realf).sum(dim=-2, keepdim=True) / count  # masked mean over real humans
+        scores = self.attention(torch.cat([e1, mean.expand_as(e1)], dim=-1))[..., 0]  # (M, K, N)
+        scores = scores.masked_fill(~real, torch.finfo(scores.dtype).min)
+        weights = torch.softmax(scores, dim=-1)
+        weights = weights * real.to(weights.dtype)  # no real human: all 0 (a finite fill keeps NaN out)
+        pooled = (weights[..., None] * e2).sum(dim=-2)  # (M, K, 50)
+        value = self.mlp3(torch.cat([self_f, pooled], dim=-1))[..., 0]
+        return value, weights
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        return self._core(robot, humans, mask)[0]
+
+    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """robot (B, 9) ... -> {"value": (B,), "attention": (B, N), 0 for padded humans}."""
+        v, w = self._core(robot[:, None], humans, mask)
+        return {"value": v[:, 0], "attention": w[:, 0]}

@@ -1,0 +1,232 @@
+"""d-step planning with action clipping (Value Prediction Networks; REFERENCE section 6).
+
+    V^1(s) = f_V(s)
+    V^d(s) = (1/d) V^1(s) + ((d-1)/d) max_{a in top-w(s)} [R_hat(s, a, s') + gamma_step V^(d-1)(s')]
+    act(s) = argmax_{a in top-w(s)} R_hat(s, a, s') + gamma_step V^d(s')
+
+where s' is the model's prediction for action a and top-w(s) are the w actions with the best
+one-step score R_hat(s, a, s') + gamma_step V^1(s'). With depth 1 the action is the argmax of the
+one-step score over all actions.
+
+Batched level by level: a node's K candidate actions (and all nodes of a level, and all
+observations of a batch) go through the value network in one forward pass; the humans'
+prediction is computed once per node (it does not depend on the robot's action). R_hat is the
+env's own :class:`crowdnav_env.reward.RewardFunction` on the predicted step: d_min is the
+continuous-time closest approach (:func:`crowdnav_env.geometry.min_boundary_distance`) of the robot
+moving with the candidate velocity and every real human moving from its current position with
+its *predicted* velocity (the simulator's convention: humans move with their new velocity during
+the step); the goal is reached when |p + v dt - g| < r_robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from crowdnav_env.geometry import min_boundary_distance
+from crowdnav_env.reward import RewardFunction
+from torch import nn
+
+from .models import TransitionModel
+
+__all__ = ["Planner", "PlanResult", "Expansion"]
+
+
+@dataclass
+class Expansion:
+    """One-step look-ahead of M nodes over K actions.
+
+    reward (M, K): R_hat. done (M, K) bool: predicted collision or success. values (M, K):
+    V^1 of the successors. score (M, K): R_hat + gamma_step * V^1 (bootstrap masked at predicted
+    terminals when the planner's ``mask_terminal`` is set). next_robot (M, K, 9): successor robot
+    states. next_humans (M, N, 5): the predicted humans, shared by the node's K successors.
+    """
+
+    reward: torch.Tensor
+    done: torch.Tensor
+    values: torch.Tensor
+    score: torch.Tensor
+    next_robot: torch.Tensor
+    next_humans: torch.Tensor
+
+
+@dataclass
+class PlanResult:
+    """The outcome of one batched decision (B observations, K actions, depth d).
+
+    action (B,) long: chosen action indices. action_values (B, K): one-step scores
+    R_hat + gamma_step V(s') of every action. planned_values (B, K): R_hat + gamma_step V^d(s') of
+    the top-w actions the search expanded, NaN elsewhere (equal to action_values when d = 1).
+    plan_actions (B, d): action indices along the chosen plan (the first is ``action``).
+    predicted_humans (B, d, N, 5): predicted human states after each step of the chosen plan.
+    forward_calls: network forward passes this decision made (for the whole batch).
+    """
+
+    action: torch.Tensor
+    action_values: torch.Tensor
+    planned_values: torch.Tensor
+    plan_actions: torch.Tensor
+    predicted_humans: torch.Tensor
+    forward_calls: int
+
+
+class Planner:
+    """Batched d-step planner over a discrete action table.
+
+    value_net: maps (robot (M, K, 9), humans (M, N, 5), mask (M, N)) to values (M, K).
+    model: the transition model (robot kinematics + human prediction).
+    reward_fn: the env's reward function (same config as the env).
+    actions: (K, 2) continuous actions (``crowdnav_env.kinematics.action_table``).
+    gamma_step: per-step discount (``CrowdNavConfig.gamma_step``).
+    depth, width: planning depth d >= 1 and clipping width w >= 1 (None: all K actions);
+    both can be overridden per call of :meth:`plan`.
+    mask_terminal: drop the bootstrap gamma_step V(s') after a predicted collision or success
+    (off by default, as in the originals).
+    """
+
+    def __init__(
+        self,
+        value_net: nn.Module,
+        model: TransitionModel,
+        reward_fn: RewardFunction,
+        actions: np.ndarray | torch.Tensor,
+        gamma_step: float,
+        depth: int = 1,
+        width: int | None = None,
+        mask_terminal: bool = False,
+    ) -> None:
+        self.value_net = value_net
+        self.model = model
+        self.reward_fn = reward_fn
+        self.actions = torch.as_tensor(np.asarray(actions), dtype=torch.float32)
+        if self.actions.ndim != 2 or self.actions.shape[1] != 2:
+            raise ValueError(f"actions must have shape (K, 2), got {tuple(self.actions.shape)}")
+        self.gamma_step = float(gamma_step)
+        self.time_step = model.time_step
+        self.depth, self.width = self._check(depth, width)
+        self.mask_terminal = bool(mask_terminal)
+        self._calls = 0
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actions.shape[0])
+
+    def _check(self, depth: int, width: int | None) -> tuple[int, int]:
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+            raise ValueError(f"depth must be an integer >= 1, got {depth!r}")
+        if width is None:
+            width = self.n_actions
+        if isinstance(width, bool) or not isinstance(width, int) or width < 1:
+            raise ValueError(f"width must be an integer >= 1 or None, got {width!r}")
+        return depth, min(width, self.n_actions)
+
+    def calls_per_decision(self, depth: int | None = None) -> int:
+        """Network forward calls of one (batched) decision: d expansions, each one value call
+        plus the model's calls."""
+        d = self.depth if depth is None else depth
+        return d * (1 + self.model.network_calls)
+
+    # ------------------------------------------------------------------ one step
+    def rewards(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor, vel: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """R_hat and predicted terminal flags, both (M, K).
+
+        robot (M, 9), humans (M, N, 5) at the node, mask (M, N), next_humans (M, N, 5) predicted,
+        vel (M, K, 2) the robot's velocity for each candidate action."""
+        dt = self.time_step
+        d = min_boundary_distance(
+            robot[:, None, None, 0:2], vel[:, :, None, :], robot[:, None, None, 4],
+            humans[:, None, :, 0:2], next_humans[:, None, :, 2:4], humans[:, None, :, 4],
+            dt,
+        )  # (M, K, N)
+        d = d.masked_fill(~(mask > 0.5)[:, None, :], math.inf)
+        min_dist = d.min(dim=-1).values if d.shape[-1] else torch.full(vel.shape[:2], math.inf)
+        end = robot[:, None, 0:2] + vel * dt
+        gap = end - robot[:, None, 5:7]
+        reached = torch.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
+        return self.reward_fn(min_dist, reached), (min_dist < 0.0) | reached
+
+    def expand(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
+        """One-step look-ahead of M nodes: robot (M, 9), humans (M, N, 5), mask (M, N)."""
+        next_humans = self.model.predict_humans(robot, humans, mask)
+        next_robot, vel = self.model.step_robot(robot, self.actions)
+        reward, done = self.rewards(robot, humans, mask, next_humans, vel)
+        values = self.value_net(next_robot, next_humans, mask)
+        self._calls += 1 + self.model.network_calls
+        score = reward + self.gamma_step * self._bootstrap(values, done)
+        return Expansion(reward, done, values, score, next_robot, next_humans)
+
+    def _bootstrap(self, values: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
+        return values.masked_fill(done, 0.0) if self.mask_terminal else values
+
+    # ------------------------------------------------------------------ search
+    def _select(self, e: Expansion, mask: torch.Tensor, top: torch.Tensor):
+        """The successors of the top actions (M, w) as M * w nodes."""
+        m, w = top.shape
+        n = e.next_humans.shape[1]
+        robot = e.next_robot.gather(1, top[..., None].expand(m, w, e.next_robot.shape[-1])).reshape(m * w, -1)
+        humans = e.next_humans[:, None].expand(m, w, n, e.next_humans.shape[-1]).reshape(m * w, n, -1)
+        sel_mask = mask[:, None].expand(m, w, n).reshape(m * w, n)
+        return robot, humans, sel_mask, e.values.gather(1, top).reshape(-1)
+
+    def _value_d(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, v1: torch.Tensor, d: int, width: int
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """V^d of M nodes given their V^1 (M,). Returns (V^d (M,), the predicted humans (M, d-1,
+        N, 5) and actions (M, d-1) along each node's best continuation)."""
+        m, n = humans.shape[:2]
+        if d == 1:
+            return v1, humans.new_zeros((m, 0, n, humans.shape[-1])), torch.zeros((m, 0), dtype=torch.long)
+        e = self.expand(robot, humans, mask)
+        if d == 2:  # the max over the top-w one-step scores is the max over all of them
+            best, idx = e.score.max(dim=1)
+            path_h, path_a = e.next_humans[:, None], idx[:, None]
+        else:
+            _, top = e.score.topk(width, dim=1)  # (M, w)
+            c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d - 1, width)
+            vd = vd.view(m, width)
+            q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
+            best, j = q.max(dim=1)
+            rows = torch.arange(m)
+            idx = top[rows, j]
+            path_h = torch.cat([e.next_humans[:, None], ph.view(m, width, *ph.shape[1:])[rows, j]], dim=1)
+            path_a = torch.cat([idx[:, None], pa.view(m, width, -1)[rows, j]], dim=1)
+        return v1 / d + (d - 1) / d * best, path_h, path_a
+
+    def plan(
+        self,
+        robot: torch.Tensor,
+        humans: torch.Tensor,
+        mask: torch.Tensor,
+        depth: int | None = None,
+        width: int | None = None,
+    ) -> PlanResult:
+        """Choose an action for each of B states: robot (B, 9), humans (B, N, 5), mask (B, N).
+
+        ``depth`` / ``width`` override the planner's settings for this call."""
+        d, w = self._check(self.depth if depth is None else depth, self.width if width is None else width)
+        self._calls = 0
+        robot, humans, mask = robot.float(), humans.float(), mask.float()
+        b = robot.shape[0]
+        e = self.expand(robot, humans, mask)
+        if d == 1:
+            action = e.score.argmax(dim=1)
+            planned = e.score
+            path_h, path_a = e.next_humans[:, None], action[:, None]
+        else:
+            _, top = e.score.topk(w, dim=1)  # (B, w)
+            c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d, w)
+            vd = vd.view(b, w)
+            q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
+            j = q.argmax(dim=1)
+            rows = torch.arange(b)
+            action = top[rows, j]
+            planned = torch.full_like(e.score, float("nan")).scatter(1, top, q)
+            path_h = torch.cat([e.next_humans[:, None], ph.view(b, w, *ph.shape[1:])[rows, j]], dim=1)
+            path_a = torch.cat([action[:, None], pa.view(b, w, -1)[rows, j]], dim=1)
+        return PlanResult(action, e.score, planned, path_a, path_h, self._calls)

@@ -1,0 +1,531 @@
+"""SB3 policies for crowd navigation: ORCA, LM-SARL-Linear, RGL-Linear, MP-RGL.
+
+Every policy is a :class:`stable_baselines3.common.policies.BasePolicy`, so
+``predict(observation, state=None, episode_start=None, deterministic=False)`` takes one
+``CrowdCircle-v0`` observation or a VecEnv batch, and SB3's ``evaluate_policy`` runs it. A policy
+reads only the observation (world-frame Dict: robot (9,), humans (N, 5), mask (N,)) and the env
+settings passed at construction as a :class:`crowdnav_env.CrowdNavConfig` (time step,
+kinematics, v_pref, reward terms, discount; default: the benchmark). Discrete actions are indices
+into the 81-action table of :mod:`crowdnav_env.kinematics`; with a Box action space the policy
+returns the continuous action (holonomic: world velocity).
+
+Visualisation data come from explicit calls (:meth:`PlanningPolicy.explain`), never from
+attributes an env would read. Each policy owns its ``np_random`` / ``torch_generator``.
+``save(path)`` / ``load(path)`` use one safetensors file (weights + JSON metadata), written
+atomically and validated on load.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import pyrvo
+import torch
+from crowdnav_env import CrowdNavConfig
+from crowdnav_env.humans import preferred_velocity
+from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table
+from crowdnav_env.observation import observation_space as make_observation_space
+from crowdnav_env.reward import RewardFunction
+from crowdnav_env.state import HUMAN_STATE_FIELDS, ROBOT_STATE_FIELDS
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+
+from .models import LearnedModel, LinearModel, TransitionModel
+from .nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, SARLValueNetwork
+from .planner import Planner, PlanResult
+
+__all__ = [
+    "CrowdNavPolicy",
+    "ORCAPolicy",
+    "PlanningPolicy",
+    "LMSARLLinearPolicy",
+    "RGLLinearPolicy",
+    "MPRGLPolicy",
+    "MPRGLOnestepPolicy",
+    "MPRGLMultistepPolicy",
+    "POLICY_NAMES",
+    "POLICY_CLASSES",
+    "make_policy",
+    "load_policy",
+    "PolicyFileError",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+]
+
+FORMAT_NAME = "rgl_agent.policy"
+FORMAT_VERSION = 1
+_META_KEY = "rgl_agent"
+OBSERVATION_LAYOUT = {"robot": list(ROBOT_STATE_FIELDS), "humans": list(HUMAN_STATE_FIELDS), "frame": "world"}
+
+
+class PolicyFileError(ValueError):
+    """A policy file cannot be loaded; the message names the file and what is wrong."""
+
+
+def _package_version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _as_tensor(x: Any) -> torch.Tensor:
+    return x.float() if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x, dtype=np.float32))
+
+
+def default_action_space(config: CrowdNavConfig) -> spaces.Space:
+    """The action space ``CrowdNavEnv`` builds for ``config`` (Discrete(81) or a Box)."""
+    if config.action_type == "discrete":
+        return spaces.Discrete(N_ACTIONS)
+    if config.kinematics == "holonomic":
+        v = config.robot_v_pref
+        return spaces.Box(-v, v, (2,), np.float32)
+    return spaces.Box(
+        np.array([0.0, -UNICYCLE_MAX_TURN], np.float32), np.array([config.robot_v_pref, UNICYCLE_MAX_TURN], np.float32)
+    )
+
+
+class CrowdNavPolicy(BasePolicy):
+    """Base of the crowd-navigation policies.
+
+    observation_space: the env's Dict space (robot (9,), humans (N, 5), mask (N,)).
+    action_space: ``Discrete(81)`` (indices into the action table) or ``Box(2,)``.
+    config: the env's settings (default :class:`CrowdNavConfig()`, the benchmark).
+    seed: seeds the policy's own ``np_random`` and ``torch_generator`` and its weight init.
+    """
+
+    method: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        config: CrowdNavConfig | None = None,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        self.config = CrowdNavConfig() if config is None else config
+        if not isinstance(self.config, CrowdNavConfig):
+            raise TypeError(f"config must be a crowdnav_env.CrowdNavConfig, got {type(self.config).__name__}")
+        _check_observation_space(observation_space)
+        if isinstance(action_space, spaces.Discrete):
+            if int(action_space.n) != N_ACTIONS:
+                raise ValueError(f"a Discrete action space must have {N_ACTIONS} actions, got {action_space.n}")
+        elif not (isinstance(action_space, spaces.Box) and action_space.shape == (2,)):
+            raise ValueError(f"action_space must be Discrete({N_ACTIONS}) or Box(2,), got {action_space}")
+        self.seed = seed
+        self.np_random = np.random.default_rng(seed)
+        self.torch_generator = torch.Generator().manual_seed(int(self.np_random.integers(2**62)))
+        self.action_table = action_table(self.config.kinematics, self.config.robot_v_pref)  # (81, 2)
+        self._table_t = torch.as_tensor(self.action_table, dtype=torch.float32)
+
+    @property
+    def discrete(self) -> bool:
+        return isinstance(self.action_space, spaces.Discrete)
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def observation_tensors(observation: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One observation or a batch (NumPy or torch) -> robot (B, 9), humans (B, N, 5), mask (B, N)."""
+        if not isinstance(observation, dict):
+            raise TypeError(
+                f"observation must be a dict with keys robot, humans, mask, got {type(observation).__name__}"
+                + (" (did you pass the (obs, info) tuple of env.reset()?)" if isinstance(observation, tuple) else "")
+            )
+        robot, humans, mask = (_as_tensor(observation[k]) for k in ("robot", "humans", "mask"))
+        if robot.ndim == 1:
+            robot, humans, mask = robot[None], humans[None], mask[None]
+        return robot, humans, mask
+
+    def settings(self) -> dict[str, Any]:
+        """Constructor keywords (besides spaces and config) that rebuild this policy."""
+        return {"seed": self.seed}
+
+    def _to_env_actions(self, index: torch.Tensor) -> torch.Tensor:
+        """Action indices (B,) -> what the action space expects: (B,) indices or (B, 2) actions."""
+        return index if self.discrete else self._table_t[index]
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | os.PathLike) -> None:
+        """Write weights and metadata to one safetensors file, atomically (temp file + rename)."""
+        from safetensors.torch import save_file
+
+        path = Path(path)
+        meta = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "method": self.method,
+            "package_version": _package_version(),
+            "config": self.config.to_dict(),
+            "settings": self.settings(),
+            "observation_layout": {
+                **OBSERVATION_LAYOUT,
+                "slots": int(self.observation_space["humans"].shape[0]),
+            },
+            "action_space": _action_space_to_json(self.action_space),
+        }
+        tensors = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            save_file(tensors, str(tmp), metadata={_META_KEY: json.dumps(meta)})
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls,
+        path: str | os.PathLike,
+        device: str | torch.device = "cpu",
+        observation_space: spaces.Dict | None = None,
+        action_space: spaces.Space | None = None,
+    ) -> "CrowdNavPolicy":
+        """Load a policy saved by :meth:`save`. On a subclass, the file's method must match it.
+
+        The spaces default to those recorded in the file. Raises :class:`PolicyFileError`
+        (naming the file) on a missing, corrupt, truncated or mismatched file."""
+        return load_policy(path, device=device, observation_space=observation_space, action_space=action_space,
+                           expect_class=None if cls is CrowdNavPolicy else cls)
+
+
+def _check_observation_space(space: spaces.Space) -> None:
+    want = {"robot": (len(ROBOT_STATE_FIELDS),), "humans": (None, len(HUMAN_STATE_FIELDS)), "mask": (None,)}
+    if not isinstance(space, spaces.Dict) or set(space.spaces) != set(want):
+        raise ValueError(f"observation_space must be a Dict with keys robot, humans, mask (crowdnav_env layout), got {space}")
+    shapes = {k: space[k].shape for k in want}
+    slots = shapes["humans"][0] if len(shapes["humans"]) == 2 else None
+    ok = shapes["robot"] == want["robot"] and shapes["humans"] == (slots, want["humans"][1]) and shapes["mask"] == (slots,)
+    if not ok:
+        raise ValueError(f"observation_space shapes must be robot (9,), humans (N, 5), mask (N,), got {shapes}")
+
+
+def _action_space_to_json(space: spaces.Space) -> dict[str, Any]:
+    if isinstance(space, spaces.Discrete):
+        return {"type": "discrete", "n": int(space.n)}
+    return {"type": "box", "low": space.low.tolist(), "high": space.high.tolist()}
+
+
+def _action_space_from_json(d: dict[str, Any]) -> spaces.Space:
+    if d["type"] == "discrete":
+        return spaces.Discrete(int(d["n"]))
+    return spaces.Box(np.array(d["low"], np.float32), np.array(d["high"], np.float32))
+
+
+# ---------------------------------------------------------------------- ORCA
+class ORCAPolicy(CrowdNavPolicy):
+    """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (REFERENCE section 6).
+
+    Every real human in the observation is an RVO2 agent with its observed velocity and zero
+    preferred velocity (the robot cannot know their goals), max speed ``config.human_v_pref``;
+    the robot prefers to head to its goal at v_pref (slowing within 1 m). ``safety_margin`` (m)
+    is added to every radius, on top of ``config.orca.radius_margin`` (0 is the paper's ORCA row;
+    0.15 the imitation-learning demonstrator; 0.2 the RGL test script's default). The ORCA
+    velocity is returned as is for a Box action space, or mapped to the discrete action whose
+    velocity is nearest (Euclidean, m/s) for Discrete(81). Stateless between decisions.
+    """
+
+    method = "orca"
+
+    def __init__(self, observation_space, action_space, config=None, seed=None, safety_margin: float = 0.0) -> None:
+        super().__init__(observation_space, action_space, config, seed)
+        if isinstance(safety_margin, bool) or not isinstance(safety_margin, (int, float)) or not safety_margin >= 0:
+            raise ValueError(f"safety_margin must be a number >= 0 (m), got {safety_margin!r}")
+        self.safety_margin = float(safety_margin)
+
+    def settings(self) -> dict[str, Any]:
+        return {**super().settings(), "safety_margin": self.safety_margin}
+
+    def orca_velocity(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """One observation (robot (9,), humans (N, 5), mask (N,)) -> ORCA velocity (2,) m/s."""
+        cfg, o = self.config, self.config.orca
+        params = (o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst)
+        pad = o.radius_margin + self.safety_margin
+        v_pref = float(robot[7])
+        sim = pyrvo.RVOSimulator(cfg.time_step, *params, float(cfg.human_radius + pad), float(cfg.human_v_pref))
+        sim.add_agent((float(robot[0]), float(robot[1])), *params, float(robot[4]) + pad, v_pref,
+                      (float(robot[2]), float(robot[3])))
+        for h in humans[mask > 0.5].tolist():
+            sim.add_agent((h[0], h[1]), *params, h[4] + pad, float(cfg.human_v_pref), (h[2], h[3]))
+            sim.set_agent_pref_velocity(sim.get_num_agents() - 1, (0.0, 0.0))
+        pref = preferred_velocity(robot[None, 0:2].astype(np.float64), robot[None, 5:7].astype(np.float64), np.array([v_pref]))
+        sim.set_agent_pref_velocity(0, tuple(pref[0].tolist()))
+        sim.do_step()
+        return np.array(sim.get_agent_velocity(0).to_tuple(), dtype=np.float64)
+
+    def _velocity_to_action(self, vel: np.ndarray, theta: float) -> np.ndarray | int:
+        if self.discrete:
+            if self.config.kinematics == "holonomic":
+                table_vel = self.action_table
+            else:
+                h = theta + self.action_table[:, 1]
+                table_vel = self.action_table[:, :1] * np.stack([np.cos(h), np.sin(h)], axis=1)
+            return int(np.argmin(np.sum((table_vel - vel) ** 2, axis=1)))
+        if self.config.kinematics == "holonomic":
+            return vel
+        turn = (math.atan2(vel[1], vel[0]) - theta + math.pi) % (2 * math.pi) - math.pi
+        return np.array([math.hypot(vel[0], vel[1]), float(np.clip(turn, -UNICYCLE_MAX_TURN, UNICYCLE_MAX_TURN))])
+
+    def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
+        robot, humans, mask = (t.cpu().numpy().astype(np.float64) for t in self.observation_tensors(observation))
+        out = [self._velocity_to_action(self.orca_velocity(r, h, m), float(r[8])) for r, h, m in zip(robot, humans, mask)]
+        return torch.as_tensor(np.array(out), dtype=torch.long if self.discrete else torch.float32)
+
+
+# ---------------------------------------------------------------------- planning policies
+class PlanningPolicy(CrowdNavPolicy):
+    """A value network plus a transition model, acting through the d-step :class:`Planner`.
+
+    depth, width: planning depth and clipping width (None = all actions); change them later
+    with :meth:`set_planning` or per call of :meth:`plan`. mask_terminal: see :class:`Planner`.
+    Hooks for training: :meth:`value_of_actions` (batched one-step scores of all 81 actions),
+    :meth:`plan` (the full search), :meth:`act` (epsilon-greedy with the policy's own RNG).
+    """
+
+    default_depth: ClassVar[int] = 1
+    default_width: ClassVar[int | None] = None
+
+    def __init__(
+        self,
+        observation_space,
+        action_space,
+        config=None,
+        seed=None,
+        depth: int | None = None,
+        width: int | None = -1,
+        mask_terminal: bool = False,
+    ) -> None:
+        super().__init__(observation_space, action_space, config, seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(self.np_random.integers(2**62)))
+            self.value_net = self._build_value_net()
+            self.motion_net = self._build_motion_net()
+        cfg = self.config
+        self.model = self._build_model()
+        self.planner = Planner(
+            self.value_net, self.model, RewardFunction.from_config(cfg), self.action_table, cfg.gamma_step,
+            depth=self.default_depth if depth is None else depth,
+            width=self.default_width if width == -1 else width,
+            mask_terminal=mask_terminal,
+        )
+        self.eval()
+
+    # subclasses build their parts
+    def _build_value_net(self) -> torch.nn.Module:
+        raise NotImplementedError
+
+    def _build_motion_net(self) -> MotionNetwork | None:
+        return None
+
+    def _build_model(self) -> TransitionModel:
+        return LinearModel(self.config.kinematics, self.config.time_step)
+
+    @property
+    def depth(self) -> int:
+        return self.planner.depth
+
+    @property
+    def width(self) -> int:
+        return self.planner.width
+
+    def set_planning(self, depth: int | None = None, width: int | None = -1) -> None:
+        """Change the planning depth and/or width (width None = all actions; -1 keeps it)."""
+        d = self.planner.depth if depth is None else depth
+        w = self.planner.width if width == -1 else width
+        self.planner.depth, self.planner.width = self.planner._check(d, w)
+
+    def settings(self) -> dict[str, Any]:
+        return {**super().settings(), "depth": self.planner.depth, "width": self.planner.width,
+                "mask_terminal": self.planner.mask_terminal}
+
+    @property
+    def forward_calls_per_decision(self) -> int:
+        """Network forward passes per decision (whatever the batch size)."""
+        return self.planner.calls_per_decision()
+
+    # ------------------------------------------------------------------ acting
+    def plan(self, observation: dict[str, Any], depth: int | None = None, width: int | None = None) -> PlanResult:
+        """The search for one observation or a batch (dict of NumPy arrays or tensors)."""
+        robot, humans, mask = self.observation_tensors(observation)
+        with torch.no_grad():
+            return self.planner.plan(robot.to(self.device), humans.to(self.device), mask.to(self.device), depth, width)
+
+    def value_of_actions(self, observation: dict[str, Any]) -> torch.Tensor:
+        """One-step scores R_hat + gamma_step V(s') of all 81 actions, (B, 81) (batched)."""
+        robot, humans, mask = self.observation_tensors(observation)
+        with torch.no_grad():
+            return self.planner.expand(robot, humans, mask).score
+
+    def act(self, observation: dict[str, Any], epsilon: float = 0.0) -> np.ndarray:
+        """Action indices (B,): the planner's, or with probability epsilon a uniformly random one
+        (drawn from the policy's own ``np_random``)."""
+        index = self.plan(observation).action.cpu().numpy()
+        explore = self.np_random.random(index.shape[0]) < epsilon
+        random = self.np_random.integers(0, N_ACTIONS, index.shape[0])
+        return np.where(explore, random, index)
+
+    def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
+        robot, humans, mask = self.observation_tensors(observation)
+        return self._to_env_actions(self.planner.plan(robot, humans, mask).action)
+
+    def explain(self, observation: dict[str, Any]) -> dict[str, Any]:
+        """What a visualisation needs about the decision for ``observation`` (batched, B first):
+
+        ``action`` (B,), ``action_values`` (B, 81) one-step scores, ``planned_values`` (B, 81)
+        d-step values of the expanded actions (NaN elsewhere), ``plan_actions`` (B, d),
+        ``predicted_humans`` (B, d, N, 5) along the chosen plan, ``value`` (B,) V(s) of the
+        current state, ``forward_calls``; plus ``relation`` (B, N+1, N+1) for relational-graph
+        value networks, ``attention`` (B, N) for SARL, ``motion_relation`` for MP-RGL's f_P.
+        All NumPy arrays.
+        """
+        robot, humans, mask = self.observation_tensors(observation)
+        with torch.no_grad():
+            r = self.planner.plan(robot, humans, mask)
+            out: dict[str, Any] = {
+                "action": r.action, "action_values": r.action_values, "planned_values": r.planned_values,
+                "plan_actions": r.plan_actions, "predicted_humans": r.predicted_humans,
+            }
+            out.update(self.value_net.explain(robot, humans, mask))
+            if self.motion_net is not None:
+                out["motion_relation"] = self.motion_net(robot, humans, mask)[1]
+        out = {k: v.cpu().numpy() for k, v in out.items()}
+        out["forward_calls"] = r.forward_calls
+        return out
+
+
+class LMSARLLinearPolicy(PlanningPolicy):
+    """LM-SARL-Linear: SARL value network with the local map, linear humans, one-step look-ahead."""
+
+    method = "lm-sarl-linear"
+
+    def _build_value_net(self) -> torch.nn.Module:
+        return SARLValueNetwork(with_local_map=True, unicycle=self.config.kinematics == "unicycle")
+
+
+class RGLLinearPolicy(PlanningPolicy):
+    """RGL-Linear: relational graph value network on robot-centric features, linear humans,
+    one-step look-ahead."""
+
+    method = "rgl-linear"
+
+    def _build_value_net(self) -> torch.nn.Module:
+        return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
+
+
+class MPRGLPolicy(PlanningPolicy):
+    """MP-RGL: f_V and f_P, two relational graph models on raw world-frame states, planning with
+    the learned motion model."""
+
+    def _build_value_net(self) -> torch.nn.Module:
+        return MPRGLValueNetwork()
+
+    def _build_motion_net(self) -> MotionNetwork:
+        return MotionNetwork()
+
+    def _build_model(self) -> TransitionModel:
+        return LearnedModel(self.motion_net, self.config.kinematics, self.config.time_step)
+
+
+class MPRGLOnestepPolicy(MPRGLPolicy):
+    """MP-RGL-Onestep: d = 1, all 81 actions scored."""
+
+    method = "mp-rgl-onestep"
+    default_depth, default_width = 1, None
+
+
+class MPRGLMultistepPolicy(MPRGLPolicy):
+    """MP-RGL-Multistep: d = 2, w = 2."""
+
+    method = "mp-rgl-multistep"
+    default_depth, default_width = 2, 2
+
+
+POLICY_CLASSES: dict[str, type[CrowdNavPolicy]] = {
+    c.method: c for c in (ORCAPolicy, LMSARLLinearPolicy, RGLLinearPolicy, MPRGLOnestepPolicy, MPRGLMultistepPolicy)
+}
+POLICY_NAMES: tuple[str, ...] = tuple(POLICY_CLASSES)
+
+
+def make_policy(name: str, observation_space: spaces.Dict, action_space: spaces.Space, **kwargs: Any) -> CrowdNavPolicy:
+    """Build the policy ``name`` (one of :data:`POLICY_NAMES`) for the given spaces.
+
+    kwargs go to the policy's constructor: ``config`` (CrowdNavConfig), ``seed``; ``depth``,
+    ``width``, ``mask_terminal`` for the planning policies; ``safety_margin`` for ORCA."""
+    if name not in POLICY_CLASSES:
+        raise ValueError(f"unknown policy {name!r}; valid names are {list(POLICY_NAMES)}")
+    return POLICY_CLASSES[name](observation_space, action_space, **kwargs)
+
+
+def load_policy(
+    path: str | os.PathLike,
+    device: str | torch.device = "cpu",
+    observation_space: spaces.Dict | None = None,
+    action_space: spaces.Space | None = None,
+    expect_class: type[CrowdNavPolicy] | None = None,
+) -> CrowdNavPolicy:
+    """Load any policy saved by :meth:`CrowdNavPolicy.save` (see there for the checks)."""
+    from safetensors import SafetensorError, safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such policy file")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            header = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: not a readable safetensors file (corrupt or truncated?): {e}") from e
+    if _META_KEY not in header:
+        raise PolicyFileError(f"{path}: not an rgl_agent policy file (no {_META_KEY!r} metadata in the header)")
+    try:
+        meta = json.loads(header[_META_KEY])
+    except json.JSONDecodeError as e:
+        raise PolicyFileError(f"{path}: the {_META_KEY!r} metadata is not valid JSON: {e}") from e
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise PolicyFileError(f"{path}: metadata format is {meta.get('format') if isinstance(meta, dict) else meta!r}, expected {FORMAT_NAME!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise PolicyFileError(f"{path}: format_version {meta.get('format_version')!r}, this rgl_agent reads {FORMAT_VERSION}")
+    missing = [k for k in ("method", "config", "settings", "observation_layout", "action_space") if k not in meta]
+    if missing:
+        raise PolicyFileError(f"{path}: metadata lacks {missing}")
+    method = meta["method"]
+    if method not in POLICY_CLASSES:
+        raise PolicyFileError(f"{path}: unknown method {method!r}; valid are {list(POLICY_NAMES)}")
+    cls = POLICY_CLASSES[method]
+    if expect_class is not None and not issubclass(cls, expect_class):
+        raise PolicyFileError(f"{path}: holds a {method!r} policy, not a {expect_class.method or expect_class.__name__!r} one")
+    layout = meta["observation_layout"]
+    for key in ("robot", "humans", "frame"):
+        if layout.get(key) != OBSERVATION_LAYOUT[key]:
+            raise PolicyFileError(
+                f"{path}: observation layout mismatch for {key!r}: file has {layout.get(key)!r}, "
+                f"this package uses {OBSERVATION_LAYOUT[key]!r}"
+            )
+    try:
+        config = CrowdNavConfig.from_kwargs(**meta["config"])
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid config: {e}") from e
+    if observation_space is None:
+        observation_space = make_observation_space(int(layout["slots"]))
+    if action_space is None:
+        action_space = _action_space_from_json(meta["action_space"])
+    try:
+        policy = cls(observation_space, action_space, config=config, **meta["settings"])
+    except (TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: cannot rebuild the {method!r} policy from its settings: {e}") from e
+    own = policy.state_dict()
+    unexpected = sorted(set(tensors) - set(own))
+    absent = sorted(set(own) - set(tensors))
+    shapes = [f"{k}: file {tuple(tensors[k].shape)} vs model {tuple(own[k].shape)}"
+              for k in sorted(set(own) & set(tensors)) if tensors[k].shape != own[k].shape]
+    if unexpected or absent or shapes:
+        raise PolicyFileError(
+            f"{path}: weights do not match the {method!r} network: missing {absent}, unexpected {unexpected}, "
+            f"shape mismatches {shapes}"
+        )
+    policy.load_state_dict(tensors)
+    return policy.to(device)
