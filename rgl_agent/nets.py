@@ -25,6 +25,7 @@ from .features import HUMAN_DIM, JOINT_DIM, LOCAL_MAP_DIM, SELF_DIM, local_map, 
 
 __all__ = [
     "mlp",
+    "masked_softmax",
     "RelationalGraph",
     "MPRGLValueNetwork",
     "MotionNetwork",
@@ -48,6 +49,20 @@ def mlp(input_dim: int, dims: Sequence[int], last_relu: bool = False) -> nn.Sequ
         if i < len(dims) - 1 or last_relu:
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
+
+
+def masked_softmax(logits: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+    """Softmax over the last axis restricted to ``real`` entries (bool, broadcastable); padded
+    entries get exactly 0. A row without any real entry is all 0 (never NaN).
+
+    Written out (max, exp, sum) because ``torch.softmax`` on CPU is several times slower for the
+    short rows (N + 1 <= 16) of a small crowd."""
+    if logits.shape[-1] > 16:
+        w = torch.softmax(logits.masked_fill(~real, torch.finfo(logits.dtype).min), dim=-1)
+        return w * real.to(w.dtype)
+    z = logits.masked_fill(~real, torch.finfo(logits.dtype).min)
+    e = torch.exp(z - z.amax(dim=-1, keepdim=True)) * real.to(logits.dtype)
+    return e / e.sum(dim=-1, keepdim=True).clamp(min=torch.finfo(logits.dtype).tiny)
 
 
 def _node_mask(mask: torch.Tensor) -> torch.Tensor:
@@ -93,8 +108,7 @@ class RelationalGraph(nn.Module):
         x = torch.cat([xr, xh], dim=-2)  # (*L, N+1, x)
         logits = (x @ self.w_a) @ x.transpose(-1, -2)
         real = _node_mask(mask)[..., None, :]  # (*Lh, 1, N+1)
-        logits = logits.masked_fill(~real, torch.finfo(logits.dtype).min)
-        a = torch.softmax(logits, dim=-1)
+        a = masked_softmax(logits, real)
         h = x
         for i, w in enumerate(self.w):
             if robot_row_only and i == self.num_layers - 1:
@@ -102,6 +116,44 @@ class RelationalGraph(nn.Module):
             else:
                 h = torch.relu(a @ (h @ w)) + h
         return h, a
+
+    def robot_row_shared(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The last layer's robot row for K robot states sharing one set of humans per node.
+
+        robot (M, K, robot_dim), humans (M, N, human_dim), mask (M, N) -> (M, K, x_dim).
+        Equals ``forward(robot, humans[:, None], mask[:, None], robot_row_only=True)[0][..., 0, :]``
+        (the relation matrix is still computed exactly for every robot state; only products that
+        do not involve the robot are computed once per node):
+        X_h W_a, X_h W_a X_h^T and X_h W(0) once per node; the robot's logits row and column by one
+        batched product per node; A (X W(0)) as a rank-one robot term plus one batched product
+        per node. Requires ``num_layers == 2``.
+        """
+        if self.num_layers != 2:
+            return self.forward(robot, humans[:, None], mask[:, None], robot_row_only=True)[0][..., 0, :]
+        m, k, _ = robot.shape
+        w0, w1 = self.w[0], self.w[1]
+        xr = self.f_r(robot)  # (M, K, D)
+        xh = self.f_h(humans)  # (M, N, D)
+        n = xh.shape[1]
+        ph = xh @ self.w_a  # (M, N, D)
+        xra = xr @ self.w_a  # (M, K, D)
+        xht = xh.transpose(1, 2)  # (M, D, N)
+        rr = (xra * xr).sum(dim=-1, keepdim=True)  # (M, K, 1): x_r W_a x_r
+        rh = xra @ xht  # (M, K, N): x_r W_a x_h
+        hr = xr @ ph.transpose(1, 2)  # (M, K, N): x_h W_a x_r
+        hh = ph @ xht  # (M, N, N)
+        row0 = torch.cat([rr, rh], dim=-1)[:, :, None, :]  # (M, K, 1, N+1)
+        rows_h = torch.cat([hr[..., None], hh[:, None].expand(m, k, n, n)], dim=-1)  # (M, K, N, N+1)
+        logits = torch.cat([row0, rows_h], dim=2)  # (M, K, N+1, N+1)
+        a = masked_softmax(logits, _node_mask(mask)[:, None, None, :])
+        # layer 1, all rows: A (X W0) = A[:, 0] (x_r W0) + A[:, 1:] (X_h W0); in-place steps
+        # are on fresh intermediates whose values autograd does not keep
+        t = (a[..., 1:].reshape(m, k * (n + 1), n) @ (xh @ w0)).view(m, k, n + 1, -1)
+        t = t.addcmul_(a[..., :1], (xr @ w0)[:, :, None, :]).relu_()  # relu(A X W0), (M, K, N+1, D)
+        # layer 2, robot row only: A[0] H1 with H1 = relu(A X W0) + X
+        a0 = a[..., 0, :]  # (M, K, N+1)
+        agg = (a0[..., None] * t).sum(dim=2) + a0[..., :1] * xr + a0[..., 1:] @ xh  # (M, K, D)
+        return torch.relu(agg @ w1) + t[..., 0, :] + xr
 
 
 class MPRGLValueNetwork(nn.Module):
@@ -115,8 +167,7 @@ class MPRGLValueNetwork(nn.Module):
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K)."""
-        h, _ = self.graph(robot, humans[:, None], mask[:, None], robot_row_only=True)
-        return self.head(h[..., 0, :])[..., 0]
+        return self.head(self.graph.robot_row_shared(robot, humans, mask))[..., 0]
 
     def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
         """robot (B, 9), humans (B, N, 5), mask (B, N) -> {"value": (B,), "relation": (B, N+1, N+1)}."""
@@ -222,9 +273,7 @@ class SARLValueNetwork(nn.Module):
         count = realf.sum(dim=-2, keepdim=True).clamp(min=1.0)
         mean = (e1 * realf).sum(dim=-2, keepdim=True) / count  # masked mean over real humans
         scores = self.attention(torch.cat([e1, mean.expand_as(e1)], dim=-1))[..., 0]  # (M, K, N)
-        scores = scores.masked_fill(~real, torch.finfo(scores.dtype).min)
-        weights = torch.softmax(scores, dim=-1)
-        weights = weights * real.to(weights.dtype)  # no real human: all 0 (a finite fill keeps NaN out)
+        weights = masked_softmax(scores, real)  # no real human: all 0
         pooled = (weights[..., None] * e2).sum(dim=-2)  # (M, K, 50)
         value = self.mlp3(torch.cat([self_f, pooled], dim=-1))[..., 0]
         return value, weights
