@@ -37,7 +37,11 @@ def min_center_distance(rel_pos: np.ndarray, rel_vel: np.ndarray, duration: floa
     vx, vy = rel_vel[..., 0], rel_vel[..., 1]
     vv = vx * vx + vy * vy
     # Time of closest approach, clipped to the interval; a zero relative velocity keeps t = 0.
-    t = xp.clip(-(px * vx + py * vy) / xp.where(vv > 0.0, vv, 1.0), 0.0, duration)
+    if xp is np:  # the ufunc spelling: np.clip and np.where are slow on the env's tiny arrays
+        t = np.divide(px * vx + py * vy, vv, out=np.zeros_like(vv), where=vv > 0.0)
+        t = np.minimum(np.maximum(-t, 0.0), duration)
+    else:
+        t = xp.clamp(-(px * vx + py * vy) / xp.where(vv > 0.0, vv, 1.0), 0.0, duration)
     cx, cy = px + t * vx, py + t * vy
     return xp.sqrt(cx * cx + cy * cy)
 

@@ -12,7 +12,6 @@ from gymnasium import spaces
 from .config import CrowdNavConfig
 from .kinematics import N_ACTIONS, action_table, normalized_to_action
 from .observation import observation_slots, observation_space, observe
-from .reward import EVENT_SUCCESS
 from .sim import CrowdSim
 
 __all__ = ["CrowdNavEnv", "validate_action"]
@@ -26,6 +25,8 @@ def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, 
     rounding), mapped by :func:`~crowdnav_env.kinematics.normalized_to_action`.
     """
     if isinstance(action_space, spaces.Discrete):
+        if type(action) is int and 0 <= action < action_space.n:  # the common case, fast
+            return table[action]
         a = np.asarray(action)
         if a.shape not in ((), (1,)) or not (np.issubdtype(a.dtype, np.integer) or _is_integral_float(a)):
             raise ValueError(f"action must be an integer in [0, {action_space.n}), got {action!r}")
@@ -155,21 +156,13 @@ class CrowdNavEnv(gym.Env):
             raise RuntimeError("the episode has ended; call reset() before step()")
         a = validate_action(action, self.action_space, self.action_table, self.config.kinematics, self.config.robot_v_pref)
         r = self.sim.step(a[None, :])
-        event = r.event[0]
-        terminated = bool(r.terminated[0])
-        truncated = bool(r.truncated and not terminated)
+        terminated = r.terminated[0]
+        truncated = r.truncated and not terminated
         self._done = terminated or truncated
-        info = {
-            "is_success": event == EVENT_SUCCESS,
-            "event": event,
-            "reward_terms": {name: float(v[0]) for name, v in r.terms.items()},
-            "min_dist": float(r.min_dist[0]),
-            "time": self.sim.time,
-            "step": self.sim.step_count,
-        }
+        info = r.info(0)
         if self.render_mode == "human":
             self.render()
-        return self._obs(), float(r.reward[0]), terminated, truncated, info
+        return self._obs(), r.reward[0], terminated, truncated, info
 
     def _obs(self) -> dict[str, np.ndarray]:
         return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, 0, self._slots)

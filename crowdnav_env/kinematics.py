@@ -79,13 +79,16 @@ def action_to_velocity(
     theta: (...) current headings in rad. v_pref: (...) preferred speeds in m/s.
     Returns (velocity (..., 2) in m/s, new theta (...)). A holonomic command faster than
     v_pref is scaled down to v_pref (the robot's speed limit); holonomic robots keep their
-    heading, as in the original code.
+    heading, as in the original code (the same ``theta`` object is returned).
     """
     action = np.asarray(action, dtype=np.float64)
     if kinematics == "holonomic":
         speed = np.hypot(action[..., 0], action[..., 1])
-        scale = np.where(speed > v_pref, v_pref / np.maximum(speed, 1e-12), 1.0)
-        return action * scale[..., None], np.asarray(theta, dtype=np.float64)
+        too_fast = speed > v_pref
+        if not too_fast.any():
+            return action.copy(), theta
+        scale = np.where(too_fast, v_pref / np.maximum(speed, 1e-12), 1.0)
+        return action * scale[..., None], theta
     new_theta = np.mod(theta + action[..., 1], 2.0 * math.pi)
     speed = action[..., 0]
     velocity = np.stack([speed * np.cos(new_theta), speed * np.sin(new_theta)], axis=-1)

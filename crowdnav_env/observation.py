@@ -64,16 +64,24 @@ def observe(robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, 
     """Observation of robot ``index``: itself, then humans, then the other robots (masked if gone)."""
     others = np.zeros((slots, HUMAN_STATE_DIM), dtype=np.float32)
     mask = np.zeros(slots, dtype=np.float32)
-    n = len(humans)
+    n, k = len(humans), len(robots)
     if n:
-        others[:n] = humans.observable_state()
+        others[:n, 0:2] = humans.position
+        others[:n, 2:4] = humans.velocity
+        others[:n, 4] = humans.radius
         mask[:n] = 1.0
-    k = len(robots)
     if k > 1:
-        other = [j for j in range(k) if j != index]
-        others[n : n + k - 1] = robots.observable_state()[other]
-        live = robot_active[other]
-        mask[n : n + k - 1] = live
-        others[n : n + k - 1][~live] = 0.0
-    robot = robots.full_state()[index].astype(np.float32)
+        other = [j for j in range(k) if j != index and robot_active[j]]
+        rows = [n + m for m, j in enumerate(j for j in range(k) if j != index) if robot_active[j]]
+        others[rows, 0:2] = robots.position[other]
+        others[rows, 2:4] = robots.velocity[other]
+        others[rows, 4] = robots.radius[other]
+        mask[rows] = 1.0
+    robot = np.empty(ROBOT_STATE_DIM, dtype=np.float32)
+    robot[0:2] = robots.position[index]
+    robot[2:4] = robots.velocity[index]
+    robot[4] = robots.radius[index]
+    robot[5:7] = robots.goal[index]
+    robot[7] = robots.v_pref[index]
+    robot[8] = robots.theta[index]
     return {"robot": robot, "humans": others, "mask": mask}

@@ -19,7 +19,6 @@ from pettingzoo import ParallelEnv
 from .config import CrowdNavConfig
 from .gym_env import CrowdNavEnv, validate_action
 from .observation import observation_slots, observation_space, observe
-from .reward import EVENT_SUCCESS
 from .sim import CrowdSim
 
 __all__ = ["CrowdNavParallelEnv", "parallel_env", "env"]
@@ -165,14 +164,7 @@ class CrowdNavParallelEnv(ParallelEnv):
             rewards[a] = float(r.reward[i])
             terminations[a] = terminated
             truncations[a] = bool(r.truncated and not terminated)
-            infos[a] = {
-                "is_success": event == EVENT_SUCCESS,
-                "event": event,
-                "reward_terms": {name: float(v[i]) for name, v in r.terms.items()},
-                "min_dist": float(r.min_dist[i]),
-                "time": self.sim.time,
-                "step": self.sim.step_count,
-            }
+            infos[a] = r.info(i)
             if terminations[a] or truncations[a]:
                 self._final_event[a] = event
         self.agents = [a for a in acted if not (terminations[a] or truncations[a])]

@@ -43,36 +43,32 @@ class RewardFunction:
     def terms(self, min_dist: Any, reached_goal: Any) -> dict[str, Any]:
         """The named terms ``success``, ``collision``, ``discomfort``; they sum to the reward.
 
-        min_dist: (...) smallest boundary distance in m during the step (``inf`` with nobody
-        around). reached_goal: (...) bool, the robot ends the step within its radius of the goal.
+        min_dist: smallest boundary distance in m during the step (``inf`` with nobody around).
+        reached_goal: the robot ends the step within its radius of the goal. Both may be Python
+        scalars (the env's step), NumPy arrays or PyTorch tensors (the planner's batches) of
+        broadcastable shapes; the rule is written once, in arithmetic that all three share.
         """
         cfg = self.config
-        collision = min_dist < 0.0
-        success = reached_goal & ~collision
-        discomfort = (min_dist < cfg.discomfort_dist) & ~collision & ~success
-        gap = (min_dist - cfg.discomfort_dist) * (cfg.discomfort_penalty_factor * self.time_step)
+        collision = (min_dist < 0.0) * 1.0
+        success = reached_goal * (1.0 - collision)
+        # min(d, d_disc) - d_disc is 0 outside the discomfort zone, also for d = inf
+        gap = (_minimum(min_dist, cfg.discomfort_dist) - cfg.discomfort_dist) * (cfg.discomfort_penalty_factor * self.time_step)
+        # "+ 0.0" turns the -0.0 of 0 * a negative number into 0.0
         return {
-            # "+ 0.0" turns the -0.0 of False * negative penalty into 0.0
             "success": success * cfg.success_reward + 0.0,
             "collision": collision * cfg.collision_penalty + 0.0,
-            # where() keeps an infinite min_dist from turning 0 * inf into NaN
-            "discomfort": _where(discomfort, gap, 0.0),
+            "discomfort": gap * (1.0 - collision) * (1.0 - success) + 0.0,
         }
 
     def __call__(self, min_dist: Any, reached_goal: Any) -> Any:
-        """The reward, shape of the broadcast inputs."""
+        """The reward: the sum of :meth:`terms`."""
         t = self.terms(min_dist, reached_goal)
         return t["success"] + t["collision"] + t["discomfort"]
 
-    def scalar(self, min_dist: float, reached_goal: bool) -> tuple[float, dict[str, float]]:
-        """One robot's step: (reward, terms as Python floats)."""
-        terms = self.terms(np.float64(min_dist), np.bool_(reached_goal))
-        terms = {k: float(v) for k, v in terms.items()}
-        return terms["success"] + terms["collision"] + terms["discomfort"], terms
 
-
-def _where(cond: Any, a: Any, b: float) -> Any:
-    xp = array_namespace(cond)
-    if xp is np:
-        return np.where(cond, a, b)
-    return xp.where(cond, a, xp.full_like(a, b))
+def _minimum(x: Any, bound: float) -> Any:
+    """Elementwise min(x, bound) for a Python number, a NumPy array or a PyTorch tensor."""
+    if isinstance(x, (int, float)):
+        return x if x < bound else bound
+    xp = array_namespace(x)
+    return np.minimum(x, bound) if xp is np else xp.clamp(x, max=bound)

@@ -55,8 +55,9 @@ def _too_close(points: np.ndarray, refs: np.ndarray, clearance: np.ndarray) -> n
     """(B,) True where a candidate point (B, 2) is within clearance (M,) of any ref (M, 2)."""
     if refs.shape[0] == 0:
         return np.zeros(points.shape[0], dtype=bool)
-    d = np.hypot(points[:, None, 0] - refs[None, :, 0], points[:, None, 1] - refs[None, :, 1])
-    return (d < clearance[None, :]).any(axis=1)
+    dx = points[:, None, 0] - refs[None, :, 0]
+    dy = points[:, None, 1] - refs[None, :, 1]
+    return (dx * dx + dy * dy < clearance * clearance).any(axis=1)
 
 
 def _place(

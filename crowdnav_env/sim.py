@@ -30,28 +30,45 @@ from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, R
 from .scenarios import respawn_human, spawn
 from .state import AgentArrays
 from .world import World
+from .geometry import min_boundary_distance
 
 __all__ = ["CrowdSim", "StepResult"]
+
+_NO_TERMS = {"success": 0.0, "collision": 0.0, "discomfort": 0.0}
 
 
 @dataclass
 class StepResult:
-    """What one step did, per robot (arrays of length robot_num; inactive robots get 0 / none).
+    """What one step did, one entry per robot (robots that had left get 0 and ``"none"``).
 
-    reward: (K,) float. terms: named reward terms, each (K,). event: K strings from
-    ``crowdnav_env.reward.EVENTS``. min_dist: (K,) smallest boundary distance in m to any other
-    agent or obstacle during the step (``inf`` when there is none). stepped: (K,) bool, the
-    robot was active during this step. terminated: (K,) bool, success or collision.
-    truncated: bool, the time limit was reached.
+    reward: K floats. terms: K dicts of the named reward terms (floats summing to the reward).
+    event: K strings from ``crowdnav_env.reward.EVENTS``. min_dist: K smallest boundary
+    distances in m to any other agent or obstacle during the step (``inf`` with none).
+    stepped: K bools, the robot was in the world during this step. terminated: K bools, success
+    or collision. truncated: the time limit was reached. time: the clock in s after the step;
+    step: the step count after the step.
     """
 
-    reward: np.ndarray
-    terms: dict[str, np.ndarray]
+    reward: list[float]
+    terms: list[dict[str, float]]
     event: list[str]
-    min_dist: np.ndarray
-    stepped: np.ndarray
-    terminated: np.ndarray
+    min_dist: list[float]
+    stepped: list[bool]
+    terminated: list[bool]
     truncated: bool
+    time: float
+    step: int
+
+    def info(self, i: int) -> dict:
+        """The ``info`` dict of robot i, shared by the Gymnasium and PettingZoo faces."""
+        return {
+            "is_success": self.event[i] == EVENT_SUCCESS,
+            "event": self.event[i],
+            "reward_terms": self.terms[i],
+            "min_dist": self.min_dist[i],
+            "time": self.time,
+            "step": self.step,
+        }
 
 
 class CrowdSim:
@@ -65,6 +82,7 @@ class CrowdSim:
         self.humans = AgentArrays.empty(config.human_num)
         self.robot_active = np.ones(config.robot_num, dtype=bool)
         self.step_count = 0
+        self._max_steps = config.max_steps
         self._rng: np.random.Generator | None = None
 
     @property
@@ -77,6 +95,7 @@ class CrowdSim:
         self._rng = rng
         self.robots, self.humans = spawn(self.config, rng)
         self.robot_active = np.ones(self.config.robot_num, dtype=bool)
+        self._all_active = True
         self.step_count = 0
         self.human_policy.reset(self.humans, self.robots, self.robot_active)
         self._build_world()
@@ -97,11 +116,26 @@ class CrowdSim:
             self._build_world()
 
     def _build_world(self) -> None:
-        self.world = World(np.concatenate([self.robots.radius, self.humans.radius]))
+        """The pymunk world for the current agents (call after editing the state by hand). The
+        previous episode's space is reused only when every radius is the same."""
+        self._radii = np.concatenate([self.robots.radius, self.humans.radius])
+        self._all_active = bool(self.robot_active.all())
+        self._update_exclusions()
+        world = getattr(self, "world", None)
+        if world is None or not np.array_equal(world.radii, self._radii):
+            self.world = World(self._radii)
         self._sync_world()
 
     def _sync_world(self) -> None:
-        self.world.sync(np.concatenate([self.robots.position, self.humans.position]))
+        self.world.sync(self.robots.position, self.humans.position)
+
+    def _update_exclusions(self) -> None:
+        """(K, K + N) True for pairs that cannot touch: a robot and itself, and robots that left."""
+        k = self.config.robot_num
+        excluded = np.zeros((k, k + self.config.human_num), dtype=bool)
+        excluded[:, :k] = ~self.robot_active[None, :]
+        excluded[np.arange(k), np.arange(k)] = True
+        self._excluded = excluded
 
     def step(self, robot_actions: np.ndarray) -> StepResult:
         """Advance one step. robot_actions: (K, 2) continuous actions (see kinematics); rows of
@@ -112,55 +146,63 @@ class CrowdSim:
         dt = cfg.time_step
         robots, humans, active = self.robots, self.humans, self.robot_active
         k = cfg.robot_num
+        all_active = self._all_active
 
         human_vel = self.human_policy.velocities(humans, robots, active)  # 1.
         robot_vel, robot_theta = action_to_velocity(cfg.kinematics, robot_actions, robots.theta, robots.v_pref)  # 2.
-        robot_vel[~active] = 0.0
-        robot_theta = np.where(active, robot_theta, robots.theta)
+        if not all_active:
+            robot_vel[~active] = 0.0
+            robot_theta = np.where(active, robot_theta, robots.theta)
 
-        positions = np.concatenate([robots.position, humans.position])  # 3.
-        velocities = np.concatenate([robot_vel, human_vel])
-        min_dist = np.full(k, math.inf)
-        humans_idx = np.arange(k, k + cfg.human_num)
-        live = np.flatnonzero(active)
-        for i in live.tolist():
-            others = humans_idx if k == 1 else np.concatenate([live[live != i], humans_idx])
-            if others.size:
-                min_dist[i] = float(self.world.agent_clearance(positions, velocities, i, others, dt).min())
-            if self.world.has_static:
+        # 3. every robot against every agent, one broadcast: gaps (K, K + N)
+        if k + cfg.human_num > 1:
+            positions = np.concatenate([robots.position, humans.position])
+            velocities = np.concatenate([robot_vel, human_vel])
+            gaps = min_boundary_distance(
+                positions[:k, None], velocities[:k, None], self._radii[:k, None],
+                positions[None], velocities[None], self._radii[None], dt,
+            )
+            gaps[self._excluded] = math.inf
+            min_dist = gaps.min(axis=1)
+        else:
+            min_dist = np.full(k, math.inf)
+        if self.world.has_static:
+            for i in np.flatnonzero(active).tolist():
                 min_dist[i] = min(min_dist[i], self.world.static_clearance(robots.position[i], robot_vel[i], robots.radius[i], dt))
+        if not all_active:
+            min_dist[~active] = math.inf
 
-        end = robots.position + robot_vel * dt  # 4.
-        reached = np.hypot(*(end - robots.goal).T) < robots.radius
+        end = robots.position + robot_vel * dt  # 4. (robots that left have zero velocity)
 
-        self.step_count += 1
-        truncated = self.step_count >= cfg.max_steps
-        reward = np.zeros(k)
-        terms = {name: np.zeros(k) for name in ("success", "collision", "discomfort")}
-        event = [EVENT_NONE] * k
-        terminated = np.zeros(k, dtype=bool)
-        for i in live.tolist():  # 5. and 6.
-            reward[i], t = self.reward_fn.scalar(min_dist[i], bool(reached[i]))
-            for name, value in t.items():
-                terms[name][i] = value
-            if min_dist[i] < 0.0:
-                event[i] = EVENT_COLLISION
-            elif reached[i]:
-                event[i] = EVENT_SUCCESS
-            elif truncated:
-                event[i] = EVENT_TIMEOUT
-            terminated[i] = event[i] in (EVENT_COLLISION, EVENT_SUCCESS)
+        self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
+        truncated = self.step_count >= self._max_steps
+        reward, terms, event, terminated = [], [], [], []
+        for (ex, ey), (gx, gy), r, d, a in zip(
+            end.tolist(), robots.goal.tolist(), robots.radius.tolist(), min_dist.tolist(), active.tolist()
+        ):
+            reached = a and math.hypot(ex - gx, ey - gy) < r
+            t = self.reward_fn.terms(d, reached) if a else dict(_NO_TERMS)
+            reward.append(t["success"] + t["collision"] + t["discomfort"])
+            terms.append(t)
+            event.append(
+                EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE
+            )
+            terminated.append(d < 0.0 or reached)
 
-        robots.position = np.where(active[:, None], end, robots.position)  # 7.
+        robots.position = end  # 7.
         robots.velocity = robot_vel
         robots.theta = robot_theta
         humans.position = humans.position + human_vel * dt
         humans.velocity = human_vel
         if cfg.nonstop_human:
-            gap = humans.position - humans.goal
-            for j in np.flatnonzero(np.hypot(gap[:, 0], gap[:, 1]) < humans.radius).tolist():
+            hgap = humans.position - humans.goal
+            for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
                 respawn_human(cfg, self._rng, j, humans, robots)
-        stepped = active.copy()
-        self.robot_active = active & ~terminated
+        if any(terminated):
+            self.robot_active = active & ~np.array(terminated)
+            self._all_active = False
+            self._update_exclusions()
         self._sync_world()
-        return StepResult(reward, terms, event, min_dist, stepped, terminated, truncated)
+        return StepResult(
+            reward, terms, event, min_dist.tolist(), active.tolist(), terminated, truncated, self.time, self.step_count
+        )

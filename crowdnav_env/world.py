@@ -4,7 +4,8 @@ Every agent is a kinematic body with a circle shape of its radius; static obstac
 and polygons) are static shapes of the same space. The simulator moves the bodies after each
 step. Within a step, contacts are decided in continuous time: disc against disc by the closed
 form of :mod:`crowdnav_env.geometry`, disc against static geometry by pymunk's swept-circle
-segment query. The space is rebuilt on reset, so radii are never stale.
+segment query (the simulator calls :func:`~crowdnav_env.geometry.min_boundary_distance` on all
+pairs at once). The space is rebuilt on reset, so radii are never stale.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import math
 import numpy as np
 import pymunk
 
-from .geometry import min_boundary_distance
 
 __all__ = ["World"]
 
@@ -31,14 +31,15 @@ class World:
     def __init__(self, radii: np.ndarray) -> None:
         self.space = pymunk.Space()
         self.radii = np.asarray(radii, dtype=np.float64).copy()
-        self.bodies: list[pymunk.Body] = []
+        self._bodies: list[pymunk.Body] = []
+        self._pending: np.ndarray | None = None
         self.shapes: list[pymunk.Circle] = []
         for r in self.radii.tolist():
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             shape = pymunk.Circle(body, r)
             shape.filter = pymunk.ShapeFilter(categories=_AGENT_CATEGORY)
             self.space.add(body, shape)
-            self.bodies.append(body)
+            self._bodies.append(body)
             self.shapes.append(shape)
         self._static: list[pymunk.Shape] = []
 
@@ -62,28 +63,33 @@ class World:
         return bool(self._static)
 
     # ------------------------------------------------------------------ motion
-    def sync(self, positions: np.ndarray) -> None:
-        """Move the agent bodies to positions (n, 2) in m."""
-        for body, p in zip(self.bodies, positions.tolist()):
-            body.position = p
+    def sync(self, *positions: np.ndarray) -> None:
+        """Set the agents' positions: arrays (m_i, 2) in m whose rows, in order, are the n agents.
+        The bodies move lazily, before the next query or read of :attr:`bodies`, so steps that
+        never consult pymunk do not pay for it. The arrays must not be modified in place later."""
+        self._pending = positions
+
+    def _flush(self) -> None:
+        if self._pending is not None:
+            rows = [p for block in self._pending for p in block.tolist()]
+            for body, p in zip(self._bodies, rows):
+                body.position = p
+            self._pending = None
+
+    @property
+    def bodies(self) -> list[pymunk.Body]:
+        """The agents' kinematic bodies, at the last synced positions."""
+        self._flush()
+        return self._bodies
 
     # ------------------------------------------------------------------ queries
-    def agent_clearance(
-        self, positions: np.ndarray, velocities: np.ndarray, index: int, others: np.ndarray, duration: float
-    ) -> np.ndarray:
-        """Smallest boundary gap (m) of agent ``index`` to each agent in ``others`` (indices)
-        while all move linearly with ``velocities`` (n, 2) for ``duration`` s; negative is contact."""
-        return min_boundary_distance(
-            positions[index], velocities[index], self.radii[index],
-            positions[others], velocities[others], self.radii[others], duration,
-        )
-
     def static_clearance(self, position: np.ndarray, velocity: np.ndarray, radius: float, duration: float) -> float:
         """Smallest gap (m) between a disc swept from position along velocity * duration and the
         static geometry: negative (-radius) when the swept disc touches it, ``inf`` when there is
         none. Gaps of a non-touching disc are measured at the end points only."""
         if not self._static:
             return math.inf
+        self._flush()
         start = (float(position[0]), float(position[1]))
         end = (start[0] + float(velocity[0]) * duration, start[1] + float(velocity[1]) * duration)
         only_static = pymunk.ShapeFilter(mask=_STATIC_CATEGORY)
@@ -91,7 +97,7 @@ class World:
             return -radius
         gaps = []
         for p in (start, end):
-            hit = self.space.point_query_nearest(p, math.inf, only_static)
+            hit = self.space.point_query_nearest(p, 1e9, only_static)
             if hit is not None:
                 gaps.append(hit.distance - radius)
         return min(gaps) if gaps else math.inf

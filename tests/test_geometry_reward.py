@@ -63,9 +63,12 @@ def test_reward_terms_and_precedence():
     reached = np.array([False, True, False, True, False, False, False])
     r = f(d, reached)
     np.testing.assert_allclose(r, [-0.25, -0.25, -0.0125, 1.0, 0.0, 0.0, -0.025])
-    for i in range(len(d)):
-        value, terms = f.scalar(d[i], reached[i])
-        assert value == pytest.approx(r[i]) and sum(terms.values()) == pytest.approx(value)
+    for i in range(len(d)):  # Python scalars, as the env's step passes them
+        terms = f.terms(float(d[i]), bool(reached[i]))
+        assert all(type(v) is float for v in terms.values())
+        assert f(float(d[i]), bool(reached[i])) == pytest.approx(r[i]) == sum(terms.values())
+    assert f.terms(0.5, False) == {"success": 0.0, "collision": 0.0, "discomfort": 0.0}
+    assert str(f.terms(-0.1, False)["discomfort"]) == "0.0"  # no negative zeros
     t = f(torch.tensor(d), torch.tensor(reached))
     np.testing.assert_allclose(t.numpy(), r)
 
@@ -73,9 +76,9 @@ def test_reward_terms_and_precedence():
 def test_reward_reads_its_configuration():
     cfg = CrowdNavConfig(success_reward=2.0, collision_penalty=-1.0, discomfort_dist=0.5, discomfort_penalty_factor=1.0, time_step=0.5)
     f = RewardFunction.from_config(cfg)
-    assert f.scalar(-0.01, True)[0] == -1.0
-    assert f.scalar(1.0, True)[0] == 2.0
-    assert f.scalar(0.25, False)[0] == pytest.approx((0.25 - 0.5) * 1.0 * 0.5)
+    assert f(-0.01, True) == -1.0
+    assert f(1.0, True) == 2.0
+    assert f(0.25, False) == pytest.approx((0.25 - 0.5) * 1.0 * 0.5)
 
 
 def test_world_static_geometry_swept_disc():
