@@ -77,6 +77,14 @@ def _as_tensor(x: Any) -> torch.Tensor:
     return x.float() if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x, dtype=np.float32))
 
 
+def default_observation_space(config: CrowdNavConfig, slots: int) -> spaces.Dict:
+    """The observation space ``CrowdNavEnv`` builds for ``config`` with ``slots`` human rows."""
+    try:
+        return make_observation_space(config, slots)
+    except TypeError:  # older crowdnav_env: observation_space(slots)
+        return make_observation_space(slots)  # type: ignore[call-arg]
+
+
 def default_action_space(config: CrowdNavConfig) -> spaces.Space:
     """The action space ``CrowdNavEnv`` builds for ``config`` (Discrete(81) or a Box)."""
     if config.action_type == "discrete":
@@ -510,7 +518,7 @@ def load_policy(
     except (TypeError, ValueError) as e:
         raise PolicyFileError(f"{path}: invalid config: {e}") from e
     if observation_space is None:
-        observation_space = make_observation_space(int(layout["slots"]))
+        observation_space = default_observation_space(config, int(layout["slots"]))
     if action_space is None:
         action_space = _action_space_from_json(meta["action_space"])
     try:
