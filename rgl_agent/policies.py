@@ -153,6 +153,36 @@ class CrowdNavPolicy(BasePolicy):
         """Constructor keywords (besides spaces and config) that rebuild this policy."""
         return {"seed": self.seed}
 
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict`` contract (one observation -> one action, a batch -> a batch), without
+        SB3's generic deep copy of the observation dict (a third of a decision's time here).
+        Anything other than a Dict observation goes to SB3's own ``predict`` and its errors."""
+        if not isinstance(observation, dict):
+            return super().predict(observation, state, episode_start, deterministic)
+        space = self.observation_space
+        arrays = {k: np.asarray(observation[k], dtype=np.float32) for k in ("robot", "humans", "mask")}
+        vectorized = arrays["robot"].ndim == 2
+        for k, a in arrays.items():
+            shape = space[k].shape
+            if a.shape[vectorized:] != shape or (vectorized and a.shape[0] != arrays["robot"].shape[0]):
+                raise ValueError(f"observation[{k!r}] has shape {a.shape}; expected {shape} or (n_envs, *{shape})")
+        if self.training:
+            self.set_training_mode(False)
+        with torch.no_grad():
+            actions = self._predict({k: torch.from_numpy(a) for k, a in arrays.items()}, deterministic)
+        actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
+        if isinstance(self.action_space, spaces.Box):
+            actions = np.clip(actions, self.action_space.low, self.action_space.high)
+        if not vectorized:
+            actions = actions.squeeze(axis=0)
+        return actions, state
+
     def _to_env_actions(self, index: torch.Tensor) -> torch.Tensor:
         """Action indices (B,) -> what the action space expects: (B,) indices or (B, 2) actions."""
         return index if self.discrete else self._table_t[index]
