@@ -1,0 +1,150 @@
+"""The planning-budget study: MP-RGL checkpoints tested at depths 1, 2, 3 and widths 1, 2, 3.
+
+The paper reports MP-RGL-Onestep tested with d=2, w=2 improving its extra time from 2.15 s to
+2.06 s and its average return from 0.551 to 0.572. For every (checkpoint, d, w) this runs the
+test episodes and measures the decision latency of one observation (one torch thread), then
+writes ``planning.md``, ``planning.json`` and ``planning.png`` (quality against decision time).
+At d = 1 the width does not change the decision (the argmax over the top-w one-step scores is
+the argmax over all), so d = 1 is run once.
+
+    python -m benchmarks.planning_study                     # shipped checkpoints, 500 test seeds
+    python -m benchmarks.planning_study --episodes 100 --methods mp-rgl-onestep
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import crowdnav_env
+from crowdnav_env.config import CrowdNavConfig
+from crowdnav_env.gym_env import CrowdNavEnv
+
+from .paper import PLANNING
+from .run import _machine, _parse_checkpoints, aggregate, pretrained_seeds, write_atomic
+from .runner import MethodSpec, build_policy, evaluate_many
+
+BUDGETS = [(1, 1)] + [(d, w) for d in (2, 3) for w in (1, 2, 3)]
+
+
+def decision_latency_ms(spec: MethodSpec, env_kwargs: dict[str, Any], n: int = 100, seed: int = 0) -> float:
+    """Median wall time of one unbatched ``predict`` in ms (one torch thread), over ``n``
+    observations drawn from an episode driven by the policy itself."""
+    import torch
+
+    torch.set_num_threads(1)
+    env = CrowdNavEnv(**env_kwargs)
+    policy = build_policy(spec, env)
+    obs, _ = env.reset(seed=seed)
+    times = []
+    episode = seed
+    for _ in range(n):
+        t0 = time.perf_counter()
+        action, _ = policy.predict(obs, deterministic=True)
+        times.append(time.perf_counter() - t0)
+        obs, _, term, trunc, _ = env.step(int(action) if np.ndim(action) == 0 else action)
+        if term or trunc:
+            episode += 1
+            obs, _ = env.reset(seed=episode)
+    return 1e3 * float(np.median(times))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--methods", nargs="+", default=["mp-rgl-onestep", "mp-rgl-multistep"])
+    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD=PATH")
+    ap.add_argument("--train-seeds", type=int, nargs="+", default=None)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/planning"))
+    args = ap.parse_args(argv)
+    bad = [m for m in args.methods if m not in ("mp-rgl-onestep", "mp-rgl-multistep")]
+    if bad:
+        raise SystemExit(f"planning_study: methods must be mp-rgl-onestep or mp-rgl-multistep, got {bad}")
+    checkpoints = _parse_checkpoints(args.checkpoint)
+    env_kwargs = dict(crowdnav_env.ENV_IDS["CrowdCircle-v0"])
+    config = CrowdNavConfig.from_kwargs(**env_kwargs)
+    seeds = crowdnav_env.benchmark_seeds("test")[: args.episodes]
+    specs = []
+    for method in args.methods:
+        sources = (
+            [dict(checkpoint=p, train_seed=k) for k, p in enumerate(checkpoints[method])]
+            if method in checkpoints
+            else [dict(train_seed=s) for s in (args.train_seeds if args.train_seeds is not None else pretrained_seeds(method))]
+        )
+        for d, w in BUDGETS:
+            for src in sources:
+                specs.append(MethodSpec(method, label=f"{method} d={d} w={w}", policy_kwargs={"depth": d, "width": w}, **src))
+    t0 = time.perf_counter()
+    records = evaluate_many(specs, env_kwargs, seeds, workers=args.workers)
+    summary = aggregate(records, config)
+    latency = {}
+    for spec in specs:
+        if spec.row not in latency:  # one checkpoint per row is enough for timing
+            latency[spec.row] = decision_latency_ms(spec, env_kwargs)
+    wall = time.perf_counter() - t0
+    rows = []
+    for spec_row, s in summary.items():
+        method, d, w = spec_row.split(" ")
+        d, w = int(d[2:]), int(w[2:])
+        paper = PLANNING.get((method, d, w), {})
+        rows.append({"method": method, "depth": d, "width": w, "latency_ms": latency[spec_row], "train_seeds": s["train_seeds"],
+                     **{k: s["mean"][k] for k in ("success", "collision", "timeout", "extra_time", "avg_return")},
+                     **{f"{k}_std": s["std"][k] for k in ("success", "collision", "extra_time", "avg_return")},
+                     "paper_extra_time": paper.get("extra_time"), "paper_avg_return": paper.get("avg_return")})
+    command = "python -m benchmarks.planning_study " + " ".join(sys.argv[1:] if argv is None else argv)
+    lines = [
+        f"# Planning budget: depth x width, {len(seeds)} test episodes of CrowdCircle-v0",
+        "",
+        f"Command: `{command}`  ",
+        f"Machine: {_machine()}; {wall:.0f} s wall; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        "Latency: median ms of one unbatched decision, one torch thread. Quality: mean ± std over training seeds.",
+        "",
+        "| checkpoint | d | w | ms/decision | success | collision | extra time (s) | avg. return | paper extra time | paper avg. return |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['method']} | {r['depth']} | {r['width']} | {r['latency_ms']:.2f} | {r['success']:.3f} ± {r['success_std']:.3f} "
+            f"| {r['collision']:.3f} ± {r['collision_std']:.3f} | {r['extra_time']:.2f} ± {r['extra_time_std']:.2f} "
+            f"| {r['avg_return']:.3f} ± {r['avg_return_std']:.3f} | {r['paper_extra_time'] or '-'} | {r['paper_avg_return'] or '-'} |"
+        )
+    write_atomic(args.out / "planning.json", json.dumps({"command": command, "rows": rows, "summary": summary}, indent=2))
+    write_atomic(args.out / "planning.png", _plot(rows))
+    write_atomic(args.out / "planning.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+def _plot(rows: list[dict[str, Any]]) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for method in sorted({r["method"] for r in rows}):
+        rs = [r for r in rows if r["method"] == method]
+        for ax, key, title in ((axes[0], "avg_return", "Avg. return"), (axes[1], "extra_time", "Extra time (s)")):
+            ax.plot([r["latency_ms"] for r in rs], [r[key] for r in rs], "o", label=method)
+            for r in rs:
+                ax.annotate(f"d{r['depth']}w{r['width']}", (r["latency_ms"], r[key]), fontsize=7)
+            ax.set_xlabel("decision time (ms, one observation)")
+            ax.set_title(title)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

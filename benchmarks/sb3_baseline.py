@@ -1,0 +1,102 @@
+"""An extra baseline, labelled as such: SB3 PPO or DQN trained on CrowdCircle-v0 through a plain
+SB3 pipeline (``make_vec_env``, ``MultiInputPolicy``, ``Monitor``), then evaluated by the same
+runner as the table. It also shows the env working in a real SB3 pipeline.
+
+    python -m benchmarks.sb3_baseline --algo ppo --timesteps 200000 --seed 0
+
+Writes ``model.zip`` (SB3's own format: load it only from a source you trust, it unpickles),
+``sb3.md`` and ``sb3.json`` under ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import crowdnav_env
+from crowdnav_env.config import CrowdNavConfig
+
+from .run import _machine, aggregate, write_atomic
+from .runner import MethodSpec, evaluate_many
+
+ALGOS = ("ppo", "dqn")
+
+
+def _algo_class(name: str):
+    from stable_baselines3 import DQN, PPO
+
+    return {"ppo": PPO, "dqn": DQN}[name]
+
+
+def load_sb3(algo: str, path: str, env) -> Any:
+    """Runner factory: the trained SB3 model (its ``predict`` is SB3's)."""
+    return _algo_class(algo).load(path, device="cpu")
+
+
+def train(algo: str, timesteps: int, seed: int, out: Path, n_envs: int) -> Path:
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+
+    torch.set_num_threads(1)
+    env = make_vec_env("crowdnav_env:CrowdCircle-v0", n_envs=n_envs if algo == "ppo" else 1, seed=seed)
+    kwargs: dict[str, Any] = {"gamma": CrowdNavConfig().gamma_step, "seed": seed, "device": "cpu", "verbose": 0}
+    if algo == "ppo":
+        kwargs.update(n_steps=512, batch_size=256, ent_coef=0.01)
+    else:
+        kwargs.update(learning_starts=5000, exploration_fraction=0.3, buffer_size=100_000)
+    model = _algo_class(algo)("MultiInputPolicy", env, **kwargs)
+    model.learn(total_timesteps=timesteps, progress_bar=False)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "model.zip"
+    tmp = out / "model.tmp.zip"
+    model.save(tmp)
+    tmp.replace(path)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--algo", choices=ALGOS, default="ppo")
+    ap.add_argument("--timesteps", type=int, default=200_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n-envs", type=int, default=8)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sb3"))
+    args = ap.parse_args(argv)
+    if args.timesteps < 1:
+        raise SystemExit(f"sb3_baseline: --timesteps must be >= 1, got {args.timesteps}")
+    t0 = time.perf_counter()
+    path = train(args.algo, args.timesteps, args.seed, args.out, args.n_envs)
+    train_s = time.perf_counter() - t0
+    seeds = crowdnav_env.benchmark_seeds("test")[: args.episodes]
+    label = f"sb3-{args.algo} (extra baseline)"
+    spec = MethodSpec(label, label=label, train_seed=args.seed, factory=functools.partial(load_sb3, args.algo, str(path)))
+    records = evaluate_many([spec], {}, seeds, workers=args.workers)
+    summary = aggregate(records, CrowdNavConfig())[label]
+    m = summary["mean"]
+    command = "python -m benchmarks.sb3_baseline " + " ".join(sys.argv[1:] if argv is None else argv)
+    text = "\n".join([
+        f"# Extra baseline: SB3 {args.algo.upper()} on CrowdCircle-v0 (not in the paper)",
+        "",
+        f"Command: `{command}`  ",
+        f"Machine: {_machine()}; training {train_s:.0f} s for {args.timesteps} env steps; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"Default SB3 `MultiInputPolicy`, discrete actions, gamma = gamma_step = {CrowdNavConfig().gamma_step:.6f}; evaluated on {len(seeds)} test seeds.",
+        "",
+        "| method | success | collision | timeout | extra time (s) | avg. return | max diff |",
+        "|---|---|---|---|---|---|---|",
+        f"| {label} | {m['success']:.3f} | {m['collision']:.3f} | {m['timeout']:.3f} | {m['extra_time']:.2f} | {m['avg_return']:.3f} | {m['max_diff']:.3f} |",
+    ]) + "\n"
+    write_atomic(args.out / "sb3.json", json.dumps({"command": command, "train_s": train_s, "summary": summary}, indent=2))
+    write_atomic(args.out / "sb3.md", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
