@@ -14,7 +14,14 @@ from .kinematics import N_ACTIONS, action_table, normalized_to_action
 from .observation import observation_slots, observation_space, observe
 from .sim import CrowdSim
 
-__all__ = ["CrowdNavEnv", "validate_action"]
+__all__ = ["CrowdNavEnv", "validate_action", "make_action_space"]
+
+
+def make_action_space(config: CrowdNavConfig) -> spaces.Space:
+    """``Discrete(81)`` or the normalised continuous command ``Box(-1, 1, (2,))`` (see CrowdNavEnv)."""
+    if config.action_type == "discrete":
+        return spaces.Discrete(N_ACTIONS)
+    return spaces.Box(-1.0, 1.0, (2,), np.float32)
 
 
 def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, kinematics: str, v_pref: float) -> np.ndarray:
@@ -132,10 +139,7 @@ class CrowdNavEnv(gym.Env):
         cfg = self.config
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.time_step)}
         self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
-        if cfg.action_type == "discrete":
-            self.action_space = spaces.Discrete(N_ACTIONS)
-        else:
-            self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = make_action_space(cfg)
         self._slots = observation_slots(cfg.human_num, 1)
         self.observation_space = observation_space(cfg, self._slots)
         self._renderer = None

@@ -7,7 +7,6 @@ validates action dicts, and builds the per-agent dicts.
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import gymnasium as gym
@@ -17,7 +16,8 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .config import CrowdNavConfig
-from .gym_env import CrowdNavEnv, validate_action
+from .gym_env import make_action_space, validate_action
+from .kinematics import action_table
 from .observation import observation_slots, observation_space, observe
 from .sim import CrowdSim
 
@@ -96,17 +96,15 @@ class CrowdNavParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.time_step)}
         self.sim = CrowdSim(cfg)
-        # The single-robot env of the same settings defines the action space and table, so the
-        # two faces cannot drift apart (nothing is reset or stepped on it).
-        single = CrowdNavEnv(**{k: v for k, v in cfg.to_dict().items() if k != "robot_num"})
-        self.action_table = single.action_table
+        self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
         self.possible_agents = [f"robot_{i}" for i in range(cfg.robot_num)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._slots = observation_slots(cfg.human_num, cfg.robot_num)
         # One space object per agent, made once: observation_space(a) is observation_space(a).
         self._observation_spaces = {a: observation_space(cfg, self._slots) for a in self.possible_agents}
-        self._action_spaces = {a: copy.deepcopy(single.action_space) for a in self.possible_agents}
+        # One space object per agent, so that seeding one robot's space leaves the others alone.
+        self._action_spaces = {a: make_action_space(cfg) for a in self.possible_agents}
         self._final_event: dict[str, str] = {}
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
