@@ -12,10 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -27,6 +23,8 @@ import pyrvo
 import crowdnav_env  # noqa: F401  (registers the ids)
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.scenarios import spawn
+
+from .common import git_rev, machine, write_atomic
 
 
 def floor_steps_per_second(human_num: int, steps: int, seed: int = 0) -> float:
@@ -83,18 +81,6 @@ def env_speed(human_num: int, steps: int, unwrapped: bool, seed: int = 0) -> dic
     return {"steps_per_s": steps / total, "step_s": step_time / steps, "reset_s": reset_time / max(resets, 1), "resets": resets}
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "nproc": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000)
@@ -128,9 +114,9 @@ def main(argv: list[str] | None = None) -> int:
         print(rows[-1], flush=True)
     command = "python -m benchmarks.bench_env " + " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"command": command.strip(), "machine": machine(), "steps": args.steps, "repeats": args.repeats,
-            "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": _git_rev()}
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev()}
     args.out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(args.out / "env_speed.json", json.dumps({"meta": meta, "rows": rows}, indent=2))
+    write_atomic(args.out / "env_speed.json", json.dumps({"meta": meta, "rows": rows}, indent=2))
     lines = [
         "# Env speed: steps per second (single env, random discrete actions, one process)",
         "",
@@ -152,22 +138,9 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['env_step_over_floor']:.2f} | {r['gym_make_step_over_floor']:.2f} | {r['reset_us']:.0f} "
             f"| {r['env_steps_per_s_with_resets']:,.0f} | {r['gym_make_steps_per_s_with_resets']:,.0f} |"
         )
-    _write_atomic(args.out / "env_speed.md", "\n".join(lines) + "\n")
+    write_atomic(args.out / "env_speed.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
-
-
-def _git_rev() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,8 @@ from crowdnav_env.config import CrowdNavConfig
 from crowdnav_env.gym_env import CrowdNavEnv
 
 from .paper import PLANNING
-from .run import _machine, _parse_checkpoints, aggregate, pretrained_seeds, write_atomic
+from .common import git_rev, machine_line, write_atomic
+from .run import _parse_checkpoints, aggregate, pretrained_seeds
 from .runner import MethodSpec, build_policy, evaluate_many
 
 BUDGETS = [(1, 1)] + [(d, w) for d in (2, 3) for w in (1, 2, 3)]
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         f"# Planning budget: depth x width, {len(seeds)} test episodes of CrowdCircle-v0",
         "",
         f"Command: `{command}`  ",
-        f"Machine: {_machine()}; {wall:.0f} s wall; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"Machine: {machine_line()}; {wall:.0f} s wall; commit {git_rev()}; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
         "Latency: median ms of one unbatched decision, one torch thread. Quality: mean ± std over training seeds.",
         "",
         "| checkpoint | d | w | ms/decision | success | collision | extra time (s) | avg. return | paper extra time | paper avg. return |",

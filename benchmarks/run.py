@@ -33,6 +33,7 @@ import crowdnav_env
 from crowdnav_env.config import CrowdNavConfig
 from crowdnav_env.metrics import SUMMARY_KEYS, summarize
 
+from .common import git_rev, machine_line, write_atomic
 from .paper import ORCA_MARGIN_02, TABLE1
 from .runner import MethodSpec, evaluate_many
 
@@ -108,7 +109,7 @@ def markdown_table(summary: dict[str, dict[str, Any]], meta: dict[str, Any]) -> 
         f"# Table 1: {meta['env_id']}, {meta['human_num']} humans, robot {'visible' if meta['robot_visible'] else 'invisible'}, {meta['episodes']} {meta['split']} episodes",
         "",
         f"Command: `{meta['command']}`  ",
-        f"Machine: {meta['machine']}; {meta['wall_s']:.0f} s wall with {meta['workers']} worker(s); {meta['date']}.",
+        f"Machine: {meta['machine']}; {meta['wall_s']:.0f} s wall with {meta['workers']} worker(s); commit {meta['git']}; {meta['date']}.",
         "",
         "Ours: mean ± std over training seeds (one shipped checkpoint per seed). Paper: Chen et al. 2020, Table 1 (5 training seeds).",
         "",
@@ -155,17 +156,6 @@ def bar_chart_png(summary: dict[str, dict[str, Any]]) -> bytes:
     return buf.getvalue()
 
 
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write to ``path.tmp`` then rename, so a reader never sees a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data.encode() if isinstance(data, str) else data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def _records_csv(records: list[dict[str, Any]]) -> str:
     keys = sorted({k for r in records for k in r})
     buf = io.StringIO()
@@ -173,18 +163,6 @@ def _records_csv(records: list[dict[str, Any]]) -> str:
     w.writeheader()
     w.writerows(records)
     return buf.getvalue()
-
-
-def _machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores"
 
 
 def _parse_set(items: list[str]) -> dict[str, Any]:
@@ -270,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         "episodes": len(seeds),
         "workers": args.workers or os.cpu_count(),
         "wall_s": wall,
-        "machine": _machine(),
+        "machine": machine_line(),
+        "git": git_rev(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     out = args.out

@@ -21,7 +21,8 @@ from typing import Any
 import crowdnav_env
 from crowdnav_env.config import CrowdNavConfig
 
-from .run import _machine, aggregate, write_atomic
+from .common import git_rev, machine_line, write_atomic
+from .run import aggregate
 from .runner import MethodSpec, evaluate_many
 
 ALGOS = ("ppo", "dqn")
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         f"# Extra baseline: SB3 {args.algo.upper()} on CrowdCircle-v0 (not in the paper)",
         "",
         f"Command: `{command}`  ",
-        f"Machine: {_machine()}; training {train_s:.0f} s for {args.timesteps} env steps; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"Machine: {machine_line()}; commit {git_rev()}; training {train_s:.0f} s for {args.timesteps} env steps; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
         f"Default SB3 `MultiInputPolicy`, discrete actions, gamma = gamma_step = {CrowdNavConfig().gamma_step:.6f}; evaluated on {len(seeds)} test seeds.",
         "",
         "| method | success | collision | timeout | extra time (s) | avg. return | max diff |",
