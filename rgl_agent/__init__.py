@@ -27,8 +27,10 @@ from .policies import (
     load_policy,
     make_policy,
 )
+from .pretrained import load_pretrained
 
 __all__ = [
+    "load_pretrained",
     "make_policy",
     "load_policy",
     "POLICY_NAMES",

@@ -1,0 +1,79 @@
+"""Checkpoints shipped with the package and :func:`load_pretrained`.
+
+Files: ``<name>-seed<k>.safetensors`` (the agent's policy format, loadable by
+:func:`rgl_agent.load_policy`) and ``<name>-seed<k>.json`` (how it was trained: the full
+TrainConfig, the schedule actually run, wall time, validation and test metrics).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = ["load_pretrained", "available", "PRETRAINED_NAMES", "pretrained_dir", "metadata"]
+
+PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+_FILE = re.compile(r"^(?P<name>[a-z\-]+)-seed(?P<seed>\d+)\.safetensors$")
+
+
+def pretrained_dir() -> Path:
+    return Path(str(resources.files(__name__)))
+
+
+def available() -> dict[str, list[int]]:
+    """Shipped checkpoints: {name: [seeds]} (``orca`` needs none and is always available)."""
+    out: dict[str, list[int]] = {n: [] for n in PRETRAINED_NAMES if n != "orca"}
+    for p in pretrained_dir().iterdir():
+        m = _FILE.match(p.name)
+        if m and m["name"] in out:
+            out[m["name"]].append(int(m["seed"]))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def _resolve(name: str, seed: int | None) -> Path:
+    if name not in PRETRAINED_NAMES:
+        raise ValueError(f"unknown pretrained policy {name!r}; valid names are {list(PRETRAINED_NAMES)}")
+    seeds = available()[name]
+    if seed is None:
+        if not seeds:
+            raise FileNotFoundError(f"no pretrained checkpoint for {name!r} is shipped in {pretrained_dir()}")
+        seed = seeds[0]
+    path = pretrained_dir() / f"{name}-seed{seed}.safetensors"
+    if not path.is_file():
+        raise FileNotFoundError(f"no pretrained checkpoint for {name!r} with seed {seed}; shipped seeds: {seeds}")
+    return path
+
+
+def metadata(name: str, seed: int | None = None) -> dict[str, Any]:
+    """The JSON record of how a shipped checkpoint was trained and what it scored."""
+    if name == "orca":
+        return {"method": "orca", "safety_margin": 0.0, "trained": False}
+    path = _resolve(name, seed).with_suffix(".json")
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def load_pretrained(name: str, seed: int | None = None, device: str = "cpu"):
+    """A ready policy: ``orca`` (no weights; safety margin 0, the paper's ORCA row; a continuous
+    controller, its Box action is the world velocity, which for v_pref = 1 is also the
+    normalised command of ``action_type="continuous"`` envs) or one of the learned methods
+    ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``, ``mp-rgl-multistep`` from the
+    shipped checkpoints (``seed``: the training seed; None = the lowest shipped). The learned
+    policies act in ``Discrete(81)`` envs (``CrowdCircle-v0``) with the planning (d, w) they
+    were trained with. Unknown name -> ValueError; checkpoint not shipped -> FileNotFoundError.
+    """
+    if name == "orca":
+        from crowdnav_env import CrowdNavConfig
+        from crowdnav_env.gym_env import make_action_space
+        from crowdnav_env.observation import observation_slots, observation_space
+
+        from ..policies import ORCAPolicy
+
+        cfg = CrowdNavConfig(action_type="continuous")
+        return ORCAPolicy(observation_space(cfg, observation_slots(cfg.human_num, 1)), make_action_space(cfg),
+                          config=cfg, safety_margin=0.0).to(device)
+    from ..policies import load_policy
+
+    return load_policy(_resolve(name, seed), device=device)

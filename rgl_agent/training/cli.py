@@ -1,0 +1,79 @@
+"""``crowdnav-train``: train one method with Algorithm 1 (no prompts; resumes a run folder).
+
+Example: ``crowdnav-train --method mp-rgl-multistep --seed 0 --out runs/mp-rgl-multistep-0``.
+Every TrainConfig field is an option (``--il-episodes 2000 --rl-episodes 10000 ...``); ``--env``
+takes JSON settings of the env (``'{"human_num": 5}'``). Re-running the same command after an
+interruption resumes from the last checkpoint; ``--overwrite`` starts afresh.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import typing
+
+from .config import METHODS, TrainConfig
+
+__all__ = ["main", "build_parser"]
+
+
+def _parse_optional_int(s: str):
+    return None if s.lower() in ("none", "") else int(s)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="crowdnav-train", description=__doc__.splitlines()[0])
+    p.add_argument("--method", required=True, choices=METHODS)
+    p.add_argument("--out", required=True, help="run folder (created; resumed if it holds the same run)")
+    p.add_argument("--overwrite", action="store_true", help="delete the run folder's contents first")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--env", default=None, help="JSON dict of env settings (CrowdNavConfig fields)")
+    defaults = TrainConfig()
+    hints = typing.get_type_hints(TrainConfig)
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in ("method", "env"):
+            continue
+        opt = "--" + f.name.replace("_", "-")
+        default = getattr(defaults, f.name)
+        hint = hints[f.name]
+        if hint is bool:
+            p.add_argument(opt, type=lambda s: s.lower() in ("1", "true", "yes"), default=default, metavar="BOOL",
+                           help=f"default {default}")
+        elif default is None or hint in (typing.Optional[int],):
+            p.add_argument(opt, type=_parse_optional_int, default=default, help=f"default {default}")
+        else:
+            p.add_argument(opt, type=type(default), default=default, help=f"default {default}")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    d = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if f.name not in ("method", "env")}
+    d["method"] = args.method
+    if args.env:
+        from crowdnav_env import CrowdNavConfig
+
+        d["env"] = CrowdNavConfig.from_kwargs(**json.loads(args.env))
+    return TrainConfig(**d)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from .trainer import RunFolderError, Trainer
+
+    try:
+        config = config_from_args(args)
+        trainer = Trainer(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    except (ValueError, RunFolderError) as e:
+        print(f"crowdnav-train: error: {e}", file=sys.stderr)
+        return 2
+    trainer.learn()
+    report = trainer.timing_report()
+    print(json.dumps({"out": args.out, "best_val_avg_return": trainer.state["best_val"],
+                      "best_episode": trainer.state["best_episode"], "timing": report}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The training settings: one typed, frozen, validated dataclass saved as JSON next to every run.
+
+Defaults are the paper's schedule (REFERENCE section 6, RGL's code where the paper is silent).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from crowdnav_env import CrowdNavConfig
+
+__all__ = ["TrainConfig", "METHODS", "TrainConfigError"]
+
+#: The learned methods this package trains (``rgl_agent.POLICY_NAMES`` minus ``orca``).
+METHODS = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+
+
+class TrainConfigError(ValueError):
+    """A training setting is invalid; the message names it."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every hyperparameter of one training run (Algorithm 1). Episodes count env episodes.
+
+    method: one of :data:`METHODS`. seed: seeds the networks, episode seeds, exploration and
+    minibatch sampling (same seed + settings -> same run).
+    il_*: imitation learning from the ORCA demonstrator (``il_safety_margin`` m added to every
+    radius; demonstrations in a continuous-action env, ORCA's command is velocity / v_pref); only
+    episodes that end in success or collision are kept; value targets are Monte-Carlo returns
+    discounted by ``env.gamma_step`` per step; ``il_epochs`` passes over the demonstrations in
+    minibatches of ``batch_size``.
+    rl_*: epsilon-greedy over the 81 actions, epsilon linear from ``epsilon_start`` to
+    ``epsilon_end`` over the first ``epsilon_decay_episodes`` RL episodes; replay memory of
+    ``memory_capacity`` transitions (the demonstrations are its first contents); after each
+    episode ``train_batches`` minibatches of ``batch_size``; TD target r + gamma_step V_target(s')
+    with the bootstrap masked at terminal transitions; the target network is copied every
+    ``target_update_interval`` RL episodes.
+    val_interval: validation on the 100 validation seeds every this many RL episodes (and after
+    IL); the checkpoint with the best validation average return is kept.
+    num_envs: episodes collected at once, the planner batched across them (the policy is
+    updated after each round of ``num_envs`` episodes, ``train_batches`` per episode).
+    checkpoint_interval: RL episodes between resumable checkpoints.
+    planning_depth / planning_width: None = the method's own (d, w) (multistep: 2, 2).
+    mask_terminal: the planner drops the bootstrap after a predicted collision or success
+    (consistent with the done-masked TD target).
+    """
+
+    method: str = "mp-rgl-multistep"
+    seed: int = 0
+    # imitation learning
+    il_episodes: int = 2000
+    il_epochs: int = 50
+    il_lr: float = 1e-3
+    il_safety_margin: float = 0.15
+    # reinforcement learning
+    rl_episodes: int = 10000
+    rl_lr: float = 1e-3
+    epsilon_start: float = 0.5
+    epsilon_end: float = 0.1
+    epsilon_decay_episodes: int = 4000
+    memory_capacity: int = 100_000
+    train_batches: int = 100
+    batch_size: int = 100
+    target_update_interval: int = 1000
+    # validation and bookkeeping
+    val_interval: int = 1000
+    val_episodes: int = 100
+    num_envs: int = 4
+    checkpoint_interval: int = 100
+    torch_threads: int = 1
+    # planning
+    planning_depth: int | None = None
+    planning_width: int | None = None
+    mask_terminal: bool = True
+    motion_loss_weight: float = 1.0
+    env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise TrainConfigError(f"method must be one of {list(METHODS)}, got {self.method!r}")
+        ints = {
+            "seed": 0, "il_episodes": 0, "il_epochs": 0, "rl_episodes": 0, "epsilon_decay_episodes": 1,
+            "memory_capacity": 1, "train_batches": 0, "batch_size": 1, "target_update_interval": 1,
+            "val_interval": 1, "val_episodes": 0, "num_envs": 1, "checkpoint_interval": 1, "torch_threads": 1,
+        }
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise TrainConfigError(f"{name} must be an integer >= {lo}, got {v!r}")
+        for name in ("il_lr", "rl_lr"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise TrainConfigError(f"{name} must be a finite number > 0, got {v!r}")
+        for name in ("epsilon_start", "epsilon_end"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 1:
+                raise TrainConfigError(f"{name} must be a number in [0, 1], got {v!r}")
+        if not (isinstance(self.il_safety_margin, (int, float)) and self.il_safety_margin >= 0):
+            raise TrainConfigError(f"il_safety_margin must be a number >= 0, got {self.il_safety_margin!r}")
+        if not (isinstance(self.motion_loss_weight, (int, float)) and self.motion_loss_weight >= 0):
+            raise TrainConfigError(f"motion_loss_weight must be a number >= 0, got {self.motion_loss_weight!r}")
+        for name in ("planning_depth", "planning_width"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise TrainConfigError(f"{name} must be None or an integer >= 1, got {v!r}")
+        if not isinstance(self.mask_terminal, bool):
+            raise TrainConfigError(f"mask_terminal must be True or False, got {self.mask_terminal!r}")
+        if not isinstance(self.env, CrowdNavConfig):
+            raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
+        if self.env.action_type != "discrete":
+            raise TrainConfigError("env.action_type must be 'discrete' (the learned policies act over the 81 actions)")
+
+    # ------------------------------------------------------------------ derived
+    def epsilon(self, rl_episode: int) -> float:
+        """Exploration rate of RL episode ``rl_episode`` (0-based)."""
+        frac = min(1.0, rl_episode / self.epsilon_decay_episodes)
+        return self.epsilon_start + (self.epsilon_end - self.epsilon_start) * frac
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["env"] = self.env.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        valid = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - valid)
+        if unknown:
+            raise TrainConfigError(f"unknown training setting(s) {unknown}; valid are {sorted(valid)}")
+        d = dict(d)
+        if "env" in d and not isinstance(d["env"], CrowdNavConfig):
+            d["env"] = CrowdNavConfig.from_kwargs(**d["env"])
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def save(self, path: str | Path) -> None:
+        from .checkpoint import atomic_write_text
+
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainConfig":
+        return cls.from_dict(json.loads(Path(path).read_text()))

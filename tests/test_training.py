@@ -1,0 +1,218 @@
+"""Training (issue 5): a tiny run end to end with resume, IL beats random, the done mask of the TD
+target, seeded runs, the shipped pretrained policies. Fast: tiny schedules only."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from crowdnav_env import CrowdNavConfig, benchmark_seeds
+from crowdnav_env.gym_env import CrowdNavEnv
+from rgl_agent import POLICY_NAMES, load_pretrained
+from rgl_agent.pretrained import PRETRAINED_NAMES, available
+from rgl_agent.training import ReplayMemory, TrainConfig, Trainer, evaluate, td_targets
+from rgl_agent.training.cli import main as cli_main
+from rgl_agent.training.rollout import Episode, make_envs, run_episodes, summarize
+from rgl_agent.training.trainer import RunFolderError
+
+GAMMA = CrowdNavConfig().gamma_step
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def tiny(method: str = "mp-rgl-onestep", **kw) -> TrainConfig:
+    base = dict(method=method, seed=3, il_episodes=6, il_epochs=2, rl_episodes=4, train_batches=5, batch_size=20,
+                val_episodes=4, val_interval=2, checkpoint_interval=2, target_update_interval=2, num_envs=2,
+                epsilon_decay_episodes=4)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def losses(path):
+    return [(r["phase"], r["episode"], r["value_loss"], r["motion_loss"]) for r in rows(path)]
+
+
+# --------------------------------------------------------------------------- TD target
+def test_td_target_masks_terminal_transitions_known_answer():
+    reward = torch.tensor([0.0, -0.01, 1.0, -0.25, 0.0])
+    next_value = torch.tensor([0.5, 0.4, 0.9, 0.7, 0.3])
+    done = torch.tensor([0.0, 0.0, 1.0, 1.0, 0.0])  # success and collision are terminal; the last is a timeout
+    got = td_targets(reward, next_value, done, GAMMA)
+    want = torch.tensor([GAMMA * 0.5, -0.01 + GAMMA * 0.4, 1.0, -0.25, GAMMA * 0.3])
+    torch.testing.assert_close(got, want)
+
+
+def test_terminal_transition_is_stored_with_its_reward_and_done_flag():
+    env = make_envs(CrowdNavConfig(), 1)
+    straight = 1 + 4 * 5 + 4  # full speed along +y
+    ep = run_episodes(env, [benchmark_seeds("val")[0]], lambda slots, batch: [straight] * len(slots))[0]
+    assert ep.event in ("success", "collision") and ep.terminated
+    tr = ep.transitions(GAMMA)
+    assert tr["reward"].shape[0] == ep.steps == tr["done"].shape[0]
+    assert tr["done"][-1] == 1.0 and tr["done"][:-1].sum() == 0.0
+    assert float(tr["reward"][-1]) in (1.0, -0.25)
+    mem = ReplayMemory(1000, 5)
+    idx = mem.push(tr)
+    mem.next_value[idx] = 123.0  # whatever V_target says about the state after the end
+    target = td_targets(mem.reward[idx], mem.next_value[idx], mem.done[idx], GAMMA)
+    assert float(target[-1]) == float(tr["reward"][-1])  # no bootstrap after the terminal step
+    assert torch.all(target[:-1] > 100.0)
+    # the Monte-Carlo targets of IL: G_s = r_s + gamma G_{s+1}
+    mc = tr["mc_value"]
+    torch.testing.assert_close(mc[:-1], tr["reward"][:-1] + GAMMA * mc[1:])
+
+
+def test_memory_wraps_around_and_round_trips():
+    mem = ReplayMemory(5, 2)
+    for k in range(3):
+        mem.push({"robot": torch.full((2, 9), float(k)), "humans": torch.zeros(2, 2, 5), "mask": torch.ones(2, 2),
+                  "reward": torch.full((2,), float(k)), "done": torch.zeros(2), "next_robot": torch.zeros(2, 9),
+                  "next_humans": torch.zeros(2, 2, 5), "next_mask": torch.ones(2, 2), "mc_value": torch.zeros(2)})
+    assert len(mem) == 5 and mem.ptr == 1
+    assert mem.reward.tolist() == [2.0, 0.0, 1.0, 1.0, 2.0]
+    other = ReplayMemory(5, 2)
+    other.load_state_dict(mem.state_dict())
+    assert other.ptr == 1 and torch.equal(other.reward, mem.reward) and torch.equal(other.robot, mem.robot)
+
+
+def test_epsilon_schedule():
+    cfg = TrainConfig()
+    assert cfg.epsilon(0) == 0.5 and cfg.epsilon(2000) == pytest.approx(0.3) and cfg.epsilon(4000) == pytest.approx(0.1)
+    assert cfg.epsilon(9999) == pytest.approx(0.1)
+
+
+def test_config_round_trips_and_validates(tmp_path):
+    cfg = tiny(env=CrowdNavConfig(human_num=3))
+    cfg.save(tmp_path / "c.json")
+    assert TrainConfig.load(tmp_path / "c.json") == cfg
+    with pytest.raises(ValueError, match="method"):
+        TrainConfig(method="sarl")
+    with pytest.raises(ValueError, match="num_envs"):
+        TrainConfig(num_envs=0)
+
+
+# --------------------------------------------------------------------------- a tiny run
+def test_tiny_run_writes_checkpoint_and_resume_equals_uninterrupted(tmp_path):
+    full = tiny(rl_episodes=6)
+    Trainer(full, tmp_path / "full", progress=False).learn()
+
+    part = tmp_path / "part"
+    Trainer(tiny(rl_episodes=4), part, progress=False).learn()
+    for f in ("config.json", "last.pt", "best.safetensors", "final.safetensors", "episodes.csv", "il.csv", "val.csv"):
+        assert (part / f).is_file(), f
+    assert json.loads((part / "config.json").read_text())["method"] == "mp-rgl-onestep"
+    resumed = Trainer.load(part, progress=False, rl_episodes=6)
+    assert resumed.state["stage"] == "done" and resumed.state["rl_episodes"] == 4  # restored, not restarted
+    resumed.learn()
+    assert resumed.state["rl_episodes"] == 6
+    # same seed and settings: the interrupted + resumed run is the uninterrupted run
+    assert losses(part / "episodes.csv") == losses(tmp_path / "full" / "episodes.csv")
+    for a, b in zip(resumed.policy.state_dict().values(), Trainer.load(tmp_path / "full", progress=False).policy.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    v = rows(part / "val.csv")
+    assert [r["rl_episode"] for r in v] == ["0", "2", "4", "6"]
+    # the shipped format: the best checkpoint loads as a policy that acts
+    from rgl_agent import load_policy
+
+    pol = load_policy(part / "best.safetensors")
+    obs, _ = CrowdNavEnv().reset(seed=5)
+    a, _ = pol.predict(obs, deterministic=True)
+    assert 0 <= int(a) < 81
+
+
+def test_resume_after_interruption_mid_rl(tmp_path):
+    """A crash after a checkpoint: rows logged after it are dropped and the run resumes there."""
+    out = tmp_path / "run"
+    tr = Trainer(tiny(rl_episodes=2), out, progress=False)
+    tr.learn()
+    first = losses(out / "episodes.csv")
+    # simulate a crash that logged an extra row after the last checkpoint
+    with open(out / "episodes.csv", "a") as f:
+        f.write("rl,2,1,0.5,timeout,120,0,0,1,9,9,0,0\n")
+    tr2 = Trainer(tiny(rl_episodes=4), out, progress=False)
+    assert losses(out / "episodes.csv") == first
+    tr2.learn()
+    assert [r["episode"] for r in rows(out / "episodes.csv") if r["phase"] == "rl"] == ["0", "1", "2", "3"]
+
+
+def test_other_settings_in_the_folder_need_overwrite(tmp_path):
+    out = tmp_path / "run"
+    Trainer(tiny(rl_episodes=0, il_epochs=1), out, progress=False)
+    with pytest.raises(RunFolderError, match="overwrite"):
+        Trainer(tiny(rl_episodes=0, il_epochs=1, seed=4), out, progress=False)
+    Trainer(tiny(rl_episodes=0, il_epochs=1, seed=4), out, overwrite=True, progress=False)
+
+
+def test_two_runs_with_one_seed_give_the_same_first_losses(tmp_path):
+    cfg = tiny(method="rgl-linear", rl_episodes=2, val_episodes=0)
+    for name in ("a", "b"):
+        Trainer(cfg, tmp_path / name, progress=False).learn()
+    la, lb = losses(tmp_path / "a" / "episodes.csv"), losses(tmp_path / "b" / "episodes.csv")
+    assert la == lb and any(r[2] for r in la)
+    assert [r["value_loss"] for r in rows(tmp_path / "a" / "il.csv")] == [r["value_loss"] for r in rows(tmp_path / "b" / "il.csv")]
+    Trainer(cfg.replace(seed=4), tmp_path / "c", progress=False).learn()
+    assert losses(tmp_path / "c" / "episodes.csv") != la
+
+
+def test_cli_runs_without_prompts(tmp_path, capsys):
+    out = tmp_path / "cli"
+    args = ["--method", "lm-sarl-linear", "--seed", "1", "--out", str(out), "--il-episodes", "2", "--il-epochs", "1",
+            "--rl-episodes", "2", "--train-batches", "2", "--val-episodes", "2", "--num-envs", "2", "--no-progress"]
+    assert cli_main(args) == 0
+    assert (out / "final.safetensors").is_file()
+    assert cli_main(args[:3] + ["2"] + args[4:]) == 2  # another seed in the same folder: refused, no prompt
+    assert "overwrite" in capsys.readouterr().err
+    assert cli_main(args[:3] + ["2"] + args[4:] + ["--overwrite"]) == 0
+
+
+# --------------------------------------------------------------------------- learning
+def test_imitation_learning_beats_a_random_policy():
+    cfg = TrainConfig(method="mp-rgl-onestep", seed=0, il_episodes=40, il_epochs=30, rl_episodes=0, val_episodes=0, num_envs=8)
+    tr = Trainer(cfg, None, progress=False).learn()
+    seeds = benchmark_seeds("val")[:20]
+    il, _ = evaluate(tr.policy, seeds, cfg.env, num_envs=20, keep_obs=False)
+    rng = np.random.default_rng(0)
+    rand = summarize(run_episodes(make_envs(cfg.env, 20), seeds, lambda s, b: [int(a) for a in rng.integers(0, 81, len(s))],
+                                  keep_obs=False), cfg.env)
+    assert il["success"] >= rand["success"] + 0.2
+    assert il["avg_return"] > rand["avg_return"] + 0.05
+
+
+# --------------------------------------------------------------------------- pretrained
+@pytest.mark.parametrize("name", PRETRAINED_NAMES)
+def test_load_pretrained_loads_and_acts(name):
+    shipped = available()
+    assert name == "orca" or shipped[name], f"no checkpoint shipped for {name}"
+    policy = load_pretrained(name)
+    assert policy.method == name
+    continuous = name == "orca"
+    env = CrowdNavEnv(action_type="continuous" if continuous else "discrete")
+    obs, _ = env.reset(seed=benchmark_seeds("test")[0])
+    for _ in range(3):
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, r, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+
+
+def test_load_pretrained_errors():
+    with pytest.raises(ValueError, match="valid names"):
+        load_pretrained("sarl")
+    with pytest.raises(FileNotFoundError, match="seed"):
+        load_pretrained("rgl-linear", seed=987654)
+    assert set(PRETRAINED_NAMES) == set(POLICY_NAMES)
