@@ -28,6 +28,7 @@ __all__ = [
     "action_table",
     "action_to_velocity",
     "normalized_to_action",
+    "action_to_normalized",
 ]
 
 N_SPEEDS = 5
@@ -103,3 +104,12 @@ def normalized_to_action(kinematics: str, command: np.ndarray, v_pref: float) ->
     if kinematics == "holonomic":
         return command * v_pref
     return np.stack([(command[..., 0] + 1.0) * 0.5 * v_pref, command[..., 1] * UNICYCLE_MAX_TURN], axis=-1)
+
+
+def action_to_normalized(kinematics: str, action: np.ndarray, v_pref: float) -> np.ndarray:
+    """Inverse of :func:`normalized_to_action`: a physical action (..., 2) as the env's
+    continuous command in [-1, 1]^2 (for policies that act on a continuous action space)."""
+    action = np.asarray(action, dtype=np.float64)
+    if kinematics == "holonomic":
+        return action / v_pref
+    return np.stack([2.0 * action[..., 0] / v_pref - 1.0, action[..., 1] / UNICYCLE_MAX_TURN], axis=-1)

@@ -7,7 +7,7 @@ reads only the observation (world-frame Dict: robot (9,), humans (N, 5), mask (N
 settings passed at construction as a :class:`crowdnav_env.CrowdNavConfig` (time step,
 kinematics, v_pref, reward terms, discount; default: the benchmark). Discrete actions are indices
 into the 81-action table of :mod:`crowdnav_env.kinematics`; with a Box action space the policy
-returns the continuous action (holonomic: world velocity).
+returns the env's normalised continuous command (holonomic: world velocity / v_pref).
 
 Visualisation data come from explicit calls (:meth:`PlanningPolicy.explain`), never from
 attributes an env would read. Each policy owns its ``np_random`` / ``torch_generator``.
@@ -28,7 +28,8 @@ import pyrvo
 import torch
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.humans import preferred_velocity
-from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table
+from crowdnav_env.gym_env import make_action_space
+from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table, action_to_normalized
 from crowdnav_env.observation import observation_space as make_observation_space
 from crowdnav_env.reward import RewardFunction
 from crowdnav_env.state import HUMAN_STATE_FIELDS, ROBOT_STATE_FIELDS
@@ -77,26 +78,6 @@ def _as_tensor(x: Any) -> torch.Tensor:
     return x.float() if isinstance(x, torch.Tensor) else torch.as_tensor(np.asarray(x, dtype=np.float32))
 
 
-def default_observation_space(config: CrowdNavConfig, slots: int) -> spaces.Dict:
-    """The observation space ``CrowdNavEnv`` builds for ``config`` with ``slots`` human rows."""
-    try:
-        return make_observation_space(config, slots)
-    except TypeError:  # older crowdnav_env: observation_space(slots)
-        return make_observation_space(slots)  # type: ignore[call-arg]
-
-
-def default_action_space(config: CrowdNavConfig) -> spaces.Space:
-    """The action space ``CrowdNavEnv`` builds for ``config`` (Discrete(81) or a Box)."""
-    if config.action_type == "discrete":
-        return spaces.Discrete(N_ACTIONS)
-    if config.kinematics == "holonomic":
-        v = config.robot_v_pref
-        return spaces.Box(-v, v, (2,), np.float32)
-    return spaces.Box(
-        np.array([0.0, -UNICYCLE_MAX_TURN], np.float32), np.array([config.robot_v_pref, UNICYCLE_MAX_TURN], np.float32)
-    )
-
-
 class CrowdNavPolicy(BasePolicy):
     """Base of the crowd-navigation policies.
 
@@ -130,6 +111,10 @@ class CrowdNavPolicy(BasePolicy):
         self.torch_generator = torch.Generator().manual_seed(int(self.np_random.integers(2**62)))
         self.action_table = action_table(self.config.kinematics, self.config.robot_v_pref)  # (81, 2)
         self._table_t = torch.as_tensor(self.action_table, dtype=torch.float32)
+        # the same actions as the continuous env's normalised commands
+        self._command_table_t = torch.as_tensor(
+            action_to_normalized(self.config.kinematics, self.action_table, self.config.robot_v_pref), dtype=torch.float32
+        )
 
     @property
     def discrete(self) -> bool:
@@ -185,7 +170,7 @@ class CrowdNavPolicy(BasePolicy):
 
     def _to_env_actions(self, index: torch.Tensor) -> torch.Tensor:
         """Action indices (B,) -> what the action space expects: (B,) indices or (B, 2) actions."""
-        return index if self.discrete else self._table_t[index]
+        return index if self.discrete else self._command_table_t[index]
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> None:
@@ -263,7 +248,7 @@ class ORCAPolicy(CrowdNavPolicy):
     the robot prefers to head to its goal at v_pref (slowing within 1 m). ``safety_margin`` (m)
     is added to every radius, on top of ``config.orca.radius_margin`` (0 is the paper's ORCA row;
     0.15 the imitation-learning demonstrator; 0.2 the RGL test script's default). The ORCA
-    velocity is returned as is for a Box action space, or mapped to the discrete action whose
+    velocity is returned as the normalised command (velocity / v_pref) for a Box action space, or mapped to the discrete action whose
     velocity is nearest (Euclidean, m/s) for Discrete(81). Stateless between decisions.
     """
 
@@ -304,9 +289,11 @@ class ORCAPolicy(CrowdNavPolicy):
                 table_vel = self.action_table[:, :1] * np.stack([np.cos(h), np.sin(h)], axis=1)
             return int(np.argmin(np.sum((table_vel - vel) ** 2, axis=1)))
         if self.config.kinematics == "holonomic":
-            return vel
-        turn = (math.atan2(vel[1], vel[0]) - theta + math.pi) % (2 * math.pi) - math.pi
-        return np.array([math.hypot(vel[0], vel[1]), float(np.clip(turn, -UNICYCLE_MAX_TURN, UNICYCLE_MAX_TURN))])
+            action = vel
+        else:
+            turn = (math.atan2(vel[1], vel[0]) - theta + math.pi) % (2 * math.pi) - math.pi
+            action = np.array([math.hypot(vel[0], vel[1]), float(np.clip(turn, -UNICYCLE_MAX_TURN, UNICYCLE_MAX_TURN))])
+        return action_to_normalized(self.config.kinematics, action, self.config.robot_v_pref)
 
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         robot, humans, mask = (t.cpu().numpy().astype(np.float64) for t in self.observation_tensors(observation))
@@ -548,7 +535,7 @@ def load_policy(
     except (TypeError, ValueError) as e:
         raise PolicyFileError(f"{path}: invalid config: {e}") from e
     if observation_space is None:
-        observation_space = default_observation_space(config, int(layout["slots"]))
+        observation_space = make_observation_space(config, int(layout["slots"]))
     if action_space is None:
         action_space = _action_space_from_json(meta["action_space"])
     try:

@@ -268,7 +268,7 @@ def test_zero_humans_and_padded_slots(env):
         p = make_policy(name, env.observation_space, env.action_space, seed=0)
         assert env.action_space.contains(int(p.predict(empty)[0]))
     # extra padded slots (a bigger observation space) change no decision
-    big_space = rgl_agent.policies.default_observation_space(CrowdNavConfig(), 8)
+    big_space = crowdnav_env.observation.observation_space(CrowdNavConfig(), 8)
     padded = {
         "robot": obs["robot"],
         "humans": np.concatenate([obs["humans"], np.full((3, 5), 3.0, np.float32)]),

@@ -57,8 +57,8 @@ def metadata(name: str, seed: int | None = None) -> dict[str, Any]:
 
 def load_pretrained(name: str, seed: int | None = None, device: str = "cpu"):
     """A ready policy: ``orca`` (no weights; safety margin 0, the paper's ORCA row; a continuous
-    controller, its Box action is the world velocity, which for v_pref = 1 is also the
-    normalised command of ``action_type="continuous"`` envs) or one of the learned methods
+    controller, acting in ``action_type="continuous"`` envs with the normalised command
+    velocity / v_pref) or one of the learned methods
     ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``, ``mp-rgl-multistep`` from the
     shipped checkpoints (``seed``: the training seed; None = the lowest shipped). The learned
     policies act in ``Discrete(81)`` envs (``CrowdCircle-v0``) with the planning (d, w) they
