@@ -1,0 +1,277 @@
+"""Configuration fuzzing of the Gymnasium env (issue 8).
+
+Contract: every draw of settings either builds an env that runs one full episode (reset, then
+random actions until terminated or truncated, never past ``max_steps``) with finite
+observations inside ``observation_space`` and finite rewards, or raises
+``crowdnav_env.ConfigError`` (at construction or on reset: a crowd the spawner cannot place),
+all within a bounded wall time per example.
+
+The main fuzz test draws from wide but physical ranges mixed with invalid values (negative,
+zero, NaN, inf, bool, string, None, NumPy scalars, wrong types). The ``test_known_*`` tests
+below pin down the draws that currently break the contract (extreme magnitudes, large ORCA
+radius margins); they are ``xfail(strict=True)``, so they turn into failures as soon as the bug
+is fixed and the mark can be removed.
+
+``FUZZ_EXAMPLES`` (environment variable) raises the example count for a longer local run.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+import crowdnav_env
+from crowdnav_env import ConfigError
+from crowdnav_env.gym_env import CrowdNavEnv
+from crowdnav_env.reward import EVENTS
+
+EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "40"))
+WALL_LIMIT_S = 5.0  # per example: construction + reset + one full episode
+FUZZ = settings(
+    max_examples=EXAMPLES,
+    deadline=None,  # the wall time is asserted inside the test (hypothesis' deadline re-runs flakily on a shared CPU)
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    print_blob=True,
+)
+
+# ---------------------------------------------------------------------- strategies
+BAD_NUMBERS = st.sampled_from(
+    [0, 0.0, -1, -0.25, -1e-9, float("nan"), float("inf"), -float("inf"), True, False, "1", None, [1.0],
+     np.float32(0.3), complex(1, 0)]
+)
+BAD_INTS = st.sampled_from([-1, -100, 2.5, 3.0, float("nan"), True, "5", None, np.int64(3)])
+BAD_CHOICES = st.sampled_from(["", "bogus", None, 1, "Circle_Crossing", ("holonomic",)])
+BAD_BOOLS = st.sampled_from([0, 1, "yes", "False", None, np.bool_(True), 1.0])
+
+
+BAD_NONNEG = st.sampled_from([-1e-9, -0.2, float("nan"), float("inf"), True, "0.2", None])
+BAD_REWARD = st.sampled_from([float("nan"), float("inf"), -float("inf"), "1", None, True])
+
+
+def floats(lo: float, hi: float) -> st.SearchStrategy:
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+def orca_settings() -> st.SearchStrategy:
+    return st.fixed_dictionaries(
+        {},
+        optional={
+            "neighbor_dist": floats(0.1, 30.0),
+            "max_neighbors": st.integers(1, 20),
+            "time_horizon": floats(0.05, 10.0),
+            "time_horizon_obst": floats(0.05, 10.0),
+            # above ~0.5 m the inflated ORCA discs overlap at spawn: see test_known_orca_margin_*
+            "radius_margin": floats(0.0, 0.3),
+        },
+    )
+
+
+BAD_ORCA = st.one_of(
+    st.sampled_from([{"horizon": 5.0}, "orca", 5, None, {"max_neighbors": 0}, {"max_neighbors": 2.0}]),
+    st.builds(lambda k, v: {k: v}, st.sampled_from(["neighbor_dist", "time_horizon", "time_horizon_obst"]), BAD_NUMBERS),
+    st.builds(lambda v: {"radius_margin": v}, BAD_NONNEG),
+)
+
+#: setting -> (strategy of valid values, strategy of invalid values)
+SETTINGS = {
+    "scenario": (st.sampled_from(crowdnav_env.config.SCENARIOS), BAD_CHOICES),
+    "human_num": (st.integers(0, 12) | st.integers(13, 60), BAD_INTS),
+    "circle_radius": (floats(0.3, 15.0), BAD_NUMBERS),
+    "square_width": (floats(0.5, 40.0), BAD_NUMBERS),
+    "randomize_attributes": (st.booleans(), BAD_BOOLS),
+    "nonstop_human": (st.booleans(), BAD_BOOLS),
+    "robot_visible": (st.booleans(), BAD_BOOLS),
+    "kinematics": (st.sampled_from(crowdnav_env.config.KINEMATICS), BAD_CHOICES),
+    "human_policy": (st.sampled_from(crowdnav_env.config.HUMAN_POLICIES), BAD_CHOICES),
+    "action_type": (st.sampled_from(crowdnav_env.config.ACTION_TYPES), BAD_CHOICES),
+    "robot_radius": (floats(0.01, 1.5), BAD_NUMBERS),
+    "robot_v_pref": (floats(0.05, 3.0), BAD_NUMBERS),
+    "human_radius": (floats(0.01, 1.5), BAD_NUMBERS),
+    "human_v_pref": (floats(0.05, 3.0), BAD_NUMBERS),
+    "gamma": (floats(1e-6, 1.0), BAD_NUMBERS | st.sampled_from([1.0000001, 2.0])),
+    "success_reward": (floats(-10.0, 10.0), BAD_REWARD),
+    "collision_penalty": (floats(-10.0, 10.0), BAD_REWARD),
+    "discomfort_dist": (floats(0.0, 1.0), BAD_NONNEG),
+    "discomfort_penalty_factor": (floats(0.0, 10.0), BAD_NONNEG),
+    "spawn_max_attempts": (st.integers(1, 3000), BAD_INTS | st.just(0)),
+    "orca": (orca_settings(), BAD_ORCA),
+}
+
+
+@st.composite
+def env_settings(draw, *, robot_num: bool = False) -> dict:
+    """Keyword arguments for ``CrowdNavEnv`` / ``parallel_env``: a random subset of the settings
+    with valid values; in about a third of the draws one or two of them (or the time step / limit)
+    get an invalid value, or an unknown setting is added."""
+    table = dict(SETTINGS)
+    if robot_num:
+        table["robot_num"] = (st.integers(1, 4), BAD_INTS | st.just(0))
+    keys = draw(st.lists(st.sampled_from(sorted(table)), unique=True, max_size=len(table)))
+    out = {k: draw(table[k][0]) for k in sorted(keys)}
+    # time step and limit: at most ~250 steps so that a full episode fits the wall budget
+    if draw(st.integers(0, 4)) > 0:
+        out["time_step"] = draw(floats(0.02, 2.0))
+        out["time_limit"] = out["time_step"] * draw(st.floats(1.0, 250.0))
+    mode = draw(st.integers(0, 8))
+    if mode == 0:  # one or two invalid values
+        for k in draw(st.lists(st.sampled_from(sorted(table)), min_size=1, max_size=2, unique=True)):
+            out[k] = draw(table[k][1])
+    elif mode == 1:  # an invalid time step or limit
+        which = draw(st.sampled_from(["time_step", "time_limit", "limit_below_step"]))
+        if which == "limit_below_step":
+            out["time_step"] = draw(floats(0.1, 2.0))
+            out["time_limit"] = out["time_step"] * draw(st.floats(0.0, 0.999))
+        else:
+            out[which] = draw(BAD_NUMBERS)
+    elif mode == 2:  # an unknown setting
+        out[draw(st.sampled_from(["humn_num", "radius", "dt", "render", "agents"]))] = 1
+    return out
+
+
+# ---------------------------------------------------------------------- contract checks
+def assert_finite_obs(obs: dict, space, where: str) -> None:
+    assert set(obs) == {"robot", "humans", "mask"}, where
+    for k, v in obs.items():
+        assert isinstance(v, np.ndarray) and v.dtype == np.float32, f"{where}: obs[{k!r}] is {type(v)} {getattr(v, 'dtype', '')}"
+        assert np.all(np.isfinite(v)), f"{where}: non-finite obs[{k!r}] = {v}"
+    if not space.contains(obs):
+        bad = {
+            k: (obs[k][(obs[k] < space[k].low) | (obs[k] > space[k].high)].tolist())
+            for k in obs
+            if obs[k].shape == space[k].shape
+        }
+        raise AssertionError(f"{where}: observation outside observation_space: out-of-bounds values {bad}")
+
+
+class RespawnError(AssertionError):
+    """A nonstop human could not be re-spawned: step() raised ConfigError mid-episode (known bug)."""
+
+
+def step_or_respawn_error(env, action):
+    try:
+        return env.step(action)
+    except ConfigError as e:
+        if "(respawn)" in str(e):
+            raise RespawnError(f"step() raised ConfigError mid-episode: {e}") from e
+        raise
+
+
+def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> str:
+    """Apply the contract to one draw; returns 'config_error', 'spawn_error' or the end event.
+
+    respawn_bug_ok: count the known mid-episode respawn failure of nonstop humans (see
+    test_known_nonstop_respawn_raises_mid_episode) as an outcome instead of a failure."""
+    t0 = time.perf_counter()
+    try:
+        env = CrowdNavEnv(**kwargs)
+    except ConfigError as e:
+        assert str(e), "ConfigError without a message"
+        return "config_error"
+    try:
+        obs, info = env.reset(seed=seed)
+    except ConfigError as e:
+        assert "could not place" in str(e), f"reset raised an unexpected ConfigError: {e}"
+        assert time.perf_counter() - t0 < WALL_LIMIT_S, f"spawn took {time.perf_counter() - t0:.1f} s to give up"
+        return "spawn_error"
+    assert_finite_obs(obs, env.observation_space, "reset")
+    env.action_space.seed(seed)
+    max_steps = env.config.max_steps
+    for step in range(1, max_steps + 1):
+        try:
+            obs, reward, terminated, truncated, info = step_or_respawn_error(env, env.action_space.sample())
+        except RespawnError:
+            if respawn_bug_ok:
+                return "respawn_error (known bug)"
+            raise
+        where = f"step {step}/{max_steps}"
+        assert_finite_obs(obs, env.observation_space, where)
+        assert isinstance(reward, float) and math.isfinite(reward), f"{where}: reward {reward!r}"
+        assert isinstance(terminated, bool) and isinstance(truncated, bool)
+        assert info["event"] in EVENTS
+        terms = info["reward_terms"]
+        assert all(math.isfinite(t) for t in terms.values()), f"{where}: reward terms {terms}"
+        assert math.isclose(sum(terms.values()), reward, rel_tol=1e-9, abs_tol=1e-12)
+        if terminated or truncated:
+            break
+    else:
+        raise AssertionError(f"episode did not end within max_steps={max_steps}")
+    assert step == max_steps or terminated, f"truncated at step {step} before max_steps={max_steps}"
+    elapsed = time.perf_counter() - t0
+    assert elapsed < WALL_LIMIT_S, f"one episode took {elapsed:.1f} s (> {WALL_LIMIT_S} s) for {kwargs}"
+    return info["event"]
+
+
+# ---------------------------------------------------------------------- the fuzz test
+@FUZZ
+@given(kwargs=env_settings(), seed=st.integers(0, 2**32 - 1))
+def test_fuzz_gym_env_settings(kwargs, seed):
+    event(run_gym_episode(kwargs, seed, respawn_bug_ok=True))
+
+
+def test_fuzz_covers_both_outcomes():
+    """Sanity of the harness itself: the default env runs, a bad value is a ConfigError."""
+    assert run_gym_episode({}, 0) in EVENTS
+    assert run_gym_episode({"human_radius": float("nan")}, 0) == "config_error"
+    assert run_gym_episode({"human_num": 300, "circle_radius": 1.0}, 0) == "spawn_error"
+
+
+def test_step_count_limit_is_enforced():
+    """A time limit of more than 1e6 steps is refused up front instead of an endless episode."""
+    with pytest.raises(ConfigError, match="at most 1e6 steps"):
+        CrowdNavEnv(time_step=1e-6, time_limit=10.0)
+
+
+# ---------------------------------------------------------------------- known violations
+# Each of these draws is accepted by CrowdNavConfig but breaks the contract. Suggested fix (see
+# the issue 8 report): validate magnitudes in CrowdNavConfig.__post_init__ so that the state
+# bound of crowdnav_env.observation.state_bounds (positions, speeds) and the discomfort scale
+# discomfort_penalty_factor * time_step stay far inside float32 / float64 range, e.g.
+#     p, v, r = state_bounds(self); if not max(p, v, r) <= 1e6: raise ConfigError(...)
+# plus an upper bound on orca.radius_margin (or a speed clamp of the ORCA velocities).
+EXTREME = [
+    pytest.param({"circle_radius": 1e300}, id="circle_radius=1e300"),
+    pytest.param({"scenario": "square_crossing", "square_width": 1e300}, id="square_width=1e300"),
+    pytest.param({"human_v_pref": 1e300}, id="human_v_pref=1e300"),
+    pytest.param({"time_step": 1e296, "time_limit": 1e300}, id="time_step=1e296"),
+    pytest.param({"orca": {"radius_margin": 1e300}}, id="radius_margin=1e300"),
+    pytest.param(
+        {"discomfort_dist": 1.0, "discomfort_penalty_factor": 1e307, "time_step": 100.0, "time_limit": 1000.0,
+         "human_num": 2, "circle_radius": 10.0},
+        id="discomfort_penalty_factor*time_step overflows (NaN reward)",
+    ),
+]
+
+
+@pytest.mark.xfail(strict=True, reason="bug (issue 8): extreme magnitudes are accepted and overflow to inf/NaN")
+@pytest.mark.parametrize("kwargs", EXTREME)
+def test_known_extreme_magnitudes_break_contract(kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the overflow warnings are the symptom, not the check
+        run_gym_episode(kwargs, 0)
+
+
+@pytest.mark.xfail(strict=True, reason="bug (issue 8): ORCA velocities exceed v_pref when the inflated discs overlap")
+def test_known_orca_margin_leaves_observation_space():
+    """orca.radius_margin = 1 m (accepted) makes RVO2 return human speeds above v_pref, outside
+    the observation space's velocity bound (seen within 30 seeds of 10 humans)."""
+    for seed in range(30):
+        run_gym_episode({"orca": {"radius_margin": 1.0}, "human_num": 10}, seed)
+
+
+@pytest.mark.xfail(strict=True, raises=RespawnError, reason="bug (issue 8): a nonstop human that cannot be re-spawned aborts the episode")
+def test_known_nonstop_respawn_raises_mid_episode():
+    """20 nonstop humans on the default 4 m circle: reset places them all, but in most of 20
+    episodes a human reaching its goal cannot be re-placed within spawn_max_attempts and
+    ``step()`` raises ConfigError in the middle of the episode (an unattended training run dies
+    hours in). Suggested fix (crowdnav_env/sim.py, nonstop branch of step): catch the
+    ConfigError of respawn_human and leave the human standing at its goal (velocity 0), trying
+    again on the next step."""
+    for seed in range(20):
+        run_gym_episode({"human_num": 20, "nonstop_human": True, "time_limit": 60.0}, seed)
