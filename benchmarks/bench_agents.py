@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -34,27 +32,15 @@ import crowdnav_env  # noqa: F401
 import rgl_agent
 from crowdnav_env import CrowdNavConfig
 
+from benchmarks.common import machine, write_atomic
+
 RESULTS = Path(__file__).resolve().parent / "results"
 HUMANS = (5, 10, 20)
 BATCHES = (16, 64)
 
 
-def machine() -> dict[str, str | int]:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "nproc": os.cpu_count() or 0,
-        "cpu": cpu,
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-    }
+def machine_info() -> dict[str, str | int]:
+    return {**machine(), "torch": torch.__version__, "torch_threads": torch.get_num_threads()}
 
 
 def observations(human_num: int, n: int, seed: int = 0) -> list[dict[str, np.ndarray]]:
@@ -119,7 +105,7 @@ def run(repeats: int, calls: int) -> list[dict]:
 
 def write(rows: list[dict], info: dict, command: str) -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "agents_speed.json").write_text(json.dumps({"command": command, "machine": info, "rows": rows}, indent=2) + "\n")
+    write_atomic(RESULTS / "agents_speed.json", json.dumps({"command": command, "machine": info, "rows": rows}, indent=2) + "\n")
     lines = [
         "# rgl_agent decision speed",
         "",
@@ -153,7 +139,7 @@ def write(rows: list[dict], info: dict, command: str) -> None:
         "network calls per decision.",
         "",
     ]
-    (RESULTS / "agents_speed.md").write_text("\n".join(lines))
+    write_atomic(RESULTS / "agents_speed.md", "\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -166,7 +152,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.quick:
         args.repeats, args.calls = 3, 10
     torch.set_num_threads(1)
-    info = machine()
+    info = machine_info()
     rows = run(args.repeats, args.calls)
     if not args.no_write:
         write(rows, info, "python benchmarks/bench_agents.py " + " ".join(argv if argv is not None else sys.argv[1:]))

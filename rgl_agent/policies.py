@@ -28,7 +28,6 @@ import pyrvo
 import torch
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.humans import preferred_velocity
-from crowdnav_env.gym_env import make_action_space
 from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table, action_to_normalized
 from crowdnav_env.observation import observation_space as make_observation_space
 from crowdnav_env.reward import RewardFunction
