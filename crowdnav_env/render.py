@@ -1,13 +1,27 @@
 """Frames of a scene (matplotlib, lazy): robot, humans with indices, goal, velocity arrows, clock,
-and the discomfort zone. The env's frames never carry policy overlays."""
+and the discomfort zone. The env's frames never carry policy overlays.
+
+A :class:`Scene` is a plain snapshot of what is drawn; it is built from the simulator
+(:meth:`Scene.from_sim`, what the env's ``render()`` uses) or from an observation
+(:meth:`Scene.from_observation`, what a tool driving the env through its public API uses).
+:func:`draw_scene` draws one into any matplotlib axes, so that other packages (``rgl_agent.viz``)
+can put overlays on top of exactly the same picture without the env knowing about them.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from .config import CrowdNavConfig
 
-__all__ = ["SceneRenderer", "require_matplotlib"]
+__all__ = ["Scene", "SceneRenderer", "draw_scene", "scene_extent", "figure_to_array", "require_matplotlib"]
+
+ROBOT_COLOR = "gold"
+HUMAN_COLOR = "tab:blue"
+GOAL_COLOR = "red"
+DISCOMFORT_COLOR = "orange"
 
 
 def require_matplotlib():
@@ -16,6 +30,95 @@ def require_matplotlib():
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ImportError("rendering needs matplotlib: pip install 'crowdnav-rgl[render]'") from exc
     return matplotlib
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What one frame shows. World frame, metres, m/s, seconds.
+
+    robot_position (K, 2), robot_velocity (K, 2), robot_radius (K,), robot_goal (K, 2),
+    robot_theta (K,), robot_active (K,) bool; human_position (N, 2), human_velocity (N, 2),
+    human_radius (N,) for the real humans only, and human_index (N,) int: each one's row in the
+    observation (the index shown on the human, and its node ``j + 1`` in a relation matrix);
+    time: the clock in s.
+    """
+
+    robot_position: np.ndarray
+    robot_velocity: np.ndarray
+    robot_radius: np.ndarray
+    robot_goal: np.ndarray
+    robot_theta: np.ndarray
+    robot_active: np.ndarray
+    human_position: np.ndarray
+    human_velocity: np.ndarray
+    human_radius: np.ndarray
+    human_index: np.ndarray
+    time: float
+
+    @classmethod
+    def from_sim(cls, sim) -> "Scene":
+        """A copy of the simulator's current state (every human, indices 0..N-1)."""
+        r, h = sim.robots, sim.humans
+        return cls(
+            r.position.copy(), r.velocity.copy(), r.radius.copy(), r.goal.copy(), r.theta.copy(),
+            np.asarray(sim.robot_active, dtype=bool).copy(),
+            h.position.copy(), h.velocity.copy(), h.radius.copy(), np.arange(len(h)), float(sim.time),
+        )
+
+    @classmethod
+    def from_observation(cls, observation: dict, time: float = 0.0) -> "Scene":
+        """From one observation of the Gymnasium env (robot (9,), humans (N, 5), mask (N,)):
+        only the rows whose mask is set are drawn, labelled with their row index."""
+        robot = np.asarray(observation["robot"], dtype=np.float64).reshape(-1, 9)
+        humans = np.asarray(observation["humans"], dtype=np.float64)
+        mask = np.asarray(observation["mask"]) > 0.5
+        index = np.flatnonzero(mask)
+        real = humans[index]
+        return cls(
+            robot[:, 0:2].copy(), robot[:, 2:4].copy(), robot[:, 4].copy(), robot[:, 5:7].copy(), robot[:, 8].copy(),
+            np.ones(robot.shape[0], dtype=bool),
+            real[:, 0:2].copy(), real[:, 2:4].copy(), real[:, 4].copy(), index, float(time),
+        )
+
+
+def scene_extent(config: CrowdNavConfig) -> float:
+    """Half-width in m of the square view that holds the scenario."""
+    if config.scenario == "circle_crossing":
+        return config.circle_radius + 1.5
+    return config.square_width / 2 + 1.0
+
+
+def draw_scene(ax, scene: Scene, config: CrowdNavConfig, extent: float | None = None, title: str | None = None) -> None:
+    """Draw ``scene`` into ``ax`` (cleared first): humans (blue circles with their index and
+    velocity arrow), robots (gold discs, grey once they have left, with the dashed discomfort
+    zone of radius r + ``discomfort_dist`` and a velocity arrow), goals (red stars) and the time."""
+    from matplotlib.patches import Circle
+
+    half = scene_extent(config) if extent is None else extent
+    ax.clear()
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    for p, v, r, j in zip(scene.human_position, scene.human_velocity, scene.human_radius, scene.human_index):
+        ax.add_patch(Circle(p, r, facecolor="none", edgecolor=HUMAN_COLOR, lw=1.5))
+        ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color=HUMAN_COLOR, length_includes_head=True)
+        ax.text(p[0], p[1], str(int(j)), ha="center", va="center", fontsize=8, color="black")
+    for p, v, r, g, active in zip(scene.robot_position, scene.robot_velocity, scene.robot_radius, scene.robot_goal,
+                                  scene.robot_active):
+        color = ROBOT_COLOR if active else "lightgrey"
+        ax.add_patch(Circle(p, r + config.discomfort_dist, facecolor="none", edgecolor=DISCOMFORT_COLOR, ls="--", lw=0.8))
+        ax.add_patch(Circle(p, r, facecolor=color, edgecolor="black", lw=1.0))
+        ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color="black", length_includes_head=True)
+        ax.plot(*g, marker="*", color=GOAL_COLOR, markersize=14)
+    ax.set_title(f"t = {scene.time:.2f} s" if title is None else title)
+
+
+def figure_to_array(fig) -> np.ndarray:
+    """Draw ``fig`` and return its pixels, (H, W, 3) uint8."""
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
 class SceneRenderer:
@@ -38,35 +141,16 @@ class SceneRenderer:
             FigureCanvasAgg(self.fig)
             self.ax = self.fig.add_subplot(1, 1, 1)
         del matplotlib
-        half = (config.circle_radius + 1.5) if config.scenario == "circle_crossing" else config.square_width / 2 + 1.0
-        self.extent = half
+        self.extent = scene_extent(config)
 
     def draw(self, sim) -> np.ndarray:
-        from matplotlib.patches import Circle
+        """The frame of the simulator's current state."""
+        return self.draw_scene(Scene.from_sim(sim))
 
-        ax, cfg = self.ax, self.config
-        ax.clear()
-        ax.set_xlim(-self.extent, self.extent)
-        ax.set_ylim(-self.extent, self.extent)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        robots, humans = sim.robots, sim.humans
-        for j in range(len(humans)):
-            p, v, r = humans.position[j], humans.velocity[j], humans.radius[j]
-            ax.add_patch(Circle(p, r, facecolor="none", edgecolor="tab:blue", lw=1.5))
-            ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color="tab:blue", length_includes_head=True)
-            ax.text(p[0], p[1], str(j), ha="center", va="center", fontsize=8, color="black")
-        for i in range(len(robots)):
-            p, v, r = robots.position[i], robots.velocity[i], robots.radius[i]
-            color = "gold" if sim.robot_active[i] else "lightgrey"
-            ax.add_patch(Circle(p, r + cfg.discomfort_dist, facecolor="none", edgecolor="orange", ls="--", lw=0.8))
-            ax.add_patch(Circle(p, r, facecolor=color, edgecolor="black", lw=1.0))
-            ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color="black", length_includes_head=True)
-            ax.plot(*robots.goal[i], marker="*", color="red", markersize=14)
-        ax.set_title(f"t = {sim.time:.2f} s")
-        self.fig.canvas.draw()
-        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+    def draw_scene(self, scene: Scene) -> np.ndarray:
+        """The frame of a :class:`Scene` (no overlays)."""
+        draw_scene(self.ax, scene, self.config, self.extent)
+        frame = figure_to_array(self.fig)
         if self.interactive:
             self._plt.pause(0.001)
         return frame
