@@ -33,14 +33,14 @@ def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, 
     if isinstance(action_space, spaces.Discrete):
         if type(action) is int and 0 <= action < action_space.n:  # the common case, fast
             return table[action]
-        a = np.asarray(action)
+        a = _as_array(action, None, f"an integer in [0, {action_space.n})")
         if a.shape not in ((), (1,)) or not (np.issubdtype(a.dtype, np.integer) or _is_integral_float(a)):
             raise ValueError(f"action must be an integer in [0, {action_space.n}), got {action!r}")
         index = int(a.reshape(()))
         if not 0 <= index < action_space.n:
             raise ValueError(f"action must be an integer in [0, {action_space.n}), got {index}")
         return table[index]
-    a = np.asarray(action, dtype=np.float64)
+    a = _as_array(action, np.float64, f"a finite array of real numbers of shape {action_space.shape}")
     if a.shape != action_space.shape:
         raise ValueError(f"action must have shape {action_space.shape}, got shape {a.shape}: {action!r}")
     if not np.all(np.isfinite(a)):
@@ -48,7 +48,20 @@ def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, 
     low, high = action_space.low, action_space.high
     if np.any(a < low - 1e-6) or np.any(a > high + 1e-6):
         raise ValueError(f"action {a.tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]")
+    a = np.minimum(np.maximum(a, low), high)  # the 1e-6 tolerance must not exceed the speed limits
     return normalized_to_action(kinematics, a, v_pref)
+
+
+def _as_array(action: Any, dtype: Any, expected: str) -> np.ndarray:
+    """``np.asarray(action, dtype)``, with a ValueError naming the action for anything that is not
+    real numbers (ragged lists, dicts, strings, complex numbers) instead of NumPy's TypeError."""
+    try:
+        a = np.asarray(action)
+        if dtype is not None and a.dtype.kind in "cSUV":
+            raise TypeError(f"{a.dtype} values")
+        return a if dtype is None else np.asarray(a, dtype=dtype)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"action must be {expected}, got {action!r} ({e})") from e
 
 
 def _is_integral_float(a: np.ndarray) -> bool:
