@@ -247,8 +247,7 @@ def value_heatmap(ax, values: np.ndarray, chosen: int | None = None, kinematics:
     if hi <= lo:
         hi = lo + 1e-9
     norm = Normalize(lo, hi)
-    cm = matplotlib.colormaps[cmap].copy()
-    cm.set_bad("white")
+    cm = matplotlib.colormaps[cmap].with_extremes(bad="white")
     centres, step = _heading_centres(kinematics, robot_theta)
     theta_edges = np.concatenate([centres - step / 2, centres[-1:] + step / 2])
     r_edges = np.arange(1, N_SPEEDS + 2, dtype=np.float64)  # ring s spans [1 + s, 2 + s]
