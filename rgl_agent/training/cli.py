@@ -29,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="run folder (created; resumed if it holds the same run)")
     p.add_argument("--overwrite", action="store_true", help="delete the run folder's contents first")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--stop-after-minutes", type=float, default=None,
+                   help="wall-clock budget: RL stops after the current round with a validation and a checkpoint "
+                        "(re-run the command to continue)")
     p.add_argument("--env", default=None, help="JSON dict of env settings (CrowdNavConfig fields)")
     defaults = TrainConfig()
     hints = typing.get_type_hints(TrainConfig)
@@ -68,9 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, RunFolderError) as e:
         print(f"crowdnav-train: error: {e}", file=sys.stderr)
         return 2
-    trainer.learn()
+    trainer.learn(stop_after_s=None if args.stop_after_minutes is None else 60 * args.stop_after_minutes)
     report = trainer.timing_report()
-    print(json.dumps({"out": args.out, "best_val_avg_return": trainer.state["best_val"],
+    print(json.dumps({"out": args.out, "stopped_early": trainer.stopped_early,
+                      "rl_episodes_done": trainer.state["rl_episodes"], "best_val_avg_return": trainer.state["best_val"],
                       "best_episode": trainer.state["best_episode"], "timing": report}, indent=2))
     return 0
 

@@ -59,6 +59,15 @@ def episode_seed(seed: int, phase: int, index: int) -> int:
     return lo + derive_seed(seed, phase, index) % (hi - lo)
 
 
+def _adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel where this torch has it (one kernel for all parameters:
+    ~1 ms less per update than the per-parameter loop at these sizes)."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
+
+
 class _CSV:
     def __init__(self, path: Path, fields: list[str]) -> None:
         self.path, self.fields = path, fields
@@ -120,7 +129,7 @@ class Trainer:
         self.motion_net = self.policy.motion_net
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
         params = list(self.value_net.parameters()) + (list(self.motion_net.parameters()) if self.motion_net is not None else [])
-        self.optimizer = torch.optim.Adam(params, lr=cfg.il_lr)
+        self.optimizer = _adam(params, cfg.il_lr)
         self.memory = ReplayMemory(cfg.memory_capacity, self.slots)
         self.gamma = cfg.env.gamma_step
         self.state: dict[str, Any] = {"stage": "start", "il_epoch": 0, "rl_episodes": 0, "best_val": -math.inf,
@@ -190,10 +199,15 @@ class Trainer:
         self.memory.load_state_dict(ck["memory"])
 
     # ------------------------------------------------------------------ SB3-style API
-    def learn(self, progress_bar: bool | None = None) -> "Trainer":
-        """Run (or resume) the whole schedule: IL demonstrations, IL epochs, RL episodes."""
+    def learn(self, progress_bar: bool | None = None, stop_after_s: float | None = None) -> "Trainer":
+        """Run (or resume) the whole schedule: IL demonstrations, IL epochs, RL episodes.
+
+        stop_after_s: wall-clock budget in s; once spent, RL stops after the current round with
+        a checkpoint (the run stays resumable and not "done"; ``self.stopped_early`` is set)."""
         if progress_bar is not None:
             self.progress = progress_bar
+        self._deadline = None if stop_after_s is None else time.perf_counter() + stop_after_s
+        self.stopped_early = False
         st = self.state
         if st["stage"] == "start":
             self._collect_demonstrations()
@@ -210,6 +224,8 @@ class Trainer:
             self._checkpoint()
         if st["stage"] in ("rl", "done"):
             self._reinforcement_learning()
+            if self.stopped_early:
+                return self
             st["stage"] = "done"
             self._checkpoint()
             if self.out is not None:
@@ -382,6 +398,12 @@ class Trainer:
                 validated = True
             if validated or crossed(cfg.checkpoint_interval):
                 self._checkpoint()
+            if self._deadline is not None and time.perf_counter() > self._deadline and st["rl_episodes"] < cfg.rl_episodes:
+                self.stopped_early = True
+                if not validated:
+                    self._validate()
+                self._checkpoint()
+                break
         bar.close()
 
     def _validate(self) -> dict[str, float] | None:
