@@ -31,12 +31,12 @@ __all__ = ["FrameRenderer", "draw_overlays", "decision_figure", "VALUE_KINDS"]
 VALUE_KINDS = ("action", "planned")
 
 
-def _new_figure(width_px: int, height_px: int):
+def _new_figure(width_px: int, height_px: int, dpi: float = 100.0):
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width_px / 100, height_px / 100), dpi=100)
+    fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
     FigureCanvasAgg(fig)
     return fig
 
@@ -71,6 +71,15 @@ def _heatmap_values(explanation: Explanation, values: str) -> tuple[np.ndarray, 
     return explanation.action_values, expanded
 
 
+def _exact_shape(frame: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+    """Crop or edge-pad by the pixel a fractional dpi can gain or lose."""
+    h, w = shape[:2]
+    frame = frame[:h, :w]
+    if frame.shape[:2] != (h, w):
+        frame = np.pad(frame, ((0, h - frame.shape[0]), (0, w - frame.shape[1]), (0, 0)), mode="edge")
+    return np.ascontiguousarray(frame)
+
+
 class FrameRenderer:
     """RGB frames (uint8) of scenes with a policy's overlays.
 
@@ -91,14 +100,16 @@ class FrameRenderer:
         self.relation, self.attention, self.predictions = relation, attention, predictions
         self.values, self.relation_key, self.max_width = values, relation_key, max_width
         width = 2 * self.size if self.heatmap else self.size
-        self.fig = _new_figure(width, self.size)
+        # the layout is that of a 480-pixel frame at 100 dpi, scaled: fonts grow with the frame
+        self.fig = _new_figure(width, self.size, dpi=100.0 * self.size / 480)
         frac = self.size / width
-        self.ax = self.fig.add_axes([0.12 * frac, 0.1, 0.84 * frac, 0.8])
+        self.ax = self.fig.add_axes([0.12 * frac, 0.13, 0.84 * frac, 0.78])
         self.hax = self.cax = None
         if self.heatmap:
             self.hax = self.fig.add_axes([0.5 + 0.08 * frac, 0.12, 0.7 * frac, 0.7], projection="polar")
             self.cax = self.fig.add_axes([0.5 + 0.88 * frac, 0.15, 0.03 * frac, 0.64])
         self.extent = scene_extent(config)
+        self._caption = self.fig.text(0.01, 0.01, "", fontsize=6, color="dimgrey", ha="left", va="bottom")
         self.last_heatmap: HeatmapArtists | None = None
         self.last_edges: list = []
 
@@ -106,11 +117,30 @@ class FrameRenderer:
     def frame_shape(self) -> tuple[int, int, int]:
         return (self.size, 2 * self.size if self.heatmap else self.size, 3)
 
+    def _caption_for(self, e: Explanation | None) -> str:
+        if e is None:
+            return ""
+        parts = []
+        a = getattr(e, self.relation_key) if self.relation else None
+        if a is not None:
+            which = "f_V" if self.relation_key == "relation" else "f_P"
+            parts.append(f"lines: relation A of {which}, width = strength (dark: robot row)")
+        if self.attention and e.attention is not None:
+            parts.append("red: attention")
+        if self.predictions and e.predicted_humans is not None:
+            parts.append(f"purple: humans {len(e.predicted_humans)} step(s) ahead along the plan")
+        if self.heatmap:
+            parts.append("star: chosen action")
+        if e.value is not None:
+            parts.append(f"V(s) = {e.value:.3f}")
+        return "; ".join(parts)
+
     def draw(self, scene: Scene, explanation: Explanation | None = None, title: str | None = None,
              note: str | None = None) -> np.ndarray:
         """The frame of ``scene`` with the overlays of ``explanation`` (None: no overlays)."""
         draw_scene(self.ax, scene, self.config, self.extent, title)
         self.last_heatmap, self.last_edges = None, []
+        self._caption.set_text(self._caption_for(explanation))
         if explanation is not None:
             drawn = draw_overlays(self.ax, scene, explanation, self.config, self.relation, self.relation_key,
                                   self.attention, self.predictions, self.max_width)
@@ -129,7 +159,7 @@ class FrameRenderer:
                 self.cax.clear()
                 self.cax.set_axis_off()
                 self.hax.text(0.5, 0.5, note or "no decision", transform=self.hax.transAxes, ha="center", va="center")
-        frame = figure_to_array(self.fig)
+        frame = _exact_shape(figure_to_array(self.fig), self.frame_shape)
         if self.heatmap and explanation is None:
             self.hax.set_axis_on()
             self.cax.set_axis_on()
