@@ -304,3 +304,15 @@ def test_gallery_script_on_untrained_weights(tmp_path):
     assert rc == 0
     for name in ("mp_rgl_crossing.gif", "mp_rgl_trajectory.png", "value_heatmap_d1_vs_d2.png", "gallery.json"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_heatmap_unicycle_headings_are_relative_to_the_robot():
+    from crowdnav_env.kinematics import heading_samples as hs
+
+    ax = _axes(polar=True)
+    hm = value_heatmap(ax, np.linspace(0, 1, N_ACTIONS), chosen=0, kinematics="unicycle", robot_theta=1.0)
+    coords = hm.mesh.get_coordinates()
+    centre_theta = 0.5 * (coords[:-1, 0, 0] + coords[1:, 0, 0])
+    np.testing.assert_allclose(centre_theta, 1.0 + hs("unicycle"))
+    t, r = hm.marker.get_data()
+    assert r[0] == 0.0  # the stop action is the centre disc
