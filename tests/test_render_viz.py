@@ -316,3 +316,17 @@ def test_heatmap_unicycle_headings_are_relative_to_the_robot():
     np.testing.assert_allclose(centre_theta, 1.0 + hs("unicycle"))
     t, r = hm.marker.get_data()
     assert r[0] == 0.0  # the stop action is the centre disc
+
+
+def test_trajectory_plot_labels_positions_every_few_steps(tmp_path):
+    from rgl_agent.viz import plot_trajectory
+
+    env = _env()
+    ep = run_episode(env, _policy(env, "orca"), seed=4, max_steps=7)
+    assert all(e is None for e in ep.explanations)  # ORCA explains nothing: scenes only
+    fig = plot_trajectory(ep, env.unwrapped.config, every=3, path=tmp_path / "t.png")
+    labels = [t.get_text() for t in fig.axes[0].texts]
+    n = len(ep.scenes[0].human_index) + 1  # every human and the robot carry the time
+    for t in (0, 3, 6, 7):  # every 3 steps and the last one
+        assert labels.count(f"{ep.scenes[t].time:.1f}") == n
+    assert (tmp_path / "t.png").stat().st_size > 0
