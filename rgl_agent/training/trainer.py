@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from crowdnav_env import TRAIN_SEED_RANGE, benchmark_seeds
 
+from ..nets import MPRGLValueNetwork
 from ..policies import ORCAPolicy, PlanningPolicy, make_policy
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from .config import TrainConfig
@@ -132,6 +133,7 @@ class Trainer:
         self.optimizer = _adam(params, cfg.il_lr)
         self.memory = ReplayMemory(cfg.memory_capacity, self.slots)
         self.gamma = cfg.env.gamma_step
+        self._zero = torch.zeros(())
         self.state: dict[str, Any] = {"stage": "start", "il_epoch": 0, "rl_episodes": 0, "best_val": -math.inf,
                                       "best_episode": -1, "il_kept": 0}
         self.timing: dict[str, float] = {"il_collect_s": 0.0, "il_train_s": 0.0, "rl_collect_s": 0.0,
@@ -253,26 +255,51 @@ class Trainer:
 
     # ------------------------------------------------------------------ updates
     def _value(self, net: torch.nn.Module, robot, humans, mask) -> torch.Tensor:
+        """V of plain states robot (B, 9), humans (B, N, 5), mask (B, N) -> (B,)."""
+        if isinstance(net, MPRGLValueNetwork):
+            # one robot state per graph: the plain relational graph (robot row only) is the same
+            # function as the planner's shared-human path and cheaper to differentiate
+            return net.head(net.graph(robot, humans, mask, robot_row_only=True)[0][..., 0, :])[..., 0]
         return net(robot[:, None], humans, mask)[:, 0]
 
-    def _update(self, idx: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One fused Adam step on the value loss (and the motion loss for MP-RGL)."""
-        m = self.memory
-        robot, humans, mask = m.robot[idx], m.humans[idx], m.mask[idx]
+    def _step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
+        """One fused Adam step on the value loss plus (MP-RGL) the motion loss: both networks'
+        parameters are disjoint, so one optimiser over the sum equals two separate updates."""
         v = self._value(self.value_net, robot, humans, mask)
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
         if self.motion_net is not None:
             pred = self.motion_net(robot, humans, mask)[0]
             w = mask[..., None]
-            loss_m = (((pred - m.next_humans[idx]) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
+            loss_m = (((pred - next_humans) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
             loss = loss + self.config.motion_loss_weight * loss_m
         else:
-            loss_m = torch.zeros(())
+            loss_m = self._zero
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
         return loss_v.detach(), loss_m.detach()
+
+    def _train_on(self, idx: torch.Tensor, target_fn) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """Updates on the minibatches idx (U, B) of memory rows: every tensor of all U minibatches
+        is gathered in one indexing op per field (no per-sample Python work), ``target_fn(idx)``
+        gives their value targets (U, B) at once (the target network is fixed meanwhile)."""
+        m = self.memory
+        robot, humans, mask = m.robot[idx], m.humans[idx], m.mask[idx]
+        nxt = m.next_humans[idx] if self.motion_net is not None else [None] * len(idx)
+        target = target_fn(idx)
+        lv, lm = [], []
+        for u in range(len(idx)):
+            a, b = self._step(robot[u], humans[u], mask[u], target[u], nxt[u])
+            lv.append(a)
+            lm.append(b)
+        return lv, lm
+
+    def _update(self, idx: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One update on memory rows ``idx`` (B,) towards ``target`` (B,)."""
+        m = self.memory
+        return self._step(m.robot[idx], m.humans[idx], m.mask[idx], target,
+                          m.next_humans[idx] if self.motion_net is not None else None)
 
     def _update_target(self) -> None:
         self.target_net.load_state_dict(self.value_net.state_dict())
@@ -324,9 +351,13 @@ class Trainer:
             g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_SHUFFLE, epoch))
             perm = torch.randperm(n, generator=g)
             lv, lm = [], []
-            for i in range(0, n, cfg.batch_size):
-                idx = perm[i : i + cfg.batch_size]
-                a, b = self._update(idx, mc[idx])
+            full = n // cfg.batch_size * cfg.batch_size
+            if full:
+                a, b = self._train_on(perm[:full].view(-1, cfg.batch_size), lambda idx: mc[idx])
+                lv += a
+                lm += b
+            if full < n:  # the last, smaller minibatch
+                a, b = self._update(perm[full:], mc[perm[full:]])
                 lv.append(a)
                 lm.append(b)
             dt = time.perf_counter() - t0
@@ -367,12 +398,9 @@ class Trainer:
             m = self.memory
             for j, e in enumerate(episodes):
                 lv, lm = [], []
-                for _ in range(cfg.train_batches):
-                    idx = m.sample_indices(cfg.batch_size, g)
-                    target = td_targets(m.reward[idx], m.next_value[idx], m.done[idx], self.gamma)
-                    a, b = self._update(idx, target)
-                    lv.append(a)
-                    lm.append(b)
+                if cfg.train_batches:
+                    idx = torch.randint(0, len(m), (cfg.train_batches, cfg.batch_size), generator=g)
+                    lv, lm = self._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], self.gamma))
                 self.timing["rl_updates"] += len(lv)
                 row = self._episode_row("rl", done0 + j, e, eps_rates[j], True, t0)
                 if lv:
