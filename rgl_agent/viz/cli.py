@@ -173,7 +173,9 @@ def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0
 def build_parser() -> argparse.ArgumentParser:
     from rgl_agent import POLICY_NAMES
 
-    p = argparse.ArgumentParser(prog="crowdnav-render", description=__doc__.split("\n\n")[0],
+    parts = __doc__.split("\n\n")
+    p = argparse.ArgumentParser(prog="crowdnav-render", description=parts[0].replace("``", ""),
+                                epilog=parts[1] + "\n" + parts[2].replace("::", ":"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--method", required=True, choices=POLICY_NAMES)
     p.add_argument("--seed", type=int, default=0, help="episode seed (env.reset(seed=...)); default 0")
