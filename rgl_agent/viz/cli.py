@@ -175,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parts = __doc__.split("\n\n")
     p = argparse.ArgumentParser(prog="crowdnav-render", description=parts[0].replace("``", ""),
-                                epilog=parts[1] + "\n" + parts[2].replace("::", ":"),
+                                epilog=(parts[1] + "\n" + parts[2]).replace("::", ":"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--method", required=True, choices=POLICY_NAMES)
     p.add_argument("--seed", type=int, default=0, help="episode seed (env.reset(seed=...)); default 0")
