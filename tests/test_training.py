@@ -216,3 +216,27 @@ def test_load_pretrained_errors():
     with pytest.raises(FileNotFoundError, match="seed"):
         load_pretrained("rgl-linear", seed=987654)
     assert set(PRETRAINED_NAMES) == set(POLICY_NAMES)
+
+
+def test_fused_mp_rgl_update_equals_the_eager_one(tmp_path):
+    """The stacked f_V + f_P pass computes the same losses and steps as the two eager networks,
+    and the policy's modules (planner, save/load) see the optimised weights."""
+    cfg = tiny(method="mp-rgl-multistep", il_epochs=0, rl_episodes=0, val_episodes=0)
+    a = Trainer(cfg, None, progress=False).learn()
+    b = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
+    assert a.fused is not None and b.fused is None
+    idx = torch.randint(0, len(a.memory), (5, 20), generator=torch.Generator().manual_seed(0))
+    la, ma = a._train_on(idx, lambda i: a.memory.mc_value[i])
+    lb, mb = b._train_on(idx, lambda i: b.memory.mc_value[i])
+    torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(torch.stack(ma), torch.stack(mb), rtol=1e-5, atol=1e-7)
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()
+    assert any(not torch.equal(x, y) for x, y in zip(sa.values(), Trainer(cfg, None, progress=False).policy.state_dict().values()))
+    for k in sa:
+        torch.testing.assert_close(sa[k], sb[k], rtol=1e-4, atol=1e-5)
+    a.save(tmp_path / "p.safetensors")
+    from rgl_agent import load_policy
+
+    p = load_policy(tmp_path / "p.safetensors")
+    for k, v in p.state_dict().items():
+        assert torch.equal(v, sa[k])

@@ -47,6 +47,8 @@ class TrainConfig:
     updated after each round of ``num_envs`` episodes, ``train_batches`` per episode).
     checkpoint_interval: RL episodes between resumable checkpoints.
     planning_depth / planning_width: None = the method's own (d, w) (multistep: 2, 2).
+    fused_update: MP-RGL only: run f_V's and f_P's relational graphs as one stacked pass in the
+    updates (same function, fewer ops; :mod:`rgl_agent.training.fused`).
     mask_terminal: the planner drops the bootstrap after a predicted collision or success
     (consistent with the done-masked TD target).
     """
@@ -79,6 +81,7 @@ class TrainConfig:
     planning_width: int | None = None
     mask_terminal: bool = True
     motion_loss_weight: float = 1.0
+    fused_update: bool = True
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
 
     def __post_init__(self) -> None:
@@ -109,6 +112,8 @@ class TrainConfig:
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
                 raise TrainConfigError(f"{name} must be None or an integer >= 1, got {v!r}")
+        if not isinstance(self.fused_update, bool):
+            raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
         if not isinstance(self.mask_terminal, bool):
             raise TrainConfigError(f"mask_terminal must be True or False, got {self.mask_terminal!r}")
         if not isinstance(self.env, CrowdNavConfig):

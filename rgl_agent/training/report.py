@@ -168,6 +168,31 @@ def ship_run(run_dir: Path, test: Path | None = None, note: str = "", dest: Path
     return dest / f"{name}.safetensors"
 
 
+PAPER_TABLE1 = {  # REFERENCE section 5: circle crossing, 5 humans, invisible robot, 500 test cases
+    "orca": ("0.43", "0.57", "2.93", "0.081", "0.604"),
+    "lm-sarl-linear": ("0.90 +- 0.02", "0.09 +- 0.02", "3.15 +- 0.24", "0.506 +- 0.018", "0.179"),
+    "rgl-linear": ("0.92 +- 0.02", "0.04 +- 0.03", "2.35 +- 0.13", "0.541 +- 0.014", "0.144"),
+    "mp-rgl-onestep": ("0.93 +- 0.02", "0.03 +- 0.02", "2.15 +- 0.13", "0.551 +- 0.025", "0.134"),
+    "mp-rgl-multistep": ("0.96 +- 0.02", "0.02 +- 0.01", "1.86 +- 0.07", "0.591 +- 0.009", "0.094"),
+}
+
+
+def table(results: list[Path]) -> str:
+    """Markdown rows: measured (this repo) beside the paper's Table 1, one row per result JSON."""
+    lines = ["| method | source | Success | Collision | Timeout | Extra Time (s) | Avg. Return | Max Diff. | discomfort /s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for p in results:
+        r = json.loads(Path(p).read_text())
+        m = r["method"]
+        label = m + (f" (margin {r['safety_margin']})" if m == "orca" else "")
+        if m in PAPER_TABLE1 and not (m == "orca" and r.get("safety_margin", 0) != 0):
+            ps = PAPER_TABLE1[m]
+            lines.append(f"| {label} | paper | {ps[0]} | {ps[1]} | | {ps[2]} | {ps[3]} | {ps[4]} | |")
+        lines.append(f"| {label} | measured | {r['success']:.3f} | {r['collision']:.3f} | {r['timeout']:.3f} | "
+                     f"{r['extra_time']:.2f} | {r['avg_return']:.3f} | {r['max_diff']:.3f} | {r['discomfort_per_s']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m rgl_agent.training.report")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -184,7 +209,12 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("run_dir")
     s.add_argument("--test", default=None)
     s.add_argument("--note", default="")
+    tb = sub.add_parser("table")
+    tb.add_argument("results", nargs="+")
     a = p.parse_args(argv)
+    if a.cmd == "table":
+        print(table([Path(x) for x in a.results]), end="")
+        return 0
     if a.cmd == "evaluate":
         r = evaluate_file(a.policy, a.split, a.margin, a.num_envs)
         Path(a.out).write_text(json.dumps(r, indent=2) + "\n")

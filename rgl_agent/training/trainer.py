@@ -32,6 +32,7 @@ from ..nets import MPRGLValueNetwork
 from ..policies import ORCAPolicy, PlanningPolicy, make_policy
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from .config import TrainConfig
+from .fused import FusedMPRGL, can_fuse
 from .memory import ReplayMemory, td_targets
 from .rollout import Episode, discounted_returns, evaluate, make_envs, orca_chooser, planner_chooser, run_episodes
 
@@ -129,7 +130,11 @@ class Trainer:
         self.value_net = self.policy.value_net
         self.motion_net = self.policy.motion_net
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
-        params = list(self.value_net.parameters()) + (list(self.motion_net.parameters()) if self.motion_net is not None else [])
+        self.fused = FusedMPRGL(self.value_net, self.motion_net) if cfg.fused_update and can_fuse(self.value_net, self.motion_net) else None
+        if self.fused is not None:
+            params = list(self.fused.parameters())
+        else:
+            params = list(self.value_net.parameters()) + (list(self.motion_net.parameters()) if self.motion_net is not None else [])
         self.optimizer = _adam(params, cfg.il_lr)
         self.memory = ReplayMemory(cfg.memory_capacity, self.slots)
         self.gamma = cfg.env.gamma_step
@@ -265,11 +270,14 @@ class Trainer:
     def _step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
         """One fused Adam step on the value loss plus (MP-RGL) the motion loss: both networks'
         parameters are disjoint, so one optimiser over the sum equals two separate updates."""
-        v = self._value(self.value_net, robot, humans, mask)
+        if self.fused is not None:
+            v, pred = self.fused(robot, humans, mask)
+        else:
+            v = self._value(self.value_net, robot, humans, mask)
+            pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
-        if self.motion_net is not None:
-            pred = self.motion_net(robot, humans, mask)[0]
+        if pred is not None:
             w = mask[..., None]
             loss_m = (((pred - next_humans) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
             loss = loss + self.config.motion_loss_weight * loss_m
