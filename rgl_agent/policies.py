@@ -105,7 +105,9 @@ class CrowdNavPolicy(BasePolicy):
                 raise ValueError(f"a Discrete action space must have {N_ACTIONS} actions, got {action_space.n}")
         elif not (isinstance(action_space, spaces.Box) and action_space.shape == (2,)):
             raise ValueError(f"action_space must be Discrete({N_ACTIONS}) or Box(2,), got {action_space}")
-        self.seed = seed
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
+        self.seed = None if seed is None else int(seed)  # a NumPy integer would not go into the JSON metadata
         self.np_random = np.random.default_rng(seed)
         self.torch_generator = torch.Generator().manual_seed(int(self.np_random.integers(2**62)))
         self.action_table = action_table(self.config.kinematics, self.config.robot_v_pref)  # (81, 2)
