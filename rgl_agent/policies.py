@@ -196,6 +196,8 @@ class CrowdNavPolicy(BasePolicy):
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             save_file(tensors, str(tmp), metadata={_META_KEY: json.dumps(meta)})
+            with open(tmp, "rb") as f:  # the bytes reach the disk before the rename does
+                os.fsync(f.fileno())
             os.replace(tmp, path)
         finally:
             if tmp.exists():
