@@ -1,0 +1,139 @@
+"""A crowd the spawner cannot place errors out quickly instead of looping (issue 8).
+
+Single env and PettingZoo env: ``reset`` of an over-full scene raises ``ConfigError`` naming what
+could not be placed and the settings to change, in bounded time (rejection sampling is bounded by
+``spawn_max_attempts`` per agent and 20 scene restarts); a fuzz over crowd sizes, radii and areas
+checks that ``reset`` always either succeeds or fails like that within the bound.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from hypothesis import event, given
+from hypothesis import strategies as st
+
+import crowdnav_env
+from crowdnav_env import ConfigError
+from crowdnav_env.gym_env import CrowdNavEnv
+
+from test_fuzz_env_config import FUZZ
+
+SPAWN_LIMIT_S = 5.0
+
+
+def timed_reset(env, seed: int = 0) -> tuple[str, float]:
+    t0 = time.perf_counter()
+    try:
+        env.reset(seed=seed)
+        outcome = "placed"
+    except ConfigError as e:
+        msg = str(e)
+        assert "could not place" in msg and "after" in msg and "attempts" in msg, msg
+        assert "lower human_num" in msg or "raise" in msg, f"the error does not say what to change: {msg}"
+        outcome = "config_error"
+    return outcome, time.perf_counter() - t0
+
+
+UNPLACEABLE = [
+    {"human_num": 200, "circle_radius": 2.0},
+    {"human_num": 10_000},
+    {"human_num": 1_000_000, "circle_radius": 1.0},
+    {"human_num": 3, "human_radius": 5.0},
+    {"human_num": 2, "human_radius": 0.3, "discomfort_dist": 50.0},
+    {"scenario": "square_crossing", "human_num": 400, "square_width": 3.0},
+    {"scenario": "square_crossing", "human_num": 2, "square_width": 0.5, "human_radius": 1.0},
+    {"human_num": 30, "spawn_max_attempts": 1},
+    {"human_num": 60, "randomize_attributes": True, "circle_radius": 3.0},
+    {"human_num": 500, "human_policy": "orca_decentralized", "circle_radius": 2.0},
+]
+
+
+@pytest.mark.parametrize("kwargs", UNPLACEABLE, ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items()))
+def test_unplaceable_crowd_errors_quickly_single(kwargs):
+    env = CrowdNavEnv(**kwargs)
+    outcome, dt = timed_reset(env)
+    assert outcome == "config_error"
+    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s to give up"
+    # the env is not left half-reset: a further reset fails the same way, quickly
+    outcome, dt = timed_reset(env, 1)
+    assert outcome == "config_error" and dt < SPAWN_LIMIT_S
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    UNPLACEABLE[:3]
+    + [
+        {"robot_num": 60, "human_num": 0, "circle_radius": 2.0},
+        {"robot_num": 5, "human_num": 0, "robot_radius": 3.0},
+        {"robot_num": 3, "human_num": 150, "circle_radius": 2.5, "scenario": "square_crossing", "square_width": 4.0},
+    ],
+    ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items()),
+)
+def test_unplaceable_crowd_errors_quickly_parallel(kwargs):
+    env = crowdnav_env.parallel_env(**kwargs)
+    outcome, dt = timed_reset(env)
+    assert outcome == "config_error"
+    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s to give up"
+
+
+def test_error_names_the_agent_and_the_setting():
+    env = crowdnav_env.parallel_env(robot_num=60, human_num=0, circle_radius=2.0)
+    with pytest.raises(ConfigError, match=r"could not place robot \d+ in the circle_crossing scenario .*robot_num=60.*circle_radius=2.0"):
+        env.reset(seed=0)
+    with pytest.raises(ConfigError, match=r"could not place human \d+ in the square_crossing scenario .*square_width=3.0.*raise square_width"):
+        CrowdNavEnv(scenario="square_crossing", human_num=400, square_width=3.0).reset(seed=0)
+
+
+@st.composite
+def crowds(draw) -> dict:
+    kwargs = {
+        "scenario": draw(st.sampled_from(["circle_crossing", "square_crossing"])),
+        "human_num": draw(st.integers(0, 50) | st.integers(50, 2000)),
+        "circle_radius": draw(st.floats(0.5, 10.0)),
+        "square_width": draw(st.floats(0.5, 20.0)),
+        "human_radius": draw(st.floats(0.05, 2.0)),
+        "robot_radius": draw(st.floats(0.05, 2.0)),
+        "discomfort_dist": draw(st.floats(0.0, 2.0)),
+        "randomize_attributes": draw(st.booleans()),
+        "spawn_max_attempts": draw(st.sampled_from([1, 10, 100, 1000, 3000])),
+    }
+    if draw(st.booleans()):
+        kwargs["robot_num"] = draw(st.integers(1, 8))
+    return kwargs
+
+
+@FUZZ
+@given(kwargs=crowds(), seed=st.integers(0, 2**32 - 1))
+def test_fuzz_spawn_terminates_quickly(kwargs, seed):
+    env = crowdnav_env.parallel_env(**kwargs) if "robot_num" in kwargs else CrowdNavEnv(**kwargs)
+    outcome, dt = timed_reset(env, seed)
+    event(outcome)
+    assert dt < SPAWN_LIMIT_S, f"reset took {dt:.1f} s ({outcome}) for {kwargs}"
+
+
+@pytest.mark.xfail(strict=True, reason="bug (issue 8): giving up on a large over-full area takes minutes")
+def test_known_large_overfull_area_takes_long_to_give_up():
+    """The time to give up grows as restarts x placed agents x attempts x placed agents: a
+    40 m square with 3000 humans took 16 s on the shared 2-core machine, an 80 m square with
+    12000 humans minutes. Run in a subprocess killed after 8 s so the check stays bounded.
+    Suggested fix (crowdnav_env/scenarios.py, spawn): restart the scene only while the failures
+    happen late in the placement (e.g. at the last 10% of the agents) and/or give the 20 restarts
+    one shared budget of candidate draws; or reject up front when the discs' total area exceeds
+    the spawn area (a ConfigError naming human_num and the area)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from crowdnav_env.gym_env import CrowdNavEnv\n"
+        "from crowdnav_env import ConfigError\n"
+        "env = CrowdNavEnv(scenario='square_crossing', human_num=12000, square_width=80.0)\n"
+        "try:\n    env.reset(seed=0)\nexcept ConfigError:\n    print('config_error')\n"
+    )
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=8 + 4)  # + import time
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"reset had not given up after {time.perf_counter() - t0:.0f} s")
+    assert r.stdout.strip() == "config_error", r.stderr
