@@ -144,6 +144,7 @@ def test_resume_after_interruption_mid_rl(tmp_path):
     # simulate a crash that logged an extra row after the last checkpoint
     with open(out / "episodes.csv", "a") as f:
         f.write("rl,2,1,0.5,timeout,120,0,0,1,9,9,0,0\n")
+        f.write("rl,3,17")  # and a row cut short by a kill mid-write
     tr2 = Trainer(tiny(rl_episodes=4), out, progress=False)
     assert losses(out / "episodes.csv") == first
     tr2.learn()

@@ -84,9 +84,19 @@ class _CSV:
                 w.writerow({k: _fmt(r.get(k, "")) for k in self.fields})
 
     def keep(self, pred: Callable[[dict[str, str]], bool]) -> None:
-        """Drop rows written after the checkpoint being resumed."""
+        """Drop rows written after the checkpoint being resumed, and any row a kill cut short
+        (missing fields, or fields the predicate cannot parse)."""
+
+        def ok(r: dict[str, str]) -> bool:
+            if None in r or None in r.values():
+                return False
+            try:
+                return bool(pred(r))
+            except (TypeError, ValueError):
+                return False
+
         with open(self.path, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if pred(r)]
+            rows = [r for r in csv.DictReader(f) if ok(r)]
         text = ",".join(self.fields) + "\n"
         tmp = self.path.with_suffix(".tmp")
         with open(tmp, "w", newline="") as f:

@@ -1,0 +1,138 @@
+"""Speed of the training loop: ms per update (batch 100) and episodes per second per phase.
+
+    python -m rgl_agent.training.bench [--updates 200] [--repeats 3] [--out benchmarks/results]
+
+Per method, interleaved in one process (one torch thread), so that the ratios survive a noisy
+shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
+planner's shared-human path, per-parameter Adam loop, two separate graphs for MP-RGL) against
+``current`` (all minibatches of an episode gathered at once, plain graph for single states,
+fused Adam, MP-RGL's two graphs stacked into one pass). Also: ORCA demonstration episodes/s,
+RL collection episodes/s with 1 and 4 envs (the planner batched across envs), and the
+projection of the paper's schedule (2000 IL + 10000 RL episodes x 100 updates) from them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .config import METHODS, TrainConfig
+from .memory import td_targets
+from .rollout import make_envs, planner_chooser, run_episodes
+from .trainer import Trainer
+
+__all__ = ["main"]
+
+
+def _baseline_update(tr: Trainer, opt: torch.optim.Optimizer, g: torch.Generator, n: int) -> None:
+    m = tr.memory
+    for _ in range(n):
+        idx = torch.randint(0, len(m), (100,), generator=g)
+        robot, humans, mask = m.robot[idx], m.humans[idx], m.mask[idx]
+        target = td_targets(m.reward[idx], m.next_value[idx], m.done[idx], tr.gamma)
+        v = tr.value_net(robot[:, None], humans, mask)[:, 0]
+        loss = torch.nn.functional.mse_loss(v, target)
+        if tr.motion_net is not None:
+            pred = tr.motion_net(robot, humans, mask)[0]
+            w = mask[..., None]
+            loss = loss + (((pred - m.next_humans[idx]) ** 2) * w).sum() / (w.sum() * 5)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+
+def _current_update(tr: Trainer, g: torch.Generator, n: int) -> None:
+    m = tr.memory
+    idx = torch.randint(0, len(m), (n, 100), generator=g)
+    tr._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], tr.gamma))
+
+
+def bench_method(method: str, updates: int, repeats: int) -> dict:
+    cfg = TrainConfig(method=method, il_episodes=40, il_epochs=0, rl_episodes=0, val_episodes=0, num_envs=8)
+    cur = Trainer(cfg, None, progress=False).learn()
+    base = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
+    base_opt = torch.optim.Adam(list(base.value_net.parameters()) + (list(base.motion_net.parameters()) if base.motion_net else []),
+                                lr=1e-3, foreach=False)
+    g = torch.Generator().manual_seed(0)
+    _baseline_update(base, base_opt, g, 10)
+    _current_update(cur, g, 10)
+    tb, tc = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        _baseline_update(base, base_opt, g, updates)
+        tb.append(1000 * (time.perf_counter() - t) / updates)
+        t = time.perf_counter()
+        _current_update(cur, g, updates)
+        tc.append(1000 * (time.perf_counter() - t) / updates)
+    acting = {}
+    for n_envs in (1, 4):
+        envs = make_envs(cfg.env, n_envs)
+        rng = np.random.default_rng(0)
+        seeds = list(range(50_000, 50_000 + 8))
+        t = time.perf_counter()
+        with torch.no_grad():
+            eps = run_episodes(envs, seeds, planner_chooser(cur.policy, 0.3, rng), keep_obs=True)
+        dt = time.perf_counter() - t
+        acting[f"envs_{n_envs}"] = {"episodes_per_s": len(eps) / dt, "ms_per_env_step": 1000 * dt / sum(e.steps for e in eps)}
+    return {"ms_per_update_baseline": float(np.median(tb)), "ms_per_update_current": float(np.median(tc)),
+            "speedup": float(np.median(tb) / np.median(tc)), "acting_epsilon_0.3": acting,
+            "planning": {"depth": cur.policy.planner.depth, "width": cur.policy.planner.width}}
+
+
+def bench_demos(n: int = 40) -> float:
+    from ..policies import ORCAPolicy
+    from .rollout import orca_chooser
+
+    cfg = TrainConfig()
+    envs = make_envs(cfg.env, 4, action_type="continuous")
+    orca = ORCAPolicy(envs[0].observation_space, envs[0].action_space, config=cfg.env, safety_margin=0.15)
+    t = time.perf_counter()
+    run_episodes(envs, list(range(60_000, 60_000 + n)), orca_chooser(orca, 1.0))
+    return n / (time.perf_counter() - t)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m rgl_agent.training.bench")
+    p.add_argument("--updates", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--methods", nargs="*", default=list(METHODS))
+    p.add_argument("--out", default="benchmarks/results")
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    res = {"demos_episodes_per_s": bench_demos(), "methods": {}}
+    for m in a.methods:
+        res["methods"][m] = bench_method(m, a.updates, a.repeats)
+        print(m, json.dumps(res["methods"][m]), flush=True)
+    ms = res["methods"].get("mp-rgl-multistep")
+    if ms:
+        il_updates = 45_650  # 50 epochs over the ~91k kept demonstration transitions (measured)
+        act = ms["acting_epsilon_0.3"]["envs_4"]["episodes_per_s"]
+        proj = {}
+        for k in ("baseline", "current"):
+            u = ms[f"ms_per_update_{k}"] / 1000
+            proj[k] = {"il_s": 2000 / res["demos_episodes_per_s"] + il_updates * u,
+                       "rl_s": 10_000 * (100 * u + 1 / act), "total_min": None}
+            proj[k]["total_min"] = (proj[k]["il_s"] + proj[k]["rl_s"]) / 60
+        res["paper_schedule_projection_mp_rgl_multistep"] = proj
+    res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
+                      "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
+                      "note": "shared machine: other users' processes were running; compare ratios, not absolute numbers"}
+    res["wall_s"] = time.perf_counter() - t0
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "training_speed.json").write_text(json.dumps(res, indent=2) + "\n")
+    print(json.dumps(res.get("paper_schedule_projection_mp_rgl_multistep"), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
