@@ -407,3 +407,53 @@ def test_known_corrupt_training_checkpoint_error_does_not_name_the_file(tmp_path
     with pytest.raises(Exception) as info:
         load_checkpoint(path)
     assert str(path) in str(info.value), f"the error does not name the file: {info.value!r}"
+
+
+# ---------------------------------------------------------------------- benchmark tables
+@pytest.mark.parametrize("fail_at", ["fsync", "replace"])
+def test_benchmark_write_atomic_keeps_the_previous_table(tmp_path, monkeypatch, fail_at):
+    """benchmarks.common.write_atomic (used by run.py for table.md, summary.json, ...): a crash
+    before the rename leaves the previous table whole."""
+    from benchmarks.common import write_atomic
+
+    table = tmp_path / "table.md"
+    write_atomic(table, "| old | table |\n")
+
+    def crash(*args):
+        raise OSError(f"{fail_at} failed (simulated)")
+
+    monkeypatch.setattr(os, fail_at, crash)
+    with pytest.raises(OSError, match="simulated"):
+        write_atomic(table, "| new | table |\n" * 10_000)
+    monkeypatch.undo()
+    assert table.read_text() == "| old | table |\n"
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".md"] == ["table.md"]
+
+
+def test_benchmark_tables_survive_sigkill(tmp_path):
+    """A subprocess rewrites a 1 MB table in a loop, alternating two contents; after SIGKILL the
+    table is one of them, whole."""
+    table = tmp_path / "table.md"
+    a, b = "a" * 1_000_000 + "\n", "b" * 1_000_000 + "\n"
+    script = textwrap.dedent(
+        f"""
+        from pathlib import Path
+        from benchmarks.common import write_atomic
+        p = Path({str(table)!r})
+        a, b = "a" * 1_000_000 + "\\n", "b" * 1_000_000 + "\\n"
+        write_atomic(p, a)
+        print("ready", flush=True)
+        i = 0
+        while True:
+            write_atomic(p, b if i % 2 else a); i += 1
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, cwd=Path(__file__).resolve().parents[1])
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(0.2 + np.random.default_rng().random() * 0.3)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        proc.stdout.close()
+    assert table.read_text() in (a, b), "a half-written table after SIGKILL"
