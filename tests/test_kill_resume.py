@@ -109,7 +109,6 @@ def reference_run(tmp_path_factory) -> Path:
 
 def test_sigkill_mid_rl_resumes_from_the_last_checkpoint(tmp_path, reference_run):
     out = tmp_path / "run"
-    config_before = None
     st, rows_at_kill = _kill_after_first_rl_checkpoint(out)
     config_before = (out / "config.json").read_text()
     killed_at = st["rl_episodes"]
@@ -117,6 +116,13 @@ def test_sigkill_mid_rl_resumes_from_the_last_checkpoint(tmp_path, reference_run
     lost = rows_at_kill - killed_at
     assert 0 <= lost <= CHECKPOINT_INTERVAL, f"{lost} RL episodes past the checkpoint would be lost (> one interval)"
     rows_before = _rl_rows(out)[:killed_at]
+
+    # other settings on the same folder are refused, and leave the checkpoint alone
+    ck_bytes = (out / "last.pt").read_bytes()
+    other = [a if a != "3" else "4" for a in _cmd(out)]  # --seed 3 -> --seed 4
+    r = subprocess.run(other, env=_env(), capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    assert r.returncode == 2 and "other settings" in r.stderr and "seed" in r.stderr, (r.returncode, r.stderr[-2000:])
+    assert (out / "last.pt").read_bytes() == ck_bytes and (out / "config.json").read_text() == config_before
 
     r = _run(out)  # the same command resumes
     summary = json.loads(r.stdout[r.stdout.index("{"):])
