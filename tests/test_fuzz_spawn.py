@@ -30,7 +30,8 @@ def timed_reset(env, seed: int = 0) -> tuple[str, float]:
         outcome = "placed"
     except ConfigError as e:
         msg = str(e)
-        assert "could not place" in msg and "after" in msg and "attempts" in msg, msg
+        # rejected up front by the area bound, or by bounded rejection sampling
+        assert "cannot fit" in msg or ("could not place" in msg and "after" in msg and "attempts" in msg), msg
         assert "lower human_num" in msg or "raise" in msg, f"the error does not say what to change: {msg}"
         outcome = "config_error"
     return outcome, time.perf_counter() - t0
@@ -79,11 +80,15 @@ def test_unplaceable_crowd_errors_quickly_parallel(kwargs):
 
 
 def test_error_names_the_agent_and_the_setting():
-    env = crowdnav_env.parallel_env(robot_num=60, human_num=0, circle_radius=2.0)
-    with pytest.raises(ConfigError, match=r"could not place robot \d+ in the circle_crossing scenario .*robot_num=60.*circle_radius=2.0"):
+    # dense enough to jam the placement, not so dense that the area bound rejects them up front
+    env = crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)
+    with pytest.raises(ConfigError, match=r"could not place robot \d+ in the circle_crossing scenario .*robot_num=14.*circle_radius=2.0"):
         env.reset(seed=0)
     with pytest.raises(ConfigError, match=r"could not place human \d+ in the square_crossing scenario .*square_width=3.0.*raise square_width"):
-        CrowdNavEnv(scenario="square_crossing", human_num=400, square_width=3.0).reset(seed=0)
+        CrowdNavEnv(scenario="square_crossing", human_num=20, square_width=3.0).reset(seed=0)
+    # impossible whatever the draws: the area bound names the counts, the size and the areas
+    with pytest.raises(ConfigError, match=r"60 humans and 1 robot\(s\) cannot fit .*circle_radius=4.0.*need at least 61 m\^2, the spawn area holds 56 m\^2"):
+        CrowdNavEnv(human_num=60).reset(seed=0)
 
 
 @st.composite
@@ -113,15 +118,11 @@ def test_fuzz_spawn_terminates_quickly(kwargs, seed):
     assert dt < SPAWN_LIMIT_S, f"reset took {dt:.1f} s ({outcome}) for {kwargs}"
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): giving up on a large over-full area takes minutes")
-def test_known_large_overfull_area_takes_long_to_give_up():
-    """The time to give up grows as restarts x placed agents x attempts x placed agents: a
-    40 m square with 3000 humans took 16 s on the shared 2-core machine, an 80 m square with
-    12000 humans minutes. Run in a subprocess killed after 8 s so the check stays bounded.
-    Suggested fix (crowdnav_env/scenarios.py, spawn): restart the scene only while the failures
-    happen late in the placement (e.g. at the last 10% of the agents) and/or give the 20 restarts
-    one shared budget of candidate draws; or reject up front when the discs' total area exceeds
-    the spawn area (a ConfigError naming human_num and the area)."""
+def test_large_overfull_area_gives_up_quickly():
+    """Giving up used to grow as restarts x placed agents x attempts x placed agents (an 80 m
+    square with 12000 humans took minutes). The spawner now rejects crowds whose discs cannot
+    fit in the spawn area up front, and restarts a scene only after a late failure. Run in a
+    subprocess killed after 8 s so the check stays bounded."""
     import subprocess
     import sys
 
