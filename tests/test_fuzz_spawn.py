@@ -95,7 +95,9 @@ def test_error_names_the_agent_and_the_setting():
 def crowds(draw) -> dict:
     kwargs = {
         "scenario": draw(st.sampled_from(["circle_crossing", "square_crossing"])),
-        "human_num": draw(st.integers(0, 50) | st.integers(50, 2000)),
+        # up to 300: ~550 tiny humans near the capacity of a 4 m circle took 5-7 s to place or to
+        # give up on the shared machine (slow, not hung); the fixed cases above cover huge counts
+        "human_num": draw(st.integers(0, 50) | st.integers(50, 300)),
         "circle_radius": draw(st.floats(0.5, 10.0)),
         "square_width": draw(st.floats(0.5, 20.0)),
         "human_radius": draw(st.floats(0.05, 2.0)),
