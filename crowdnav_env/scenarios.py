@@ -24,7 +24,7 @@ import numpy as np
 from .config import ConfigError, CrowdNavConfig
 from .state import AgentArrays
 
-__all__ = ["spawn", "respawn_human"]
+__all__ = ["spawn", "respawn_human", "check_capacity"]
 
 _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
@@ -69,6 +69,7 @@ def _place(
     goals: np.ndarray,
     radii: np.ndarray,
     what: str,
+    index: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw a start and goal for one agent that keep clearance from the placed ones."""
     clearance = radius + radii + config.human_separation
@@ -76,10 +77,12 @@ def _place(
         refs = np.concatenate([starts, goals])
         ref_clear = np.concatenate([clearance, clearance])
     tried, batch = 0, _FIRST_BATCH
+    # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
+    max_batch = max(_FIRST_BATCH, min(_MAX_BATCH, 1_000_000 // max(1, 2 * len(radii))))
     while tried < config.spawn_max_attempts:
         n = min(batch, config.spawn_max_attempts - tried)
         tried += n
-        batch = min(2 * batch, _MAX_BATCH)
+        batch = min(2 * batch, max_batch)
         start, goal = _draw_candidates(config, rng, v_pref, n)
         if config.scenario == "circle_crossing":
             bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
@@ -89,11 +92,12 @@ def _place(
         if ok.size:
             return start[ok[0]], goal[ok[0]]
     size = "circle_radius" if config.scenario == "circle_crossing" else "square_width"
-    raise ConfigError(
+    raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
         f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, "
         f"{size}={getattr(config, size)}): lower human_num or robot_num, raise {size}, "
-        f"or raise spawn_max_attempts"
+        f"or raise spawn_max_attempts",
+        index,
     )
 
 
@@ -105,7 +109,51 @@ def _human_attributes(config: CrowdNavConfig, rng: np.random.Generator) -> tuple
     return config.human_radius, config.human_v_pref
 
 
-_SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often
+class _PlacementError(ConfigError):
+    """An agent found no free spot; ``index`` is its place in the placement order."""
+
+    def __init__(self, message: str, index: int = 0) -> None:
+        super().__init__(message)
+        self.index = index
+
+
+_SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often,
+_RESTART_BUDGET = 2000  # ... while the restarts re-place at most this many agents in all,
+_LATE_FAILURE = 0.75  # ... and only after a failure this late; an early jam means the crowd is too dense
+
+
+def check_capacity(config: CrowdNavConfig) -> None:
+    """Reject, without drawing anything, a crowd that cannot fit whatever the draws.
+
+    Spawned points (circle crossing: every start and goal; square crossing: the starts, and the
+    goals, separately) keep a clearance c >= 2 * r_min + discomfort_dist from each other, so
+    discs of radius c / 2 around them are disjoint and lie in the spawn region grown by c / 2:
+    their total area cannot exceed that region's area, and in the (convex) square not
+    pi / sqrt(12) of it, the densest packing of equal discs (Fejes Toth).
+    """
+    k, n = config.robot_num, config.human_num
+    if n + k <= 1:
+        return
+    r_min = min(config.robot_radius, 0.3 if config.randomize_attributes else config.human_radius)
+    if n == 0:
+        r_min = config.robot_radius
+    c = 2.0 * r_min + config.human_separation
+    disc = math.pi * (c / 2.0) ** 2
+    if config.scenario == "circle_crossing":
+        v_max = max(config.robot_v_pref, 1.5 if config.randomize_attributes else config.human_v_pref)
+        a = 0.5 * math.sqrt(2.0) * v_max + c / 2.0
+        inner = max(0.0, config.circle_radius - a)
+        area = math.pi * ((config.circle_radius + a) ** 2 - inner**2)
+        points, size = 2 * (n + k), "circle_radius"
+    else:
+        area = (config.square_width + c) ** 2 * (math.pi / math.sqrt(12.0))
+        points, size = n + k - 1, "square_width"  # robot 0's start is fixed, outside the draw
+    if points * disc > area:
+        raise ConfigError(
+            f"{n} humans and {k} robot(s) cannot fit in the {config.scenario} scenario "
+            f"({size}={getattr(config, size)}): {points} spawn points {c:.2f} m apart need at least "
+            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, or raise {size}"
+        )
 
 
 def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
@@ -113,15 +161,22 @@ def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays
 
     Returns (robots, humans) with zero velocities. Robot 0 always has the benchmark start
     (0, -R) and goal (0, R), so a one-robot episode does not depend on ``robot_num``'s code path.
-    When an agent cannot be placed after ``spawn_max_attempts`` candidates, the whole scene is
-    drawn again, at most 20 times; then the :class:`ConfigError` of the last try is raised.
+    A crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
+    cannot be placed after ``spawn_max_attempts`` candidates late in the placement (past 75% of
+    the agents), the whole scene is drawn again, at most 20 times and at most 2000 agents
+    re-placed in all; an earlier failure, or the last try's, raises :class:`ConfigError`.
     """
-    for restart in range(_SCENE_RESTARTS):
+    check_capacity(config)
+    total = config.robot_num + config.human_num
+    tries = max(1, min(_SCENE_RESTARTS, _RESTART_BUDGET // max(total, 1)))
+    for restart in range(tries):
         try:
             return _spawn_once(config, rng)
-        except ConfigError as error:
+        except _PlacementError as error:
+            if error.index < _LATE_FAILURE * total:
+                raise ConfigError(f"{error} (an early failure: the crowd is too dense to place)") from None
             last = error
-    raise ConfigError(f"{last} (the whole scene was drawn {_SCENE_RESTARTS} times)")
+    raise ConfigError(f"{last} (the whole scene was drawn {tries} times)")
 
 
 def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
@@ -134,7 +189,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
     starts[0], goals[0], radii[0] = (0.0, -r), (0.0, r), config.robot_radius
     for i in range(1, k):
         starts[i], goals[i] = _place(
-            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}"
+            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i
         )
         radii[i] = config.robot_radius
     robots.radius[:] = config.robot_radius
@@ -142,7 +197,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
     for j in range(n):
         i = k + j
         radius, v_pref = _human_attributes(config, rng)
-        starts[i], goals[i] = _place(config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}")
+        starts[i], goals[i] = _place(config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i)
         radii[i] = radius
         humans.radius[j], humans.v_pref[j] = radius, v_pref
     robots.position[:], robots.goal[:] = starts[:k], goals[:k]
@@ -156,21 +211,27 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
 
 def respawn_human(
     config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays
-) -> None:
-    """Give human ``index`` a new start and goal (nonstop humans), in place.
+) -> bool:
+    """Give human ``index`` a new start and goal (nonstop humans), in place; True if it moved.
 
     The new start keeps the spawn clearance from every other agent's current position and
-    goal; its velocity is reset to zero.
+    goal; its velocity is reset to zero. When no free spot is found within
+    ``spawn_max_attempts`` candidates the human stays at its goal (False) and the simulator
+    tries again on the next step.
     """
     others = np.ones(len(humans), dtype=bool)
     others[index] = False
     pos = np.concatenate([robots.position, humans.position[others]])
     goal = np.concatenate([robots.goal, humans.goal[others]])
     radii = np.concatenate([robots.radius, humans.radius[others]])
-    start, new_goal = _place(
-        config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)"
-    )
+    try:
+        start, new_goal = _place(
+            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)"
+        )
+    except _PlacementError:
+        return False
     humans.position[index], humans.goal[index] = start, new_goal
     humans.velocity[index] = 0.0
     d = new_goal - start
     humans.theta[index] = math.atan2(d[1], d[0])
+    return True

@@ -42,6 +42,15 @@ def test_bad_settings_raise(kwargs, match):
         gym.make("CrowdCircle-v0", **kwargs)
 
 
+def test_dense_but_not_impossible_crowd_fails_by_placement_not_capacity():
+    # 40 humans on a 4 m circle pass the area bound but jam early: one pass, then a clear error.
+    env = gym.make("CrowdCircle-v0", human_num=40)
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match=r"could not place human \d+ .*too dense"):
+        env.reset(seed=0)
+    assert time.perf_counter() - t0 < 5.0
+
+
 def test_robot_num_belongs_to_the_parallel_env():
     with pytest.raises(TypeError, match="parallel_env"):
         gym.make("CrowdCircle-v0", robot_num=2)
@@ -51,7 +60,7 @@ def test_robot_num_belongs_to_the_parallel_env():
 def test_unplaceable_crowd_errors_quickly(kwargs):
     env = gym.make("CrowdCircle-v0", **kwargs)
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=r"could not place human \d+ .* after 1000 attempts .* lower human_num"):
+    with pytest.raises(ConfigError, match=r"(could not place human \d+ .* after 1000 attempts|cannot fit) .* lower human_num"):
         env.reset(seed=0)
     assert time.perf_counter() - t0 < 10.0
 

@@ -33,7 +33,7 @@ def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) 
     try:
         obs, infos = env.reset(seed=seed)
     except ConfigError as e:
-        assert "could not place" in str(e), f"reset raised an unexpected ConfigError: {e}"
+        assert "could not place" in str(e) or "cannot fit" in str(e), f"reset raised an unexpected ConfigError: {e}"
         assert time.perf_counter() - t0 < WALL_LIMIT_S, f"spawn took {time.perf_counter() - t0:.1f} s to give up"
         return "spawn_error"
     assert set(obs) == set(env.possible_agents) == set(env.agents)
