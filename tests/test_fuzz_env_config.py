@@ -10,7 +10,7 @@ The main fuzz test draws from wide but physical ranges mixed with invalid values
 zero, NaN, inf, bool, string, None, NumPy scalars, wrong types). The ``test_known_*`` tests
 below pin down the draws that currently break the contract (extreme magnitudes, large ORCA
 radius margins); they are ``xfail(strict=True)``, so they turn into failures as soon as the bug
-is fixed and the mark can be removed.
+is fixed and the mark can be removed (as happened to the nonstop-respawn one).
 
 ``FUZZ_EXAMPLES`` (environment variable) raises the example count for a longer local run.
 """
@@ -151,7 +151,7 @@ def assert_finite_obs(obs: dict, space, where: str) -> None:
 
 
 class RespawnError(AssertionError):
-    """A nonstop human could not be re-spawned: step() raised ConfigError mid-episode (known bug)."""
+    """A nonstop human could not be re-spawned: step() raised ConfigError mid-episode."""
 
 
 def step_or_respawn_error(env, action):
@@ -166,8 +166,8 @@ def step_or_respawn_error(env, action):
 def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> str:
     """Apply the contract to one draw; returns 'config_error', 'spawn_error' or the end event.
 
-    respawn_bug_ok: count the known mid-episode respawn failure of nonstop humans (see
-    test_known_nonstop_respawn_raises_mid_episode) as an outcome instead of a failure."""
+    respawn_bug_ok: count a mid-episode respawn failure of nonstop humans (fixed in 63ceb51, see
+    test_nonstop_respawn_never_aborts_an_episode) as an outcome instead of a failure."""
     t0 = time.perf_counter()
     try:
         env = CrowdNavEnv(**kwargs)
@@ -212,7 +212,7 @@ def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> st
 @FUZZ
 @given(kwargs=env_settings(), seed=st.integers(0, 2**32 - 1))
 def test_fuzz_gym_env_settings(kwargs, seed):
-    event(run_gym_episode(kwargs, seed, respawn_bug_ok=True))
+    event(run_gym_episode(kwargs, seed))
 
 
 def test_fuzz_covers_both_outcomes():
@@ -265,13 +265,10 @@ def test_known_orca_margin_leaves_observation_space():
         run_gym_episode({"orca": {"radius_margin": 1.0}, "human_num": 10}, seed)
 
 
-@pytest.mark.xfail(strict=True, raises=RespawnError, reason="bug (issue 8): a nonstop human that cannot be re-spawned aborts the episode")
-def test_known_nonstop_respawn_raises_mid_episode():
-    """20 nonstop humans on the default 4 m circle: reset places them all, but in most of 20
-    episodes a human reaching its goal cannot be re-placed within spawn_max_attempts and
-    ``step()`` raises ConfigError in the middle of the episode (an unattended training run dies
-    hours in). Suggested fix (crowdnav_env/sim.py, nonstop branch of step): catch the
-    ConfigError of respawn_human and leave the human standing at its goal (velocity 0), trying
-    again on the next step."""
+def test_nonstop_respawn_never_aborts_an_episode():
+    """20 nonstop humans on the default 4 m circle: reset places them all, and a human reaching
+    its goal that cannot be re-placed must not abort the episode. Until 63ceb51 ``step()`` raised
+    ConfigError mid-episode in 13 of these 20 episodes (an unattended training run would die
+    hours in); the simulator now retries the respawn on the next step."""
     for seed in range(20):
         run_gym_episode({"human_num": 20, "nonstop_human": True, "time_limit": 60.0}, seed)

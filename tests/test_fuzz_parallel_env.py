@@ -76,7 +76,7 @@ def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) 
 @FUZZ
 @given(kwargs=env_settings(robot_num=True), seed=st.integers(0, 2**32 - 1))
 def test_fuzz_parallel_env_settings(kwargs, seed):
-    event(run_parallel_episode(kwargs, seed, respawn_bug_ok=True))
+    event(run_parallel_episode(kwargs, seed))
 
 
 def test_harness_outcomes():

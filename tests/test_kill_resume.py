@@ -144,12 +144,10 @@ def test_sigkill_mid_rl_resumes_from_the_last_checkpoint(tmp_path, reference_run
     assert not leftovers or all(p.startswith(".last.pt.") for p in leftovers), leftovers
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): a CSV row cut by SIGKILL mid-write makes resume crash")
 def test_resume_after_a_row_cut_by_sigkill(tmp_path):
-    """SIGKILL can land inside ``_CSV.write`` and leave a partial last row in episodes.csv. The
-    resume's ``_CSV.keep`` then calls ``int(r["episode"])`` on a row whose episode is None and
-    dies with TypeError. Suggested fix (rgl_agent/training/trainer.py, _CSV.keep): drop rows
-    that do not parse (``None in r.values()`` or a ValueError/TypeError from the predicate)."""
+    """SIGKILL can land inside ``_CSV.write`` and leave a partial last row in episodes.csv.
+    Until 6edc538 the resume's ``_CSV.keep`` called ``int(r["episode"])`` on a row whose episode
+    was None and died with TypeError; it now drops rows a kill cut short."""
     out = tmp_path / "run"
     _kill_after_first_rl_checkpoint(out)
     with open(out / "episodes.csv", "a") as f:
