@@ -231,3 +231,30 @@ def test_fuzz_actions_parallel(action_type, data, seed):
     if not env.agents:
         env.reset(seed=seed)
     obs, *_ = env.step({a: space.sample() for a in env.agents})  # still usable
+
+
+# ---------------------------------------------------------------------- PettingZoo AEC env
+@pytest.mark.parametrize("action_type", ["discrete", "continuous"])
+@pytest.mark.parametrize("bad", [np.nan, None, "up", np.zeros(3), 81, np.array([np.inf, 0.0])], ids=repr)
+def test_aec_env_rejects_bad_actions_and_goes_on(action_type, bad):
+    """crowdnav_env.env() (parallel_to_aec): a bad action of the last robot of a cycle raises a
+    ValueError naming it, the simulator does not move, and the cycle can be completed."""
+    env = crowdnav_env_aec(action_type)
+    env.reset(seed=0)
+    space = env.action_space("robot_0")
+    env.step(space.sample())  # robot_0's action is buffered
+    assert env.agent_selection == "robot_1"
+    before = sim_state(env.unwrapped.sim)
+    with pytest.raises(ValueError, match="robot_1"):
+        env.step(bad)
+    assert_same_state(before, sim_state(env.unwrapped.sim))
+    assert env.agent_selection == "robot_1"
+    env.step(space.sample())  # the cycle completes: one simulator step
+    assert env.unwrapped.sim.step_count == 1
+    assert_finite_state(env.unwrapped.sim, "after the cycle")
+
+
+def crowdnav_env_aec(action_type: str):
+    import crowdnav_env
+
+    return crowdnav_env.env(robot_num=2, human_num=3, action_type=action_type)
