@@ -457,3 +457,19 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
         proc.wait(timeout=30)
         proc.stdout.close()
     assert table.read_text() in (a, b), "a half-written table after SIGKILL"
+
+
+# ---------------------------------------------------------------------- shipped checkpoints
+def _shipped() -> list[Path]:
+    from rgl_agent.pretrained import pretrained_dir
+
+    return sorted(Path(pretrained_dir()).glob("*.safetensors"))
+
+
+@pytest.mark.parametrize("path", _shipped(), ids=lambda p: p.name)
+def test_shipped_checkpoints_pass_the_load_checks(path, no_unpickling):
+    """Every checkpoint shipped in rgl_agent/pretrained loads through the validated path
+    (metadata, layout, weights), without unpickling, with finite weights."""
+    policy = load_policy(path)
+    assert policy.method == path.name.split("-seed")[0]
+    assert all(torch.isfinite(t).all() for t in policy.state_dict().values() if t.is_floating_point())
