@@ -54,6 +54,12 @@ def _check_int(name: str, value: int, minimum: int) -> None:
         raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
 
 
+def _check_at_most(name: str, value: float, limit: float, unit: str) -> None:
+    """Magnitudes beyond physical sense would overflow float32 observations or float64 rewards."""
+    if abs(value) > limit:
+        raise ConfigError(f"{name} must be at most {limit:g} {unit} in magnitude, got {value!r}")
+
+
 def _check_bool(name: str, value: bool) -> None:
     if not isinstance(value, bool):
         raise ConfigError(f"{name} must be True or False, got {value!r}")
@@ -62,6 +68,24 @@ def _check_bool(name: str, value: bool) -> None:
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(f"{name} must be one of {list(choices)}, got {value!r}")
+
+
+#: Largest magnitudes accepted, far beyond any crowd but far inside float32 / float64 range, so
+#: that positions, speeds and rewards stay finite (dict: name -> (limit, unit)).
+_LIMITS = {
+    "human_num": (100_000, "humans"),
+    "robot_num": (1_000, "robots"),
+    "time_step": (1e3, "s"),
+    "time_limit": (1e7, "s"),
+    "circle_radius": (1e4, "m"),
+    "square_width": (1e4, "m"),
+    "robot_radius": (1e3, "m"),
+    "human_radius": (1e3, "m"),
+    "robot_v_pref": (1e3, "m/s"),
+    "human_v_pref": (1e3, "m/s"),
+    "spawn_max_attempts": (10_000_000, "candidates"),
+}
+_REWARD_LIMITS = {"success_reward": 1e6, "collision_penalty": 1e6, "discomfort_dist": 1e3, "discomfort_penalty_factor": 1e6}
 
 
 @dataclass(frozen=True)
@@ -84,6 +108,9 @@ class RewardConfig:
         _check_finite("collision_penalty", self.collision_penalty)
         _check_non_negative("discomfort_dist", self.discomfort_dist)
         _check_non_negative("discomfort_penalty_factor", self.discomfort_penalty_factor)
+        for name, unit in (("success_reward", ""), ("collision_penalty", ""), ("discomfort_dist", "m"),
+                           ("discomfort_penalty_factor", "per m per s")):
+            _check_at_most(name, getattr(self, name), _REWARD_LIMITS[name], unit)
 
 
 @dataclass(frozen=True)
@@ -102,6 +129,11 @@ class ORCAParams:
         _check_positive("orca.time_horizon", self.time_horizon)
         _check_positive("orca.time_horizon_obst", self.time_horizon_obst)
         _check_non_negative("orca.radius_margin", self.radius_margin)
+        _check_at_most("orca.neighbor_dist", self.neighbor_dist, 1e4, "m")
+        _check_at_most("orca.max_neighbors", self.max_neighbors, 10_000, "agents")
+        _check_at_most("orca.time_horizon", self.time_horizon, 1e4, "s")
+        _check_at_most("orca.time_horizon_obst", self.time_horizon_obst, 1e4, "s")
+        _check_at_most("orca.radius_margin", self.radius_margin, 1e3, "m")
 
 
 @dataclass(frozen=True)
@@ -185,6 +217,8 @@ class CrowdNavConfig:
         _check_int("spawn_max_attempts", self.spawn_max_attempts, 1)
         if not isinstance(self.orca, ORCAParams):
             raise ConfigError(f"orca must be an ORCAParams, got {type(self.orca).__name__}")
+        for name, (limit, unit) in _LIMITS.items():
+            _check_at_most(name, getattr(self, name), limit, unit)
         # The reward terms are validated by building them once.
         self.reward
 

@@ -3,7 +3,8 @@
 Both policies map the state at time t to the humans' velocities for the step; neither knows the
 robots' actions. Fidelity rules: the simulator state stays float64 here; each step every agent's
 position, velocity and preferred velocity is written to RVO2 before ``do_step`` and only the new
-velocities are read back (RVO2's own positions are single precision). One RVO2 simulation per
+velocities are read back (RVO2's own positions are single precision); the rare velocity that RVO2
+returns above max_speed is scaled back to v_pref (:func:`cap_speed`). One RVO2 simulation per
 env is built on reset (so per-episode radii and speeds are never stale) and reused across steps.
 """
 
@@ -15,7 +16,21 @@ import pyrvo
 from .config import CrowdNavConfig
 from .state import AgentArrays
 
-__all__ = ["preferred_velocity", "CentralizedORCA", "DecentralizedORCA", "make_human_policy"]
+__all__ = ["preferred_velocity", "cap_speed", "CentralizedORCA", "DecentralizedORCA", "make_human_policy"]
+
+
+def cap_speed(velocity: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+    """Scale velocities (n, 2) faster than v_pref (n,) down to v_pref, in place, and return them.
+
+    RVO2 solves its linear programs in single precision, and when inflated discs overlap its
+    escape velocities can exceed max_speed (by ~1e-4 relative in the benchmark, by ~12% with a
+    1 m orca.radius_margin); a human never moves faster than its v_pref here.
+    """
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    fast = speed > v_pref
+    if fast.any():
+        velocity[fast] *= (v_pref[fast] / speed[fast])[:, None]
+    return velocity
 
 
 def preferred_velocity(position: np.ndarray, goal: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
@@ -82,7 +97,7 @@ class CentralizedORCA(_ORCABase):
             sim.set_agent_pref_velocity(i, w)
         sim.do_step()
         get = sim.get_agent_velocity
-        return np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64)
+        return cap_speed(np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64), humans.v_pref)
 
 
 class DecentralizedORCA(_ORCABase):
@@ -117,7 +132,7 @@ class DecentralizedORCA(_ORCABase):
             sim.set_agent_pref_velocity(0, tuple(pref[i].tolist()))
             sim.do_step()
             out[i] = sim.get_agent_velocity(0).to_tuple()
-        return out
+        return cap_speed(out, humans.v_pref)
 
 
 def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:

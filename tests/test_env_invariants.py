@@ -63,10 +63,8 @@ def test_humans_never_exceed_their_v_pref(kwargs):
         while not done:
             obs, r, term, trunc, info = env.step(int(rng.integers(81)))
             speed = np.hypot(env.sim.humans.velocity[:, 0], env.sim.humans.velocity[:, 1])
-            # RVO2 solves its linear programs in single precision: near-degenerate constraints
-            # overshoot max_speed by up to ~1e-4 relative; the env keeps RVO2's velocities as they
-            # are for fidelity with the original trajectories (REFERENCE section 2).
-            assert np.all(speed <= env.sim.humans.v_pref * (1 + 2e-4))
+            # RVO2's single-precision overshoot (up to ~1e-4 relative) is capped by the env
+            assert np.all(speed <= env.sim.humans.v_pref * (1 + 1e-12))
             assert all(np.all(np.isfinite(v)) for v in obs.values()) and np.isfinite(r)
             done = term or trunc
 

@@ -7,10 +7,9 @@ observations inside ``observation_space`` and finite rewards, or raises
 all within a bounded wall time per example.
 
 The main fuzz test draws from wide but physical ranges mixed with invalid values (negative,
-zero, NaN, inf, bool, string, None, NumPy scalars, wrong types). The ``test_known_*`` tests
-below pin down the draws that currently break the contract (extreme magnitudes, large ORCA
-radius margins); they are ``xfail(strict=True)``, so they turn into failures as soon as the bug
-is fixed and the mark can be removed (as happened to the nonstop-respawn one).
+zero, NaN, inf, bool, string, None, NumPy scalars, wrong types). Regression tests below
+pin down draws that used to break the contract (extreme magnitudes, large ORCA radius margins,
+nonstop respawns).
 
 ``FUZZ_EXAMPLES`` (environment variable) raises the example count for a longer local run.
 """
@@ -228,39 +227,33 @@ def test_step_count_limit_is_enforced():
         CrowdNavEnv(time_step=1e-6, time_limit=10.0)
 
 
-# ---------------------------------------------------------------------- known violations
-# Each of these draws is accepted by CrowdNavConfig but breaks the contract. Suggested fix (see
-# the issue 8 report): validate magnitudes in CrowdNavConfig.__post_init__ so that the state
-# bound of crowdnav_env.observation.state_bounds (positions, speeds) and the discomfort scale
-# discomfort_penalty_factor * time_step stay far inside float32 / float64 range, e.g.
-#     p, v, r = state_bounds(self); if not max(p, v, r) <= 1e6: raise ConfigError(...)
-# plus an upper bound on orca.radius_margin (or a speed clamp of the ORCA velocities).
+# ---------------------------------------------------------------------- extreme magnitudes
+# Each of these draws used to be accepted by CrowdNavConfig and overflow to inf/NaN; the config
+# now bounds every magnitude (crowdnav_env.config._LIMITS) and names the setting.
 EXTREME = [
-    pytest.param({"circle_radius": 1e300}, id="circle_radius=1e300"),
-    pytest.param({"scenario": "square_crossing", "square_width": 1e300}, id="square_width=1e300"),
-    pytest.param({"human_v_pref": 1e300}, id="human_v_pref=1e300"),
-    pytest.param({"time_step": 1e296, "time_limit": 1e300}, id="time_step=1e296"),
-    pytest.param({"orca": {"radius_margin": 1e300}}, id="radius_margin=1e300"),
+    pytest.param({"circle_radius": 1e300}, "circle_radius", id="circle_radius=1e300"),
+    pytest.param({"scenario": "square_crossing", "square_width": 1e300}, "square_width", id="square_width=1e300"),
+    pytest.param({"human_v_pref": 1e300}, "human_v_pref", id="human_v_pref=1e300"),
+    pytest.param({"time_step": 1e296, "time_limit": 1e300}, "time_", id="time_step=1e296"),
+    pytest.param({"orca": {"radius_margin": 1e300}}, "orca.radius_margin", id="radius_margin=1e300"),
     pytest.param(
         {"discomfort_dist": 1.0, "discomfort_penalty_factor": 1e307, "time_step": 100.0, "time_limit": 1000.0,
          "human_num": 2, "circle_radius": 10.0},
+        "discomfort_penalty_factor",
         id="discomfort_penalty_factor*time_step overflows (NaN reward)",
     ),
 ]
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): extreme magnitudes are accepted and overflow to inf/NaN")
-@pytest.mark.parametrize("kwargs", EXTREME)
-def test_known_extreme_magnitudes_break_contract(kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the overflow warnings are the symptom, not the check
-        run_gym_episode(kwargs, 0)
+@pytest.mark.parametrize("kwargs, name", EXTREME)
+def test_extreme_magnitudes_are_config_errors(kwargs, name):
+    with pytest.raises(ConfigError, match=rf"{name}\S* must be at most .* in magnitude"):
+        CrowdNavEnv(**kwargs)
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): ORCA velocities exceed v_pref when the inflated discs overlap")
-def test_known_orca_margin_leaves_observation_space():
-    """orca.radius_margin = 1 m (accepted) makes RVO2 return human speeds above v_pref, outside
-    the observation space's velocity bound (seen within 30 seeds of 10 humans)."""
+def test_orca_margin_keeps_humans_within_v_pref():
+    """orca.radius_margin = 1 m makes RVO2 return human speeds up to 12% above v_pref (its discs
+    overlap); the env caps them, so the observations stay inside the observation space."""
     for seed in range(30):
         run_gym_episode({"orca": {"radius_margin": 1.0}, "human_num": 10}, seed)
 

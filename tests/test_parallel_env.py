@@ -108,9 +108,13 @@ def test_single_env_settings_accepted_and_validated():
 def test_overcrowded_scenario_raises_quickly():
     env = crowdnav_env.parallel_env(robot_num=20, human_num=40, circle_radius=2.0)
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match="could not place .*robot_num=20"):
+    with pytest.raises(ConfigError, match="40 humans and 20 robot.s. cannot fit .*lower human_num or robot_num"):
         env.reset(seed=0)
     assert time.perf_counter() - t0 < 2.0
+    env = crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)  # fits, but jams
+    with pytest.raises(ConfigError, match="could not place robot .*robot_num=14"):
+        env.reset(seed=0)
+    assert time.perf_counter() - t0 < 4.0
 
 
 # ---------------------------------------------------------------------------- bad action dicts
