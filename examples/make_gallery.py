@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     src.add_argument("--untrained", action="store_true", help="untrained weights (try the script without checkpoints)")
     p.add_argument("--seed", type=int, default=None, help="episode seed (default: picked from the first test seeds)")
     p.add_argument("--search", type=int, default=10, help="how many test seeds to pick the episode from")
-    p.add_argument("--size", type=int, default=320, help="GIF frame height in pixels")
+    p.add_argument("--size", type=int, default=400, help="GIF frame height in pixels")
     p.add_argument("--max-steps", type=int, default=None)
     args = p.parse_args(argv)
     try:
@@ -76,7 +76,8 @@ def main(argv=None) -> int:
     gif = render_episode(policy, env, seed, args.out / "mp_rgl_crossing.gif", size=args.size, max_steps=args.max_steps)
     traj = render_episode(policy, env, seed, args.out / "mp_rgl_trajectory.png", kind="trajectory", max_steps=args.max_steps)
     step, differ = pick_decision(policy, env, seed, args.max_steps)
-    heat = render_heatmap(policy, env, seed, args.out / "value_heatmap_d1_vs_d2.png", step=step, depths=[1, 2], size=360)
+    heat = render_heatmap(policy, env, seed, args.out / "value_heatmap_d1_vs_d2.png", step=step, depths=[1, 2], size=360,
+                          zoom=3.5)
     record = {
         "method": policy.method,
         "weights": "untrained" if args.untrained else (args.checkpoint or f"load_pretrained({args.method!r}, seed={args.train_seed})"),

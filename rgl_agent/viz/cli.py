@@ -142,10 +142,12 @@ def render_episode(policy, env, seed: int | None, out: str | Path, kind: str = "
 
 
 def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0, depths: Sequence[int] | None = None,
-                   values: str = "action", size: int = 400, shared_scale: bool = False) -> Path:
+                   values: str = "action", size: int = 400, shared_scale: bool = False,
+                   zoom: float | None = None) -> Path:
     """A figure of the decision at ``step`` of the episode from ``seed``: the scene with the
     overlays and the value heatmap(s): with ``depths``, one per depth (:func:`decision_values`);
-    else the policy's own decision (its ``explain()`` values, ``values`` as in FrameRenderer)."""
+    else the policy's own decision (its ``explain()`` values, ``values`` as in FrameRenderer).
+    ``zoom``: half-width in m of the scene view around the robot (default: the whole scenario)."""
     if not callable(getattr(policy, "plan", None)):
         raise ValueError(f"a value heatmap needs a planning policy; {policy.method!r} has no action values")
     episode = run_episode(env, policy, seed, explain=False, max_steps=step)
@@ -163,8 +165,10 @@ def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0
             raise ValueError(f"values must be one of {VALUE_KINDS}, got {values!r}")
         v = explanation.planned_values if values == "planned" and explanation.planned_values is not None else explanation.action_values
         heatmaps = [(f"{policy.method} (d = {policy.depth}, w = {policy.width})", v, explanation.action)]
-    fig, _ = decision_figure(scene, explanation, env.unwrapped.config, heatmaps, size=size, shared_scale=shared_scale)
-    fig.suptitle(f"{policy.method}, seed {seed}, t = {scene.time:.2f} s", fontsize=10)
+    fig, _ = decision_figure(scene, explanation, env.unwrapped.config, heatmaps, size=size, shared_scale=shared_scale,
+                             zoom=zoom)
+    fig.suptitle(f"{policy.method}, seed {seed}, t = {scene.time:.2f} s: the values of the 81 actions "
+                 f"(red star: the action each depth chooses)", fontsize=10, y=0.97)
     out = Path(out)
     fig.savefig(out)
     return out

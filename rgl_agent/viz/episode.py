@@ -111,7 +111,12 @@ def plot_trajectory(episode: Episode, config: CrowdNavConfig, every: int = 4, si
     ax.set_ylabel("y (m)")
     scenes = episode.scenes
     last = len(scenes) - 1
-    marks = sorted(set(range(0, last + 1, every)) | {last})
+    marks = list(range(0, last + 1, every))
+    if marks[-1] != last:  # the last position, replacing a mark too close to it for two labels
+        if last - marks[-1] < max(1, every // 2) and len(marks) > 1:
+            marks[-1] = last
+        else:
+            marks.append(last)
     robot = episode.robot_positions
     ax.plot(robot[:, 0], robot[:, 1], color="black", lw=1.0, zorder=3)
     humans = episode.human_positions

@@ -168,17 +168,23 @@ class FrameRenderer:
 
 def decision_figure(scene: Scene, explanation: Explanation | None, config: CrowdNavConfig,
                     heatmaps: Sequence[tuple[str, np.ndarray, int | None]], size: int = 400, shared_scale: bool = False,
-                    relation_key: str = "relation"):
+                    relation_key: str = "relation", zoom: float | None = None):
     """A figure of one decision: the scene with overlays, then one polar heatmap per entry of
     ``heatmaps`` = [(title, values (81,), chosen action), ...] (e.g. d = 1 and d = 2).
     ``shared_scale``: one colour scale for all heatmaps (else each its own, as in the paper).
+    ``zoom``: show only the square of this half-width (m) around the robot.
     Returns the matplotlib Figure (save it with ``fig.savefig``) and the HeatmapArtists."""
     n = 1 + len(heatmaps)
-    fig = _new_figure(size * n, size)
-    ax = fig.add_subplot(1, n, 1)
+    fig = _new_figure(int(size * (n + 0.25)), int(size * 1.15))
+    grid = fig.add_gridspec(1, n, width_ratios=[1.25] + [1] * (n - 1))
+    ax = fig.add_subplot(grid[0, 0])
     draw_scene(ax, scene, config, scene_extent(config))
     if explanation is not None:
         draw_overlays(ax, scene, explanation, config, relation_key=relation_key)
+    if zoom is not None:
+        cx, cy = scene.robot_position[0]
+        ax.set_xlim(cx - zoom, cx + zoom)
+        ax.set_ylim(cy - zoom, cy + zoom)
     vmin = vmax = None
     if shared_scale and heatmaps:
         allv = np.concatenate([np.asarray(v, dtype=np.float64) for _, v, _ in heatmaps])
@@ -186,10 +192,10 @@ def decision_figure(scene: Scene, explanation: Explanation | None, config: Crowd
         vmin, vmax = float(allv.min()), float(allv.max())
     artists = []
     for k, (title, values, chosen) in enumerate(heatmaps):
-        hax = fig.add_subplot(1, n, k + 2, projection="polar")
+        hax = fig.add_subplot(grid[0, k + 1], projection="polar")
         art = value_heatmap(hax, values, chosen, config.kinematics, float(scene.robot_theta[0]),
                             float(config.robot_v_pref), title=title, vmin=vmin, vmax=vmax)
         fig.colorbar(art.mesh, ax=hax, fraction=0.046, pad=0.1).ax.tick_params(labelsize=6)
         artists.append(art)
-    fig.subplots_adjust(left=0.06, right=0.96, bottom=0.1, top=0.88, wspace=0.35)
+    fig.subplots_adjust(left=0.06, right=0.96, bottom=0.12, top=0.82, wspace=0.35)
     return fig, artists

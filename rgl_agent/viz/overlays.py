@@ -263,6 +263,8 @@ def value_heatmap(ax, values: np.ndarray, chosen: int | None = None, kinematics:
     ax.set_ylim(0, N_SPEEDS + 1)
     ax.set_yticks(np.arange(N_SPEEDS) + 1.5)
     ax.set_yticklabels([f"{s:.2f}" for s in speed_samples(v_pref)], fontsize=6)
+    for label in ax.get_yticklabels():  # readable on any cell colour
+        label.set_bbox(dict(facecolor="white", alpha=0.6, edgecolor="none", pad=0.6))
     ax.set_rlabel_position(100)
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(False)
