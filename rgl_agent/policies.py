@@ -58,7 +58,7 @@ __all__ = [
 ]
 
 FORMAT_NAME = "rgl_agent.policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the metadata carries a sha256 of the weights; 1 (no checksum) still loads
 _META_KEY = "rgl_agent"
 OBSERVATION_LAYOUT = {"robot": list(ROBOT_STATE_FIELDS), "humans": list(HUMAN_STATE_FIELDS), "frame": "world"}
 
@@ -193,6 +193,7 @@ class CrowdNavPolicy(BasePolicy):
             "action_space": _action_space_to_json(self.action_space),
         }
         tensors = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
+        meta["sha256"] = _tensors_digest(tensors)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             save_file(tensors, str(tmp), metadata={_META_KEY: json.dumps(meta)})
@@ -488,6 +489,32 @@ def make_policy(name: str, observation_space: spaces.Dict, action_space: spaces.
     return POLICY_CLASSES[name](observation_space, action_space, **kwargs)
 
 
+def _tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over the tensors' names, dtypes, shapes and bytes, in name order (safetensors
+    itself has no checksum: flipped bytes in the data would load as other weights)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        t = tensors[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def _check_version(path: Path, saved: Any) -> None:
+    """A file from another major version is refused; another minor/patch version warns."""
+    import warnings
+
+    ours = _package_version()
+    if not isinstance(saved, str) or not saved.split(".")[0].isdigit():
+        raise PolicyFileError(f"{path}: package_version {saved!r} is not a version string")
+    if saved.split(".")[0] != ours.split(".")[0]:
+        raise PolicyFileError(f"{path}: saved by rgl_agent {saved}, this is rgl_agent {ours} (another major version)")
+    if saved != ours:
+        warnings.warn(f"{path}: saved by rgl_agent {saved}, loading with rgl_agent {ours}", UserWarning, stacklevel=3)
+
+
 def load_policy(
     path: str | os.PathLike,
     device: str | torch.device = "cpu",
@@ -515,11 +542,14 @@ def load_policy(
         raise PolicyFileError(f"{path}: the {_META_KEY!r} metadata is not valid JSON: {e}") from e
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise PolicyFileError(f"{path}: metadata format is {meta.get('format') if isinstance(meta, dict) else meta!r}, expected {FORMAT_NAME!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise PolicyFileError(f"{path}: format_version {meta.get('format_version')!r}, this rgl_agent reads {FORMAT_VERSION}")
-    missing = [k for k in ("method", "config", "settings", "observation_layout", "action_space") if k not in meta]
+    version = meta.get("format_version")
+    if version not in (1, FORMAT_VERSION):
+        raise PolicyFileError(f"{path}: format_version {version!r}, this rgl_agent reads 1 and {FORMAT_VERSION}")
+    required = ("method", "config", "settings", "observation_layout", "action_space", "package_version")
+    missing = [k for k in required + (("sha256",) if version >= 2 else ()) if k not in meta]
     if missing:
         raise PolicyFileError(f"{path}: metadata lacks {missing}")
+    _check_version(path, meta["package_version"])
     method = meta["method"]
     if method not in POLICY_CLASSES:
         raise PolicyFileError(f"{path}: unknown method {method!r}; valid are {list(POLICY_NAMES)}")
@@ -527,6 +557,8 @@ def load_policy(
     if expect_class is not None and not issubclass(cls, expect_class):
         raise PolicyFileError(f"{path}: holds a {method!r} policy, not a {expect_class.method or expect_class.__name__!r} one")
     layout = meta["observation_layout"]
+    if not isinstance(layout, dict):
+        raise PolicyFileError(f"{path}: observation_layout must be a JSON object, got {layout!r}")
     for key in ("robot", "humans", "frame"):
         if layout.get(key) != OBSERVATION_LAYOUT[key]:
             raise PolicyFileError(
@@ -537,10 +569,16 @@ def load_policy(
         config = CrowdNavConfig.from_kwargs(**meta["config"])
     except (TypeError, ValueError) as e:
         raise PolicyFileError(f"{path}: invalid config: {e}") from e
-    if observation_space is None:
-        observation_space = make_observation_space(config, int(layout["slots"]))
-    if action_space is None:
-        action_space = _action_space_from_json(meta["action_space"])
+    try:
+        if observation_space is None:
+            slots = layout["slots"]
+            if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
+                raise ValueError(f"slots must be an integer >= 1, got {slots!r}")
+            observation_space = make_observation_space(config, slots)
+        if action_space is None:
+            action_space = _action_space_from_json(meta["action_space"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: invalid observation_layout / action_space metadata: {e!r}") from e
     try:
         policy = cls(observation_space, action_space, config=config, **meta["settings"])
     except (TypeError, ValueError) as e:
@@ -555,5 +593,10 @@ def load_policy(
             f"{path}: weights do not match the {method!r} network: missing {absent}, unexpected {unexpected}, "
             f"shape mismatches {shapes}"
         )
+    bad = sorted(k for k, t in tensors.items() if t.is_floating_point() and not bool(torch.isfinite(t).all()))
+    if bad:
+        raise PolicyFileError(f"{path}: non-finite (NaN or inf) weights in {bad}")
+    if version >= 2 and _tensors_digest(tensors) != meta["sha256"]:
+        raise PolicyFileError(f"{path}: checksum mismatch: the weights are not the ones that were saved (corrupt file?)")
     policy.load_state_dict(tensors)
     return policy.to(device)

@@ -9,7 +9,7 @@
   previous file loadable, and no temporary file behind (except after SIGKILL); the bytes are
   fsync'ed before the rename.
 
-``test_known_*`` are the current gaps, ``xfail(strict=True)`` with the suggested fix in each.
+``test_known_*`` began as strict xfails with a suggested fix each; the fixed ones are regression tests.
 """
 
 from __future__ import annotations
@@ -190,7 +190,7 @@ def test_training_checkpoint_is_read_weights_only(tmp_path):
     marker = tmp_path / "code-ran"
     path = tmp_path / "last.pt"
     torch.save({"state": {"stage": "rl"}, "payload": _Payload(marker)}, path)
-    with pytest.raises(pickle.UnpicklingError):
+    with pytest.raises(ValueError, match=r"last.pt: refused: .*objects other than tensors"):
         load_checkpoint(path)
     assert not marker.exists(), "load_checkpoint executed a pickle payload"
     save_checkpoint(path, {"state": {"stage": "rl", "rl_episodes": 3}, "w": torch.ones(2)})
@@ -213,7 +213,7 @@ def test_other_method_is_refused_by_a_subclass(tmp_path):
     [
         (lambda m: m.update(method="sarl"), ["unknown method 'sarl'"]),
         (lambda m: m.update(format="sb3.policy"), ["format", "'sb3.policy'"]),
-        (lambda m: m.update(format_version=2), ["format_version 2"]),
+        (lambda m: m.update(format_version=99), ["format_version 99"]),
         (lambda m: m.pop("format_version"), ["format_version None"]),
         (lambda m: m.pop("config"), ["lacks", "config"]),
         (lambda m: m.pop("observation_layout"), ["lacks", "observation_layout"]),
@@ -334,7 +334,6 @@ def test_sigkill_during_repeated_saves_never_leaves_a_broken_file(tmp_path):
 
 
 # ---------------------------------------------------------------------- known gaps
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): no checksum, flipped weight bytes load silently")
 def test_known_corrupted_weight_bytes_load_silently(saved):
     """safetensors has no checksum: bytes flipped inside the tensor data load as other weights.
     Suggested fix (rgl_agent/policies.py): store ``sha256`` of the tensor bytes in the metadata
@@ -347,7 +346,6 @@ def test_known_corrupted_weight_bytes_load_silently(saved):
     assert_load_error(saved)
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): NaN/inf weights are accepted on load")
 def test_known_non_finite_weights_load_silently(saved, tmp_path):
     """Suggested fix (rgl_agent/policies.py, load_policy): reject tensors that are not all
     finite (``torch.isfinite(t).all()``), naming the tensor."""
@@ -357,7 +355,6 @@ def test_known_non_finite_weights_load_silently(saved, tmp_path):
     assert_load_error(write_raw(tmp_path / "nan.safetensors", tensors, meta), key)
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): malformed layout / action-space metadata escape as KeyError/ValueError")
 @pytest.mark.parametrize(
     "edit",
     [lambda m: m["observation_layout"].pop("slots"), lambda m: m["observation_layout"].update(slots="five"),
@@ -375,7 +372,6 @@ def test_known_malformed_layout_escapes_as_raw_error(saved, tmp_path, edit):
     assert_load_error(bad)
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): package_version is saved but never checked")
 def test_known_package_version_is_not_checked(saved, tmp_path):
     """Issue 8 asks for the package version in the metadata to be checked on load; a file from
     rgl_agent 99.0 loads without a word. Suggested fix (rgl_agent/policies.py, load_policy):
@@ -392,7 +388,6 @@ def test_known_package_version_is_not_checked(saved, tmp_path):
     assert any("99.0.0" in str(w.message) for w in caught), "a file of another package version loaded silently"
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): a corrupt training checkpoint gives torch's raw error")
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
 def test_known_corrupt_training_checkpoint_error_does_not_name_the_file(tmp_path, damage):
     """Suggested fix (rgl_agent/training/checkpoint.py, load_checkpoint): catch torch's

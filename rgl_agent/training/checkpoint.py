@@ -46,4 +46,14 @@ def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    return torch.load(path, map_location="cpu", weights_only=True)
+    """Read a training checkpoint (tensors and plain data only: ``weights_only=True``, so no
+    code runs). A file holding other objects, or a corrupt or truncated one, raises ValueError
+    naming it."""
+    import pickle
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise ValueError(f"{path}: refused: the training checkpoint holds objects other than tensors and plain data ({e})") from e
+    except (RuntimeError, EOFError, ValueError) as e:
+        raise ValueError(f"{path}: corrupt or truncated training checkpoint ({e}); delete it to restart the run") from e
