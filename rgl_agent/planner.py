@@ -31,7 +31,12 @@ from torch import nn
 
 from .models import TransitionModel
 
-__all__ = ["Planner", "PlanResult", "Expansion"]
+__all__ = ["Planner", "PlanResult", "Expansion", "MAX_TREE_STATES"]
+
+
+#: Largest search tree accepted: successor states evaluated per observation and decision,
+#: n_actions * (1 + w + ... + w^(d-1)) (Multistep d=2, w=2: 243; d=3 with all 81 actions: 538,083).
+MAX_TREE_STATES = 100_000
 
 
 @dataclass
@@ -110,7 +115,9 @@ class Planner:
         self.gamma_step = float(gamma_step)
         self.time_step = model.time_step
         self.depth, self.width = self._check(depth, width)
-        self.mask_terminal = bool(mask_terminal)
+        if not isinstance(mask_terminal, bool):
+            raise ValueError(f"mask_terminal must be True or False, got {mask_terminal!r}")
+        self.mask_terminal = mask_terminal
         self.chunk_graphs = int(chunk_graphs)
         self._calls = 0
 
@@ -125,7 +132,14 @@ class Planner:
             width = self.n_actions
         if isinstance(width, bool) or not isinstance(width, int) or width < 1:
             raise ValueError(f"width must be an integer >= 1 or None, got {width!r}")
-        return depth, min(width, self.n_actions)
+        width = min(width, self.n_actions)
+        states = self.n_actions * sum(width**level for level in range(depth))
+        if states > MAX_TREE_STATES:
+            raise ValueError(
+                f"depth={depth}, width={width} would evaluate {states:,} successor states per decision "
+                f"(at most {MAX_TREE_STATES:,}); lower depth or width"
+            )
+        return depth, width
 
     def calls_per_decision(self, depth: int | None = None, width: int | None = None, batch: int = 1) -> int:
         """Network forward calls of one decision over ``batch`` observations: d expansions, each

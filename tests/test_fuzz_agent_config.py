@@ -133,7 +133,6 @@ def test_unknown_policy_name_lists_the_valid_ones():
 
 
 # ---------------------------------------------------------------------- known bugs
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): planner tree size is unbounded; a decision never finishes")
 @pytest.mark.parametrize("name, depth, width", [("mp-rgl-multistep", 5, None), ("mp-rgl-multistep", 4, 81),
                                                 ("mp-rgl-multistep", 8, 10), ("lm-sarl-linear", 3, -1)])
 def test_known_unbounded_planning_tree_is_accepted(name, depth, width):
@@ -151,7 +150,6 @@ def test_known_unbounded_planning_tree_is_accepted(name, depth, width):
     assert policy is None
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): Planner takes bool(mask_terminal), so 'False' means True")
 @pytest.mark.parametrize("value", ["False", "no", 0.5, [0]])
 def test_known_mask_terminal_accepts_any_value(value):
     """Suggested fix (rgl_agent/planner.py, Planner.__init__): reject a non-bool mask_terminal
