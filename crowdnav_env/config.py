@@ -73,8 +73,10 @@ def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
 #: Largest magnitudes accepted, far beyond any crowd but far inside float32 / float64 range, so
 #: that positions, speeds and rewards stay finite (dict: name -> (limit, unit)).
 _LIMITS = {
-    "human_num": (100_000, "humans"),
-    "robot_num": (1_000, "robots"),
+    # Placement tests each candidate against every placed agent (quadratic): 2000 humans reset
+    # in about 2 s on the 2-core reference machine; larger crowds are outside this simulator's design.
+    "human_num": (2_000, "humans"),
+    "robot_num": (100, "robots"),
     "time_step": (1e3, "s"),
     "time_limit": (1e7, "s"),
     "circle_radius": (1e4, "m"),

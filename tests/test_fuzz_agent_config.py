@@ -5,9 +5,9 @@ seed, depth, width, mask_terminal, safety_margin, unknown keywords) either raise
 ``TypeError`` naming the bad argument, or builds a policy whose ``predict`` on real env
 observations returns an action inside the action space, within a bounded wall time.
 
-``test_known_*``: settings accepted although a single decision cannot finish (the planner's tree
-grows as width ** (depth - 1) * 81 with no bound), and a non-bool ``mask_terminal`` silently
-taken as True; ``xfail(strict=True)``.
+``test_known_*``: regression tests for settings once accepted although a single decision could
+not finish (the planner's tree grows as width ** (depth - 1) * 81; it is now bounded), and a
+non-bool ``mask_terminal`` once silently taken as True.
 """
 
 from __future__ import annotations

@@ -39,8 +39,8 @@ def timed_reset(env, seed: int = 0) -> tuple[str, float]:
 
 UNPLACEABLE = [
     {"human_num": 200, "circle_radius": 2.0},
-    {"human_num": 10_000},
-    {"human_num": 100_000, "circle_radius": 1.0},  # the largest human_num the config accepts
+    {"human_num": 2_000},
+    {"human_num": 2_000, "circle_radius": 1.0},  # the largest human_num the config accepts
     {"human_num": 3, "human_radius": 5.0},
     {"human_num": 2, "human_radius": 0.3, "discomfort_dist": 50.0},
     {"scenario": "square_crossing", "human_num": 400, "square_width": 3.0},
@@ -122,7 +122,7 @@ def test_fuzz_spawn_terminates_quickly(kwargs, seed):
 
 def test_large_overfull_area_gives_up_quickly():
     """Giving up used to grow as restarts x placed agents x attempts x placed agents (an 80 m
-    square with 12000 humans took minutes). The spawner now rejects crowds whose discs cannot
+    square with 12000 humans took minutes; 2000 is now the largest human_num accepted). The spawner now rejects crowds whose discs cannot
     fit in the spawn area up front, and restarts a scene only after a late failure. Run in a
     subprocess killed after 8 s so the check stays bounded."""
     import subprocess
@@ -131,7 +131,7 @@ def test_large_overfull_area_gives_up_quickly():
     code = (
         "from crowdnav_env.gym_env import CrowdNavEnv\n"
         "from crowdnav_env import ConfigError\n"
-        "env = CrowdNavEnv(scenario='square_crossing', human_num=12000, square_width=80.0)\n"
+        "env = CrowdNavEnv(scenario='square_crossing', human_num=2000, square_width=30.0)\n"
         "try:\n    env.reset(seed=0)\nexcept ConfigError:\n    print('config_error')\n"
     )
     t0 = time.perf_counter()
@@ -142,26 +142,12 @@ def test_large_overfull_area_gives_up_quickly():
     assert r.stdout.strip() == "config_error", r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="bug (issue 8): placing a large accepted crowd takes minutes (quadratic)")
-def test_known_large_placeable_crowd_takes_minutes_to_reset():
+def test_crowds_too_large_to_place_in_bounded_time_are_refused():
     """Rejection sampling tests every candidate against every placed agent, so a reset costs
-    O(human_num^2): on a 10 km circle 2000 humans took 1.7 s, 5000 took 6 s, 10000 took 29 s
-    (shared 2-core machine); 20000 takes about 2 minutes and 100000 (accepted) would take
-    close to an hour. The check runs in a subprocess killed after 10 s, so it stays bounded.
-    Suggested fix: a much lower upper bound on human_num in CrowdNavConfig (e.g. 2000), or
-    a spatial hash / grid of placed agents in crowdnav_env/scenarios.py._place so that each
-    candidate is tested only against its neighbours."""
-    import subprocess
-    import sys
-
-    code = (
-        "from crowdnav_env.gym_env import CrowdNavEnv\n"
-        "from crowdnav_env import ConfigError\n"
-        "try:\n    CrowdNavEnv(human_num=20000, circle_radius=1e4).reset(seed=0)\n"
-        "except ConfigError:\n    pass\nprint('done')\n"
-    )
-    try:
-        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=10 + 4)  # + imports
-    except subprocess.TimeoutExpired:
-        pytest.fail("reset of 20000 humans on a 10 km circle had neither finished nor failed after 10 s")
-    assert r.stdout.strip() == "done", r.stderr
+    O(human_num^2): on a 10 km circle 10000 humans took 29 s and 100000 would take close to an
+    hour. The config now caps human_num at 2000 (about 2 s) and says so."""
+    with pytest.raises(ConfigError, match=r"human_num must be at most 2000 humans in magnitude, got 20000"):
+        CrowdNavEnv(human_num=20000, circle_radius=1e4)
+    t0 = time.perf_counter()
+    CrowdNavEnv(human_num=2000, circle_radius=1e3).reset(seed=0)
+    assert time.perf_counter() - t0 < 20.0
