@@ -140,6 +140,8 @@ def ship_run(run_dir: Path, test: Path | None = None, note: str = "", dest: Path
     val = _rows(run_dir / "val.csv")
     best = [r for r in val if r["best"] == "1"]
     rl_done = int(timing.get("rl_episodes", 0))
+    il_rows = [r for r in _rows(run_dir / "episodes.csv") if r["phase"] == "il"]
+    il_events = {e: sum(r["event"] == e for r in il_rows) for e in ("success", "collision", "timeout")}
     meta = {
         "method": cfg.method,
         "seed": cfg.seed,
@@ -147,6 +149,8 @@ def ship_run(run_dir: Path, test: Path | None = None, note: str = "", dest: Path
         "best_val": best[-1] if best else None,
         "schedule_run": {
             "il_episodes": int(timing.get("il_episodes", 0)),
+            "il_kept": il_events["success"] + il_events["collision"],
+            "il_demo_outcomes": il_events,
             "il_epochs": cfg.il_epochs,
             "il_updates": int(timing.get("il_updates", 0)),
             "rl_episodes_done": rl_done,
