@@ -54,9 +54,9 @@ LABELS = {
 
 def pretrained_seeds(method: str) -> list[int]:
     """Training seeds of the checkpoints shipped for ``method``."""
-    from rgl_agent.pretrained import available_seeds
+    from rgl_agent.pretrained import available
 
-    seeds = available_seeds(method)
+    seeds = available().get(method, [])
     if not seeds:
         raise FileNotFoundError(f"no pretrained checkpoint is shipped for {method!r}; train one with crowdnav-train")
     return seeds
