@@ -1,11 +1,19 @@
-"""Several robots crossing one ORCA crowd, each driven by its own ORCA policy (PettingZoo API).
+"""Several robots crossing one ORCA crowd, all driven by one single-robot policy (PettingZoo API).
 
-    python examples/multi_robot.py [--robots 3] [--humans 5] [--episodes 3] [--seed 0] [--margin 0.2]
+    python examples/multi_robot.py [--policy orca|mp-rgl-multistep|...] [--robots 3] [--humans 5]
+                                   [--episodes 3] [--seed 0] [--margin 0.2]
 
-Each robot decides from its own observation only (itself, then the humans and the other robots,
-masked when gone): it runs ORCA towards its goal, assuming everyone it sees keeps their velocity.
-The humans do not see the robots (the benchmark's setting), so a margin of 0 m collides often
-(the paper's ORCA row); the default 0.2 m is the RGL test script's.
+Each robot's observation has the single-robot layout (itself, then the humans and the other
+robots, masked when gone), so one policy drives every robot: the live robots' observations are
+stacked and decided in one batched ``predict``. ``orca`` runs the ORCA robot (a velocity
+controller, continuous actions) with the given safety margin; a learned method loads its shipped
+checkpoint (``rgl_agent.load_pretrained``) and acts on the 81 discrete actions. The humans do not
+see the robots (the benchmark's setting).
+
+Robot 0 starts at the benchmark's (0, -4); the others start elsewhere on the circle. RGL-Linear
+and LM-SARL-Linear see the world from the robot (robot-centric features), so they drive every
+robot (``--policy rgl-linear``: 9/9 successes on seeds 0-2). MP-RGL reads raw world-frame states
+and was trained from (0, -4) only, so it brings robot 0 home but not the others (3/9).
 """
 
 from __future__ import annotations
@@ -14,39 +22,28 @@ import argparse
 from collections import Counter
 
 import numpy as np
-import pyrvo
 
 import crowdnav_env
+import rgl_agent
 
 
-class ORCARobot:
-    """ORCA towards the goal from one observation (REFERENCE section 6, ``safety_margin`` in m)."""
-
-    def __init__(self, time_step: float, safety_margin: float = 0.0) -> None:
-        self.time_step = time_step
-        self.safety_margin = safety_margin
-
-    def velocity(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """World-frame velocity (vx, vy) in m/s for one robot's observation."""
-        px, py, vx, vy, radius, gx, gy, v_pref, _ = obs["robot"].astype(np.float64)
-        others = obs["humans"][obs["mask"] > 0].astype(np.float64)
-        sim = pyrvo.RVOSimulator(self.time_step, 10.0, 10, 5.0, 5.0, radius + 0.01 + self.safety_margin, v_pref)
-        sim.add_agent((px, py), 10.0, 10, 5.0, 5.0, radius + 0.01 + self.safety_margin, v_pref)
-        sim.set_agent_velocity(0, (vx, vy))
-        for ox, oy, ovx, ovy, orad in others.tolist():
-            j = sim.add_agent((ox, oy), 10.0, 10, 5.0, 5.0, orad + 0.01 + self.safety_margin, v_pref)
-            sim.set_agent_velocity(j, (ovx, ovy))
-            sim.set_agent_pref_velocity(j, (ovx, ovy))
-        to_goal = np.array([gx - px, gy - py])
-        dist = float(np.hypot(*to_goal))
-        pref = to_goal / dist * v_pref if dist > 1.0 else to_goal * v_pref
-        sim.set_agent_pref_velocity(0, tuple(pref.tolist()))
-        sim.do_step()
-        return np.array(sim.get_agent_velocity(0).to_tuple())
+def make(policy_name: str, robots: int, humans: int, margin: float):
+    """(parallel env, policy) for one policy name."""
+    if policy_name == "orca":
+        env = crowdnav_env.parallel_env(robot_num=robots, human_num=humans, action_type="continuous")
+        agent = env.possible_agents[0]
+        policy = rgl_agent.make_policy(
+            "orca", env.observation_space(agent), env.action_space(agent), config=env.config, safety_margin=margin
+        )
+    else:
+        env = crowdnav_env.parallel_env(robot_num=robots, human_num=humans)
+        policy = rgl_agent.load_pretrained(policy_name, observation_space=env.observation_space(env.possible_agents[0]))
+    return env, policy
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="orca", choices=rgl_agent.POLICY_NAMES)
     parser.add_argument("--robots", type=int, default=3)
     parser.add_argument("--humans", type=int, default=5)
     parser.add_argument("--episodes", type=int, default=3)
@@ -54,20 +51,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--margin", type=float, default=0.2, help="ORCA safety margin in m")
     args = parser.parse_args(argv)
 
-    # Continuous holonomic actions: a normalised command, velocity = command * v_pref.
-    env = crowdnav_env.parallel_env(robot_num=args.robots, human_num=args.humans, action_type="continuous")
-    v_pref = env.config.robot_v_pref
-    policies = {agent: ORCARobot(env.config.time_step, args.margin) for agent in env.possible_agents}
+    env, policy = make(args.policy, args.robots, args.humans, args.margin)
     outcomes: Counter[str] = Counter()
     for episode in range(args.episodes):
         obs, _ = env.reset(seed=args.seed + episode)
         returns = dict.fromkeys(env.possible_agents, 0.0)
         ended = {}
         while env.agents:
-            actions = {
-                a: np.clip(policies[a].velocity(obs[a]) / v_pref, -1.0, 1.0).astype(np.float32) for a in env.agents
-            }
-            obs, rewards, terms, truncs, infos = env.step(actions)
+            live = list(env.agents)
+            batch = {k: np.stack([obs[a][k] for a in live]) for k in obs[live[0]]}
+            actions, _ = policy.predict(batch, deterministic=True)
+            obs, rewards, terms, truncs, infos = env.step(dict(zip(live, actions)))
             for a, r in rewards.items():
                 returns[a] += r
                 if terms[a] or truncs[a]:

@@ -293,6 +293,9 @@ def test_multi_robot_example_runs(capsys):
     example["main"](["--robots", "2", "--humans", "3", "--episodes", "1"])
     out = capsys.readouterr().out
     assert "episode 0 (seed 0): robot_0:" in out and "robot_1:" in out and "robot outcomes:" in out
+    example["main"](["--policy", "mp-rgl-multistep", "--robots", "3", "--humans", "2", "--episodes", "1"])
+    out = capsys.readouterr().out
+    assert "robot_2:" in out and "robot outcomes:" in out
 
 
 @pytest.mark.parametrize("visible", [False, True])

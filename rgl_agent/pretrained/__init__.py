@@ -55,25 +55,29 @@ def metadata(name: str, seed: int | None = None) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
-def load_pretrained(name: str, seed: int | None = None, device: str = "cpu"):
+def load_pretrained(name: str, seed: int | None = None, device: str = "cpu", observation_space=None):
     """A ready policy: ``orca`` (no weights; safety margin 0, the paper's ORCA row; a continuous
     controller, acting in ``action_type="continuous"`` envs with the normalised command
     velocity / v_pref) or one of the learned methods
     ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``, ``mp-rgl-multistep`` from the
     shipped checkpoints (``seed``: the training seed; None = the lowest shipped). The learned
     policies act in ``Discrete(81)`` envs (``CrowdCircle-v0``) with the planning (d, w) they
-    were trained with. Unknown name -> ValueError; checkpoint not shipped -> FileNotFoundError.
+    were trained with. ``observation_space``: the Dict space of the env the policy will act in,
+    when its crowd size differs from the benchmark's 5 humans (the networks take any number of
+    humans; e.g. the PettingZoo env's, which adds the other robots). Unknown name -> ValueError;
+    checkpoint not shipped -> FileNotFoundError.
     """
     if name == "orca":
         from crowdnav_env import CrowdNavConfig
         from crowdnav_env.gym_env import make_action_space
-        from crowdnav_env.observation import observation_slots, observation_space
+        from crowdnav_env.observation import observation_slots
+        from crowdnav_env.observation import observation_space as make_observation_space
 
         from ..policies import ORCAPolicy
 
         cfg = CrowdNavConfig(action_type="continuous")
-        return ORCAPolicy(observation_space(cfg, observation_slots(cfg.human_num, 1)), make_action_space(cfg),
-                          config=cfg, safety_margin=0.0).to(device)
+        space = observation_space or make_observation_space(cfg, observation_slots(cfg.human_num, 1))
+        return ORCAPolicy(space, make_action_space(cfg), config=cfg, safety_margin=0.0).to(device)
     from ..policies import load_policy
 
-    return load_policy(_resolve(name, seed), device=device)
+    return load_policy(_resolve(name, seed), device=device, observation_space=observation_space)
