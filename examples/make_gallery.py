@@ -78,9 +78,14 @@ def main(argv=None) -> int:
     step, differ = pick_decision(policy, env, seed, args.max_steps)
     heat = render_heatmap(policy, env, seed, args.out / "value_heatmap_d1_vs_d2.png", step=step, depths=[1, 2], size=360,
                           zoom=3.5)
+    train_seed = args.train_seed
+    if train_seed is None and not (args.untrained or args.checkpoint):
+        from rgl_agent.pretrained import available
+
+        train_seed = (available().get(args.method) or [None])[0]  # what load_pretrained(seed=None) picks
     record = {
         "method": policy.method,
-        "weights": "untrained" if args.untrained else (args.checkpoint or f"load_pretrained({args.method!r}, seed={args.train_seed})"),
+        "weights": "untrained" if args.untrained else (args.checkpoint or f"load_pretrained({args.method!r}, seed={train_seed})"),
         "episode_seed": seed,
         "heatmap_step": step,
         "depths_choose_differently": differ,
