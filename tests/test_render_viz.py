@@ -330,3 +330,19 @@ def test_trajectory_plot_labels_positions_every_few_steps(tmp_path):
     for t in (0, 3, 6, 7):  # every 3 steps and the last one
         assert labels.count(f"{ep.scenes[t].time:.1f}") == n
     assert (tmp_path / "t.png").stat().st_size > 0
+
+
+def _shipped(name: str) -> bool:
+    try:
+        from rgl_agent.pretrained import available
+    except ImportError:
+        return False
+    return bool(available().get(name))
+
+
+@pytest.mark.skipif(not _shipped("mp-rgl-multistep"), reason="no shipped mp-rgl-multistep checkpoint")
+def test_cli_uses_the_shipped_checkpoint(tmp_path):
+    out = tmp_path / "h.png"
+    assert render_main(["--method", "mp-rgl-multistep", "--seed", "1017", "--kind", "heatmap", "--depths", "1", "2",
+                        "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
