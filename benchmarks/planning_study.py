@@ -106,16 +106,19 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Command: `{command}`  ",
         f"Machine: {machine_line()}; {wall:.0f} s wall; commit {git_rev()}; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
-        "Latency: median ms of one unbatched decision, one torch thread. Quality: mean ± std over training seeds.",
+        "Latency: median ms of one unbatched decision, one torch thread. Quality: mean ± std over training seeds (no ± with one seed).",
         "",
         "| checkpoint | d | w | ms/decision | success | collision | extra time (s) | avg. return | paper extra time | paper avg. return |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        def cell(key: str, digits: int) -> str:
+            spread = f" ± {r[key + '_std']:.{digits}f}" if r["train_seeds"] > 1 else ""
+            return f"{r[key]:.{digits}f}{spread}"
+
         lines.append(
-            f"| {r['method']} | {r['depth']} | {r['width']} | {r['latency_ms']:.2f} | {r['success']:.3f} ± {r['success_std']:.3f} "
-            f"| {r['collision']:.3f} ± {r['collision_std']:.3f} | {r['extra_time']:.2f} ± {r['extra_time_std']:.2f} "
-            f"| {r['avg_return']:.3f} ± {r['avg_return_std']:.3f} | {r['paper_extra_time'] or '-'} | {r['paper_avg_return'] or '-'} |"
+            f"| {r['method']} | {r['depth']} | {r['width']} | {r['latency_ms']:.2f} | {cell('success', 3)} | {cell('collision', 3)} "
+            f"| {cell('extra_time', 2)} | {cell('avg_return', 3)} | {r['paper_extra_time'] or '-'} | {r['paper_avg_return'] or '-'} |"
         )
     write_atomic(args.out / "planning.json", json.dumps({"command": command, "rows": rows, "summary": summary}, indent=2))
     write_atomic(args.out / "planning.png", _plot(rows))
