@@ -11,6 +11,7 @@ from gymnasium import spaces
 from .config import CrowdNavConfig
 from .kinematics import N_ACTIONS, action_table, normalized_to_action
 from .observation import observation_slots, observation_space, observe
+from .render import SimRendering
 from .sim import CrowdSim
 
 __all__ = ["CrowdNavEnv", "validate_action", "make_action_space"]
@@ -68,7 +69,7 @@ def _is_integral_float(a: np.ndarray) -> bool:
     return np.issubdtype(a.dtype, np.floating) and bool(np.all(np.isfinite(a))) and bool(np.all(a == np.round(a)))
 
 
-class CrowdNavEnv(gym.Env):
+class CrowdNavEnv(SimRendering, gym.Env):
     """Crowd navigation: a robot crosses a crowd of ORCA-driven humans to reach its goal.
 
     ## Description
@@ -187,25 +188,3 @@ class CrowdNavEnv(gym.Env):
     def gamma_step(self) -> float:
         """Per-step discount gamma ** (dt * v_pref) (0.974004 in the benchmark)."""
         return self.config.gamma_step
-
-    # ------------------------------------------------------------------ rendering
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make")
-            return None
-        if self._renderer is None:
-            from .render import SceneRenderer
-
-            self._renderer = SceneRenderer(self.config, interactive=self.render_mode == "human")
-        frame = self._renderer.draw(self.sim)
-        return frame if self.render_mode == "rgb_array" else None
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
-        return state

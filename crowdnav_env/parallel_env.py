@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -19,12 +18,13 @@ from .config import CrowdNavConfig
 from .gym_env import make_action_space, validate_action
 from .kinematics import action_table
 from .observation import observation_slots, observation_space, observe
+from .render import SimRendering
 from .sim import CrowdSim
 
 __all__ = ["CrowdNavParallelEnv", "parallel_env", "env"]
 
 
-class CrowdNavParallelEnv(ParallelEnv):
+class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     """Multi-robot crowd navigation: K robots cross a crowd of ORCA-driven humans.
 
     ## Description
@@ -202,27 +202,6 @@ class CrowdNavParallelEnv(ParallelEnv):
     def gamma_step(self) -> float:
         """Per-step discount gamma ** (dt * v_pref) (0.974004 in the benchmark)."""
         return self.config.gamma_step
-
-    # ------------------------------------------------------------------ rendering
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
-            return None
-        if self._renderer is None:
-            from .render import SceneRenderer
-
-            self._renderer = SceneRenderer(self.config)
-        return self._renderer.draw(self.sim)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
-        return state
 
 
 def parallel_env(**kwargs: Any) -> CrowdNavParallelEnv:

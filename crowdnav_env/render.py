@@ -158,3 +158,29 @@ class SceneRenderer:
     def close(self) -> None:
         if self.interactive:
             self._plt.close(self.fig)
+
+
+class SimRendering:
+    """``render()``, ``close()`` and pickling for an env face that has ``sim``, ``config``,
+    ``render_mode`` and ``_renderer`` (the Gymnasium and PettingZoo envs share this)."""
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' when making the env")
+            return None
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.config, interactive=self.render_mode == "human")
+        frame = self._renderer.draw(self.sim)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        return state
