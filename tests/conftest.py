@@ -8,6 +8,17 @@ import pytest
 from crowdnav_env.gym_env import CrowdNavEnv
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _one_torch_thread():
+    """Tests run with one torch thread: no oversubscription of the 2-core CI machine."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def place(env: CrowdNavEnv, robot_pos, robot_goal, humans=()):
     """Overwrite the episode after reset with a hand-built scene.
 

@@ -15,14 +15,6 @@ from rgl_agent.nets import (
 )
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _state(m=3, k=4, n=5, seed=0):
     g = torch.Generator().manual_seed(seed)
     robot = torch.randn(m, k, 9, generator=g)

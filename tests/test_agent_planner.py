@@ -18,14 +18,6 @@ GAMMA = CFG.gamma_step
 DT = CFG.time_step
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def test_gamma_step_is_the_benchmark_value():
     assert GAMMA == pytest.approx(0.974004, abs=1e-6)
 

@@ -22,14 +22,6 @@ from rgl_agent.policies import MPRGLOnestepPolicy, ORCAPolicy, RGLLinearPolicy
 LEARNED = [n for n in POLICY_NAMES if n != "orca"]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def env():
     e = gym.make("CrowdCircle-v0")

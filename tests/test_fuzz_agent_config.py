@@ -17,11 +17,10 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import assume, event, given
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 import rgl_agent
-from crowdnav_env import CrowdNavConfig
 from crowdnav_env.gym_env import CrowdNavEnv
 
 from test_fuzz_env_config import FUZZ, WALL_LIMIT_S

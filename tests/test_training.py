@@ -16,18 +16,10 @@ from rgl_agent import POLICY_NAMES, load_pretrained
 from rgl_agent.pretrained import PRETRAINED_NAMES, available
 from rgl_agent.training import ReplayMemory, TrainConfig, Trainer, evaluate, td_targets
 from rgl_agent.training.cli import main as cli_main
-from rgl_agent.training.rollout import Episode, make_envs, run_episodes, summarize
+from rgl_agent.training.rollout import make_envs, run_episodes, summarize
 from rgl_agent.training.trainer import RunFolderError
 
 GAMMA = CrowdNavConfig().gamma_step
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def tiny(method: str = "mp-rgl-onestep", **kw) -> TrainConfig:
@@ -172,7 +164,7 @@ def test_two_runs_with_one_seed_give_the_same_first_losses(tmp_path):
 
 def test_cli_runs_without_prompts(tmp_path, capsys):
     out = tmp_path / "cli"
-    args = ["--method", "lm-sarl-linear", "--seed", "1", "--out", str(out), "--il-episodes", "2", "--il-epochs", "1",
+    args = ["--method", "rgl-linear", "--seed", "1", "--out", str(out), "--il-episodes", "2", "--il-epochs", "1",
             "--rl-episodes", "2", "--train-batches", "2", "--val-episodes", "2", "--num-envs", "2", "--no-progress"]
     assert cli_main(args) == 0
     assert (out / "final.safetensors").is_file()

@@ -3,7 +3,6 @@ the paper's Table 1 (REFERENCE section 5)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 

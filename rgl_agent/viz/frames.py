@@ -7,7 +7,6 @@ decision with one heatmap per planning depth (the paper's Figure 3).
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
