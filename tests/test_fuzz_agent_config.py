@@ -3,7 +3,7 @@
 Contract: every draw of (policy name, spaces of an env of any crowd size and action kind, config,
 seed, depth, width, mask_terminal, safety_margin, unknown keywords) either raises ``ValueError`` /
 ``TypeError`` naming the bad argument, or builds a policy whose ``predict`` on real env
-observations returns an action inside the action space, within a bounded wall time.
+observations returns an action inside the action space, within a bounded CPU and wall time.
 
 ``test_known_*``: regression tests for settings once accepted although a single decision could
 not finish (the planner's tree grows as width ** (depth - 1) * 81; it is now bounded), and a
@@ -13,7 +13,6 @@ non-bool ``mask_terminal`` once silently taken as True.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -23,7 +22,7 @@ from hypothesis import strategies as st
 import rgl_agent
 from crowdnav_env.gym_env import CrowdNavEnv
 
-from test_fuzz_env_config import FUZZ, WALL_LIMIT_S
+from test_fuzz_env_config import FUZZ, Budget
 
 PLANNING = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
 BAD_DEPTH = st.sampled_from([0, -1, 1.5, 2.0, "2", True, float("nan"), np.int64(2), [2]])
@@ -85,7 +84,7 @@ def run_agent(name: str, env_kwargs: dict, kwargs: dict, seed: int) -> str:
     env = CrowdNavEnv(**env_kwargs)
     if kwargs.get("config") == "env":
         kwargs = {**kwargs, "config": env.config}
-    t0 = time.perf_counter()
+    budget = Budget()
     try:
         policy = rgl_agent.make_policy(name, env.observation_space, env.action_space, **kwargs)
     except (ValueError, TypeError) as e:
@@ -107,8 +106,7 @@ def run_agent(name: str, env_kwargs: dict, kwargs: dict, seed: int) -> str:
         assert math.isfinite(reward)
         if terminated or truncated:
             obs, _ = env.reset(seed=seed + step + 1)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < WALL_LIMIT_S, f"{name} {kwargs}: build + 2 decisions took {elapsed:.1f} s"
+    budget.check(f"{name} {kwargs}: build + 2 decisions")
     return "ran"
 
 

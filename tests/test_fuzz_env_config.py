@@ -31,7 +31,25 @@ from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.reward import EVENTS
 
 EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "40"))
-WALL_LIMIT_S = 5.0  # per example: construction + reset + one full episode
+# Per example (construction + reset + one full episode): at most CPU_LIMIT_S of this process's
+# CPU time (the work itself, robust to the shared machine's load) and WALL_CAP_S of wall time (a
+# blocking hang burns no CPU).
+CPU_LIMIT_S = 5.0
+WALL_CAP_S = 30.0
+
+
+class Budget:
+    """Wall and CPU time since construction, checked against the per-example limits."""
+
+    def __init__(self) -> None:
+        self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
+
+    def check(self, what: str) -> None:
+        wall, cpu = time.perf_counter() - self.wall0, time.process_time() - self.cpu0
+        assert cpu < CPU_LIMIT_S and wall < WALL_CAP_S, (
+            f"{what} took {cpu:.1f} s CPU / {wall:.1f} s wall (limits {CPU_LIMIT_S} s CPU, {WALL_CAP_S} s wall)"
+        )
+
 FUZZ = settings(
     max_examples=EXAMPLES,
     deadline=None,  # the wall time is asserted inside the test (hypothesis' deadline re-runs flakily on a shared CPU)
@@ -166,7 +184,7 @@ def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> st
 
     respawn_bug_ok: count a mid-episode respawn failure of nonstop humans (fixed in 63ceb51, see
     test_nonstop_respawn_never_aborts_an_episode) as an outcome instead of a failure."""
-    t0 = time.perf_counter()
+    budget = Budget()
     try:
         env = CrowdNavEnv(**kwargs)
     except ConfigError as e:
@@ -176,7 +194,7 @@ def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> st
         obs, info = env.reset(seed=seed)
     except ConfigError as e:
         assert "could not place" in str(e) or "cannot fit" in str(e), f"reset raised an unexpected ConfigError: {e}"
-        assert time.perf_counter() - t0 < WALL_LIMIT_S, f"spawn took {time.perf_counter() - t0:.1f} s to give up"
+        budget.check("giving up the spawn")
         return "spawn_error"
     assert_finite_obs(obs, env.observation_space, "reset")
     env.action_space.seed(seed)
@@ -201,8 +219,7 @@ def run_gym_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> st
     else:
         raise AssertionError(f"episode did not end within max_steps={max_steps}")
     assert step == max_steps or terminated, f"truncated at step {step} before max_steps={max_steps}"
-    elapsed = time.perf_counter() - t0
-    assert elapsed < WALL_LIMIT_S, f"one episode took {elapsed:.1f} s (> {WALL_LIMIT_S} s) for {kwargs}"
+    budget.check(f"one episode of {kwargs}")
     return info["event"]
 
 

@@ -10,7 +10,6 @@ wall time per example.
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 from hypothesis import event, given
@@ -20,11 +19,11 @@ import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.reward import EVENTS
 
-from test_fuzz_env_config import FUZZ, WALL_LIMIT_S, RespawnError, assert_finite_obs, env_settings
+from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 
 def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> str:
-    t0 = time.perf_counter()
+    budget = Budget()
     try:
         env = crowdnav_env.parallel_env(**kwargs)
     except ConfigError as e:
@@ -34,7 +33,7 @@ def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) 
         obs, infos = env.reset(seed=seed)
     except ConfigError as e:
         assert "could not place" in str(e) or "cannot fit" in str(e), f"reset raised an unexpected ConfigError: {e}"
-        assert time.perf_counter() - t0 < WALL_LIMIT_S, f"spawn took {time.perf_counter() - t0:.1f} s to give up"
+        budget.check("giving up the spawn")
         return "spawn_error"
     assert set(obs) == set(env.possible_agents) == set(env.agents)
     for a, o in obs.items():
@@ -68,8 +67,7 @@ def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) 
             break
     assert not env.agents, f"robots {env.agents} still live after max_steps={max_steps}"
     assert set(ended) == set(env.possible_agents)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < WALL_LIMIT_S, f"one episode took {elapsed:.1f} s (> {WALL_LIMIT_S} s) for {kwargs}"
+    budget.check(f"one episode of {kwargs}")
     return "ran"
 
 

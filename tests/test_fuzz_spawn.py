@@ -20,11 +20,13 @@ from crowdnav_env.gym_env import CrowdNavEnv
 
 from test_fuzz_env_config import FUZZ
 
-SPAWN_LIMIT_S = 5.0
+SPAWN_LIMIT_S = 5.0  # CPU seconds of this process per reset (robust to the shared machine's load)
+SPAWN_WALL_CAP_S = 30.0  # and wall seconds (a blocking hang burns no CPU)
 
 
 def timed_reset(env, seed: int = 0) -> tuple[str, float]:
-    t0 = time.perf_counter()
+    """(outcome, CPU seconds) of one reset; asserts the wall-clock cap itself."""
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         env.reset(seed=seed)
         outcome = "placed"
@@ -34,7 +36,9 @@ def timed_reset(env, seed: int = 0) -> tuple[str, float]:
         assert "cannot fit" in msg or ("could not place" in msg and "after" in msg and "attempts" in msg), msg
         assert "lower human_num" in msg or "raise" in msg, f"the error does not say what to change: {msg}"
         outcome = "config_error"
-    return outcome, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    assert wall < SPAWN_WALL_CAP_S, f"reset took {wall:.1f} s wall ({outcome})"
+    return outcome, time.process_time() - c0
 
 
 UNPLACEABLE = [
@@ -56,7 +60,7 @@ def test_unplaceable_crowd_errors_quickly_single(kwargs):
     env = CrowdNavEnv(**kwargs)
     outcome, dt = timed_reset(env)
     assert outcome == "config_error"
-    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s to give up"
+    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s CPU to give up"
     # the env is not left half-reset: a further reset fails the same way, quickly
     outcome, dt = timed_reset(env, 1)
     assert outcome == "config_error" and dt < SPAWN_LIMIT_S
@@ -76,7 +80,7 @@ def test_unplaceable_crowd_errors_quickly_parallel(kwargs):
     env = crowdnav_env.parallel_env(**kwargs)
     outcome, dt = timed_reset(env)
     assert outcome == "config_error"
-    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s to give up"
+    assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s CPU to give up"
 
 
 def test_error_names_the_agent_and_the_setting():
@@ -117,7 +121,7 @@ def test_fuzz_spawn_terminates_quickly(kwargs, seed):
     env = crowdnav_env.parallel_env(**kwargs) if "robot_num" in kwargs else CrowdNavEnv(**kwargs)
     outcome, dt = timed_reset(env, seed)
     event(outcome)
-    assert dt < SPAWN_LIMIT_S, f"reset took {dt:.1f} s ({outcome}) for {kwargs}"
+    assert dt < SPAWN_LIMIT_S, f"reset took {dt:.1f} s CPU ({outcome}) for {kwargs}"
 
 
 def test_large_overfull_area_gives_up_quickly():
