@@ -19,15 +19,22 @@ from .state import AgentArrays
 __all__ = ["preferred_velocity", "cap_speed", "CentralizedORCA", "DecentralizedORCA", "make_human_policy"]
 
 
+#: Relative overshoot of v_pref left alone: RVO2's single-precision velocities exceed max_speed by
+#: float32 rounding (~1e-7) in about a fifth of the steps; rescaling those would only break
+#: bit-for-bit fidelity with the original trajectories.
+SPEED_TOLERANCE = 1e-6
+
+
 def cap_speed(velocity: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
-    """Scale velocities (n, 2) faster than v_pref (n,) down to v_pref, in place, and return them.
+    """Scale velocities (n, 2) faster than v_pref (n,) (beyond :data:`SPEED_TOLERANCE`) down to
+    v_pref, in place, and return them.
 
     RVO2 solves its linear programs in single precision, and when inflated discs overlap its
     escape velocities can exceed max_speed (by ~1e-4 relative in the benchmark, by ~12% with a
-    1 m orca.radius_margin); a human never moves faster than its v_pref here.
+    1 m orca.radius_margin); a human never moves faster than its v_pref (1 + 1e-6) here.
     """
     speed = np.hypot(velocity[:, 0], velocity[:, 1])
-    fast = speed > v_pref
+    fast = speed > v_pref * (1.0 + SPEED_TOLERANCE)
     if fast.any():
         velocity[fast] *= (v_pref[fast] / speed[fast])[:, None]
     return velocity
@@ -38,8 +45,8 @@ def preferred_velocity(position: np.ndarray, goal: np.ndarray, v_pref: np.ndarra
     (goal - position) * v_pref when closer (slowing down on arrival)."""
     d = goal - position
     dist = np.hypot(d[:, 0], d[:, 1])
-    scale = np.where(dist > 1.0, v_pref / np.maximum(dist, 1.0), v_pref)
-    return d * scale[:, None]
+    # v_pref / max(dist, 1): v_pref / dist beyond 1 m, exactly v_pref within it
+    return d * (v_pref / np.maximum(dist, 1.0))[:, None]
 
 
 class _ORCABase:

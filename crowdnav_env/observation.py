@@ -35,7 +35,8 @@ def state_bounds(config: CrowdNavConfig) -> tuple[float, float, float]:
     Positions stay within the spawn region's extent plus the farthest any agent can travel in
     ``time_limit`` at its top speed (ORCA and the kinematics cap every speed at v_pref).
     """
-    v_max = max(config.robot_v_pref, config.human_v_pref, 1.5 if config.randomize_attributes else 0.0)
+    # humans may exceed v_pref by float32 rounding (crowdnav_env.humans.SPEED_TOLERANCE)
+    v_max = max(config.robot_v_pref, config.human_v_pref, 1.5 if config.randomize_attributes else 0.0) * (1.0 + 1e-5)
     r_max = max(config.robot_radius, config.human_radius, 0.5 if config.randomize_attributes else 0.0)
     if config.scenario == "circle_crossing":
         extent = config.circle_radius + v_max

@@ -63,8 +63,9 @@ def test_humans_never_exceed_their_v_pref(kwargs):
         while not done:
             obs, r, term, trunc, info = env.step(int(rng.integers(81)))
             speed = np.hypot(env.sim.humans.velocity[:, 0], env.sim.humans.velocity[:, 1])
-            # RVO2's single-precision overshoot (up to ~1e-4 relative) is capped by the env
-            assert np.all(speed <= env.sim.humans.v_pref * (1 + 1e-12))
+            # RVO2's single-precision overshoot (up to ~1e-4 relative) is capped by the env,
+            # down to float32 rounding (SPEED_TOLERANCE)
+            assert np.all(speed <= env.sim.humans.v_pref * (1 + 1e-6) + 1e-12)
             assert all(np.all(np.isfinite(v)) for v in obs.values()) and np.isfinite(r)
             done = term or trunc
 
