@@ -55,5 +55,5 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         raise ValueError(f"{path}: refused: the training checkpoint holds objects other than tensors and plain data ({e})") from e
-    except (RuntimeError, EOFError, ValueError) as e:
+    except Exception as e:  # garbage bytes surface as almost any error type inside torch.load
         raise ValueError(f"{path}: corrupt or truncated training checkpoint ({e}); delete it to restart the run") from e
