@@ -8,8 +8,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
-from crowdnav_env import CrowdNavConfig
+from crowdnav_env import CrowdNavConfig, metrics
 from crowdnav_env.gym_env import CrowdNavEnv
+from crowdnav_env.metrics import return_upper_bound
 
 __all__ = ["Episode", "run_episodes", "summarize", "make_envs", "stack_observations", "orca_chooser",
            "planner_chooser", "evaluate", "UPPER_BOUND_RETURN"]
@@ -142,47 +143,37 @@ def planner_chooser(policy, epsilon: float | Sequence[float] = 0.0, rng: np.rand
 
 
 #: Avg. Return of the straight-line robot reaching the goal at 8 s: (1/32) sum_j gamma^j.
-def upper_bound_return(config: CrowdNavConfig) -> float:
-    steps = round(2 * config.circle_radius / config.robot_v_pref / config.time_step)
-    g = config.gamma_step
-    return float(sum(g**j for j in range(steps)) / steps)
+upper_bound_return = return_upper_bound
 
 
 UPPER_BOUND_RETURN = upper_bound_return(CrowdNavConfig())
 
 
 def summarize(episodes: Sequence[Episode], config: CrowdNavConfig) -> dict[str, float]:
-    """Table 1 metrics (plus timeout, discomfort, path length, return from t=0) of episodes."""
-    n = len(episodes)
+    """Table 1 metrics (plus timeout, discomfort, path length, return from t=0) of episodes,
+    computed by the benchmark's own :func:`crowdnav_env.metrics.summarize`."""
     gamma, dt = config.gamma_step, config.time_step
-    succ = [e for e in episodes if e.event == "success"]
-    coll = [e for e in episodes if e.event == "collision"]
-    min_time = 2 * config.circle_radius / config.robot_v_pref
-    avg_ret = [float(np.mean(discounted_returns(e.rewards, gamma))) for e in episodes if e.steps]
-    ret0 = [float(discounted_returns(e.rewards, gamma)[0]) for e in episodes if e.steps]
-    total_time = sum(e.steps for e in episodes) * dt
-    disc = [d for e in episodes for d in e.min_dists if 0.0 <= d < config.discomfort_dist]
-    paths = []
-    for e in succ:
-        if e.obs:
+    records = []
+    for e in episodes:
+        returns = discounted_returns(e.rewards, gamma)
+        disc = [d for d in e.min_dists if 0.0 <= d < config.discomfort_dist]
+        path = 0.0
+        if len(e.obs) > 1:
             p = np.stack([o["robot"][:2] for o in e.obs]).astype(np.float64)
-            paths.append(float(np.sum(np.hypot(*np.diff(p, axis=0).T))))
-    nan = float("nan")
-    avg = float(np.mean(avg_ret)) if avg_ret else nan
-    return {
-        "episodes": n,
-        "success": len(succ) / n if n else nan,
-        "collision": len(coll) / n if n else nan,
-        "timeout": (n - len(succ) - len(coll)) / n if n else nan,
-        "extra_time": float(np.mean([e.steps * dt for e in succ]) - min_time) if succ else nan,
-        "nav_time": float(np.mean([e.steps * dt for e in succ])) if succ else nan,
-        "avg_return": avg,
-        "max_diff": upper_bound_return(config) - avg,
-        "return_t0": float(np.mean(ret0)) if ret0 else nan,
-        "discomfort_per_s": len(disc) / total_time if total_time else nan,
-        "discomfort_mean_dmin": float(np.mean(disc)) if disc else nan,
-        "path_length": float(np.mean(paths)) if paths else nan,
-    }
+            path = float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+        records.append({
+            "event": e.event, "steps": e.steps, "nav_time": e.steps * dt,
+            "avg_return": float(np.mean(returns)) if e.steps else 0.0,
+            "discounted_return": float(returns[0]) if e.steps else 0.0,
+            "discomfort_steps": len(disc), "discomfort_min_dist_sum": float(sum(disc)), "path_length": path,
+        })
+    if not records:
+        keys = [k for k in metrics.SUMMARY_KEYS if k != "episodes"] + ["return_t0", "discomfort_mean_dmin"]
+        return {"episodes": 0, **{k: float("nan") for k in keys if k not in ("discounted_return", "discomfort_min_dist")}}
+    s = metrics.summarize(records, config)
+    s["return_t0"] = s.pop("discounted_return")
+    s["discomfort_mean_dmin"] = s.pop("discomfort_min_dist")
+    return s
 
 
 def evaluate(policy, seeds: Sequence[int], config: CrowdNavConfig | None = None, num_envs: int = 100,
