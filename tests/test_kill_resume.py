@@ -124,9 +124,11 @@ def test_sigkill_mid_rl_resumes_from_the_last_checkpoint(tmp_path, reference_run
     assert r.returncode == 2 and "other settings" in r.stderr and "seed" in r.stderr, (r.returncode, r.stderr[-2000:])
     assert (out / "last.pt").read_bytes() == ck_bytes and (out / "config.json").read_text() == config_before
 
+    (out / ".last.pt.99999.tmp").write_bytes(b"half a checkpoint")  # what a kill mid-write leaves
     r = _run(out)  # the same command resumes
     summary = json.loads(r.stdout[r.stdout.index("{"):])
     assert summary["rl_episodes_done"] == RL_EPISODES
+    assert not list(out.glob(".*.tmp")), "the resumed run kept the killed run's temporary files"
     assert (out / "config.json").read_text() == config_before, "the resumed run changed its config"
 
     rows = _rl_rows(out)

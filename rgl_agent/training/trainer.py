@@ -176,6 +176,8 @@ class Trainer:
             else:
                 raise RunFolderError(f"{out} exists and is not a run folder; pass overwrite=True (--overwrite) or choose another")
         out.mkdir(parents=True, exist_ok=True)
+        for stale in out.glob(".*.tmp"):  # left by a process killed mid-write (atomic writes never rename them)
+            stale.unlink()
         self.config.save(cfg_path)
         self.log_episodes = _CSV(out / "episodes.csv", EPISODE_FIELDS)
         self.log_il = _CSV(out / "il.csv", IL_FIELDS)
