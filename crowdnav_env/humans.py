@@ -50,11 +50,27 @@ def preferred_velocity(position: np.ndarray, goal: np.ndarray, v_pref: np.ndarra
 
 
 class _ORCABase:
-    """Shared construction of RVO2 simulations."""
+    """Shared parts: which robots the humans see, and the construction of RVO2 simulations.
+    Subclasses build their simulations in ``_build(radii, max_speeds)`` (humans first, then the
+    visible robots)."""
 
     def __init__(self, config: CrowdNavConfig) -> None:
         self.config = config
         self.orca = config.orca
+
+    def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
+        """New simulations for this episode's agents (radii and speeds are never stale)."""
+        self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
+        self._n = len(humans)
+        self._build(
+            np.concatenate([humans.radius, robots.radius[self._visible]]),
+            np.concatenate([humans.v_pref, robots.v_pref[self._visible]]),
+        )
+
+    def _follow_robots(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
+        """Rebuild when a visible robot has left the world (RVO2 cannot remove agents)."""
+        if self.config.robot_visible and not np.array_equal(np.flatnonzero(robot_active), self._visible):
+            self.reset(humans, robots, robot_active)
 
     def _new_sim(self, radii: np.ndarray, max_speeds: np.ndarray) -> pyrvo.RVOSimulator:
         o = self.orca
@@ -77,17 +93,12 @@ class CentralizedORCA(_ORCABase):
     (the humans cannot know the robots' actions); their computed velocities are discarded.
     """
 
-    def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
-        self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
-        radii = np.concatenate([humans.radius, robots.radius[self._visible]])
-        speeds = np.concatenate([humans.v_pref, robots.v_pref[self._visible]])
-        self._sim = self._new_sim(radii, speeds)
-        self._n = len(humans)
+    def _build(self, radii: np.ndarray, max_speeds: np.ndarray) -> None:
+        self._sim = self._new_sim(radii, max_speeds)
 
     def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
         """(n_humans, 2) velocities for the next step, m/s."""
-        if self.config.robot_visible and not np.array_equal(np.flatnonzero(robot_active), self._visible):
-            self.reset(humans, robots, robot_active)  # a robot left the world
+        self._follow_robots(humans, robots, robot_active)
         n = self._n
         if n == 0:
             return np.zeros((0, 2))
@@ -111,19 +122,14 @@ class DecentralizedORCA(_ORCABase):
     """CN's variant: each human runs its own ORCA and assumes every other agent (humans and
     visible robots) keeps zero preferred velocity. One RVO2 simulation per human."""
 
-    def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
-        self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
-        n = len(humans)
-        radii = np.concatenate([humans.radius, robots.radius[self._visible]])
-        speeds = np.concatenate([humans.v_pref, robots.v_pref[self._visible]])
-        self._n = n
+    def _build(self, radii: np.ndarray, max_speeds: np.ndarray) -> None:
         # Simulation i holds human i first, then every other agent in index order.
-        self._order = [np.array([i] + [j for j in range(len(radii)) if j != i]) for i in range(n)]
-        self._sims = [self._new_sim(radii[o], speeds[o]) for o in self._order]
+        self._order = [np.array([i] + [j for j in range(len(radii)) if j != i]) for i in range(self._n)]
+        self._sims = [self._new_sim(radii[o], max_speeds[o]) for o in self._order]
 
     def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
-        if self.config.robot_visible and not np.array_equal(np.flatnonzero(robot_active), self._visible):
-            self.reset(humans, robots, robot_active)
+        """(n_humans, 2) velocities for the next step, m/s."""
+        self._follow_robots(humans, robots, robot_active)
         n = self._n
         if n == 0:
             return np.zeros((0, 2))
