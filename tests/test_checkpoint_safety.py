@@ -302,6 +302,19 @@ def test_save_fsyncs_before_the_rename(saved, monkeypatch):
     assert "fsync" in events and events.index("fsync") < events.index("replace"), events
 
 
+def _kill_while_writing(script: str, pause: tuple[float, float], **popen) -> None:
+    """Run ``script`` (which prints "ready", then rewrites a file forever) and SIGKILL it after
+    a random pause of pause[0] + U * pause[1] seconds."""
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, **popen)
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(pause[0] + np.random.default_rng().random() * pause[1])
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        proc.stdout.close()
+
+
 def test_sigkill_during_repeated_saves_never_leaves_a_broken_file(tmp_path):
     """A subprocess saves two different policies in turn to one path; SIGKILL at some moment:
     the file then holds one of them, complete."""
@@ -319,14 +332,7 @@ def test_sigkill_during_repeated_saves_never_leaves_a_broken_file(tmp_path):
             ps[i % 2].save({str(path)!r}); i += 1
         """
     )
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    try:
-        assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(0.3 + np.random.default_rng().random() * 0.5)
-    finally:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-        proc.stdout.close()
+    _kill_while_writing(script, pause=(0.3, 0.5), env={**os.environ, "OMP_NUM_THREADS": "1"})
     env = CrowdNavEnv()
     refs = [rgl_agent.make_policy("mp-rgl-multistep", env.observation_space, env.action_space, seed=s) for s in (1, 2)]
     got = load_policy(path)
@@ -443,14 +449,7 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
             write_atomic(p, b if i % 2 else a); i += 1
         """
     )
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, cwd=Path(__file__).resolve().parents[1])
-    try:
-        assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(0.2 + np.random.default_rng().random() * 0.3)
-    finally:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-        proc.stdout.close()
+    _kill_while_writing(script, pause=(0.2, 0.3), cwd=Path(__file__).resolve().parents[1])
     assert table.read_text() in (a, b), "a half-written table after SIGKILL"
 
 
