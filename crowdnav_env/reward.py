@@ -62,8 +62,12 @@ class RewardFunction:
 
     def __call__(self, min_dist: Any, reached_goal: Any) -> Any:
         """The reward: the sum of :meth:`terms`."""
-        t = self.terms(min_dist, reached_goal)
-        return t["success"] + t["collision"] + t["discomfort"]
+        return self.total(self.terms(min_dist, reached_goal))
+
+    @staticmethod
+    def total(terms: dict[str, Any]) -> Any:
+        """The reward of a dict of named terms."""
+        return terms["success"] + terms["collision"] + terms["discomfort"]
 
 
 def _minimum(x: Any, bound: float) -> Any:

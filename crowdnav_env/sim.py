@@ -177,12 +177,11 @@ class CrowdSim:
         self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
         truncated = self.step_count >= self._max_steps
         reward, terms, event, terminated = [], [], [], []
-        for (ex, ey), (gx, gy), r, d, a in zip(
-            end.tolist(), robots.goal.tolist(), robots.radius.tolist(), min_dist.tolist(), active.tolist()
-        ):
+        min_dist, stepped = min_dist.tolist(), active.tolist()
+        for (ex, ey), (gx, gy), r, d, a in zip(end.tolist(), robots.goal.tolist(), robots.radius.tolist(), min_dist, stepped):
             reached = a and math.hypot(ex - gx, ey - gy) < r
             t = self.reward_fn.terms(d, reached) if a else dict(_NO_TERMS)
-            reward.append(t["success"] + t["collision"] + t["discomfort"])
+            reward.append(self.reward_fn.total(t))
             terms.append(t)
             event.append(
                 EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE
@@ -203,6 +202,4 @@ class CrowdSim:
             self._all_active = False
             self._update_exclusions()
         self._sync_world()
-        return StepResult(
-            reward, terms, event, min_dist.tolist(), active.tolist(), terminated, truncated, self.time, self.step_count
-        )
+        return StepResult(reward, terms, event, min_dist, stepped, terminated, truncated, self.time, self.step_count)
