@@ -211,6 +211,37 @@ def test_load_pretrained_errors():
     assert set(PRETRAINED_NAMES) == set(POLICY_NAMES)
 
 
+def test_hand_written_mp_rgl_gradients_equal_autograd():
+    """FusedMPRGL.loss_and_grad: the same losses as the stacked forward and the same gradient for
+    every parameter as autograd, with padded humans, a sample without humans, motion weight 0.5."""
+    from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork
+    from rgl_agent.training.fused import FusedMPRGL
+
+    torch.manual_seed(3)
+    f = FusedMPRGL(MPRGLValueNetwork(), MotionNetwork())
+    b, n = 12, 4
+    robot, humans, nxt = torch.randn(b, 9), torch.randn(b, n, 5), torch.randn(b, n, 5)
+    mask, target = torch.ones(b, n), torch.randn(b)
+    mask[2, 1:] = 0
+    mask[5] = 0
+    v, pred = f(robot, humans, mask)
+    lv = ((v - target) ** 2).mean()
+    w = mask[..., None]
+    lm = (((pred - nxt) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
+    for q in f.parameters():
+        q.grad = None
+    (lv + 0.5 * lm).backward()
+    want = [q.grad.clone() for q in f.parameters()]
+    lv2, lm2 = f.loss_and_grad(robot, humans, mask, target, nxt, motion_weight=0.5)
+    torch.testing.assert_close(lv2, lv.detach())
+    torch.testing.assert_close(lm2, lm.detach())
+    got = [q.grad for q in f.parameters()]
+    assert len(got) == len(want) == 11 + 8 + 4  # stacked graph params, value head, motion head
+    for g_want, g_got in zip(want, got):
+        assert g_got.shape == g_want.shape
+        torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-6)
+
+
 def test_fused_mp_rgl_update_equals_the_eager_one(tmp_path):
     """The stacked f_V + f_P pass computes the same losses and steps as the two eager networks,
     and the policy's modules (planner, save/load) see the optimised weights."""

@@ -6,7 +6,8 @@ Per method, interleaved in one process (one torch thread), so that the ratios su
 shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
 planner's shared-human path, per-parameter Adam loop, two separate graphs for MP-RGL) against
 ``current`` (all minibatches of an episode gathered at once, plain graph for single states,
-fused Adam, MP-RGL's two graphs stacked into one pass). Also: ORCA demonstration episodes/s,
+fused Adam, MP-RGL's two graphs stacked into one pass with hand-written gradients); for MP-RGL
+also ``fused_autograd`` (the stacked pass differentiated by autograd, the previous version). Also: ORCA demonstration episodes/s,
 RL collection episodes/s with 1 and 4 envs (the planner batched across envs), and the
 projection of the paper's schedule (2000 IL + 10000 RL episodes x 100 updates) from them.
 """
@@ -48,6 +49,22 @@ def _baseline_update(tr: Trainer, opt: torch.optim.Optimizer, g: torch.Generator
         opt.step()
 
 
+def _fused_autograd_update(tr: Trainer, g: torch.Generator, n: int) -> None:
+    """The previous MP-RGL path: the stacked forward, then ``loss.backward()`` (autograd)."""
+    m = tr.memory
+    idx = torch.randint(0, len(m), (n, 100), generator=g)
+    target = td_targets(m.reward[idx], m.next_value[idx], m.done[idx], tr.gamma)
+    for u in range(n):
+        i = idx[u]
+        mask = m.mask[i]
+        v, pred = tr.fused(m.robot[i], m.humans[i], mask)
+        w = mask[..., None]
+        loss = torch.nn.functional.mse_loss(v, target[u]) + (((pred - m.next_humans[i]) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
+        tr.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        tr.optimizer.step()
+
+
 def _current_update(tr: Trainer, g: torch.Generator, n: int) -> None:
     m = tr.memory
     idx = torch.randint(0, len(m), (n, 100), generator=g)
@@ -63,11 +80,15 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
     g = torch.Generator().manual_seed(0)
     _baseline_update(base, base_opt, g, 10)
     _current_update(cur, g, 10)
-    tb, tc = [], []
+    tb, tc, ta = [], [], []
     for _ in range(repeats):
         t = time.perf_counter()
         _baseline_update(base, base_opt, g, updates)
         tb.append(1000 * (time.perf_counter() - t) / updates)
+        if cur.fused is not None:
+            t = time.perf_counter()
+            _fused_autograd_update(cur, g, updates)
+            ta.append(1000 * (time.perf_counter() - t) / updates)
         t = time.perf_counter()
         _current_update(cur, g, updates)
         tc.append(1000 * (time.perf_counter() - t) / updates)
@@ -81,7 +102,8 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
             eps = run_episodes(envs, seeds, planner_chooser(cur.policy, 0.3, rng), keep_obs=True)
         dt = time.perf_counter() - t
         acting[f"envs_{n_envs}"] = {"episodes_per_s": len(eps) / dt, "ms_per_env_step": 1000 * dt / sum(e.steps for e in eps)}
-    return {"ms_per_update_baseline": float(np.median(tb)), "ms_per_update_current": float(np.median(tc)),
+    autograd = {"ms_per_update_fused_autograd": float(np.median(ta))} if ta else {}
+    return {"ms_per_update_baseline": float(np.median(tb)), **autograd, "ms_per_update_current": float(np.median(tc)),
             "speedup": float(np.median(tb) / np.median(tc)), "acting_epsilon_0.3": acting,
             "planning": {"depth": cur.policy.planner.depth, "width": cur.policy.planner.width}}
 

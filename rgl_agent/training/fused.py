@@ -12,6 +12,11 @@ parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_d
 same numbers with no copy per step. The function computed is the same as the eager one (the
 value head reads the robot row of the last layer, which the eager ``robot_row_only`` path
 computes alone); :func:`tests.test_training` checks the losses and gradients against it.
+
+:meth:`FusedMPRGL.loss_and_grad` is the training step's path: the same forward without an
+autograd graph, then the gradients of both losses written out by hand (about 40 tensor ops,
+against about 100 autograd nodes). At batch 100 it is about 1.5x faster than ``forward`` +
+``backward``; the test checks that losses and every gradient equal autograd's.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from torch import nn
 from ..nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, _node_mask, masked_softmax
 
 __all__ = ["FusedMPRGL", "can_fuse"]
+
+_relu_grad = torch.ops.aten.threshold_backward.default  # grad * (out > 0): one kernel, no bool temporaries
 
 
 def _linears(seq: nn.Sequential) -> list[nn.Linear]:
@@ -35,12 +42,25 @@ def _graph_params(g: RelationalGraph) -> list[nn.Parameter]:
     return out + [g.w_a, *g.w]
 
 
+def _is_plain_mlp(seq: nn.Sequential, last_relu: bool) -> bool:
+    """Linear (ReLU Linear)* [ReLU]: the only layer pattern the hand-written backward knows."""
+    kinds = [type(m) for m in seq]
+    want = []
+    for i in range(len(_linears(seq))):
+        want += [nn.Linear, nn.ReLU]
+    if not last_relu:
+        want = want[:-1]
+    return kinds == want
+
+
 def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
     if not isinstance(value_net, MPRGLValueNetwork) or not isinstance(motion_net, MotionNetwork):
         return False
     a, b = _graph_params(value_net.graph), _graph_params(motion_net.graph)
     ok_layers = value_net.graph.num_layers == motion_net.graph.num_layers
-    return ok_layers and len(a) == len(b) and all(x.shape == y.shape for x, y in zip(a, b))
+    ok_mlps = all(_is_plain_mlp(g.f_r, True) and _is_plain_mlp(g.f_h, True) for g in (value_net.graph, motion_net.graph))
+    ok_heads = _is_plain_mlp(value_net.head, False) and _is_plain_mlp(motion_net.head, False)
+    return ok_layers and ok_mlps and ok_heads and len(a) == len(b) and all(x.shape == y.shape for x, y in zip(a, b))
 
 
 class FusedMPRGL(nn.Module):
@@ -91,3 +111,112 @@ class FusedMPRGL(nn.Module):
         value = self.value_head(h[0, :, 0, :])[..., 0]
         pred = self.motion_head(h[1, :, 1:, :])
         return value, torch.where(mask[..., None] > 0.5, pred, humans)
+
+    @torch.no_grad()
+    def loss_and_grad(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
+        next_humans: torch.Tensor, motion_weight: float = 1.0,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both training losses and their gradients, without autograd.
+
+        robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
+        next_humans (B, N, 5) the true next human states. Returns (value loss, motion loss):
+        ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w the
+        mask, the same as the eager training step, and sets ``.grad`` of every parameter in
+        :meth:`parameters` to the gradient of ``value loss + motion_weight * motion loss``.
+        """
+        p = list(self.stacked)
+        k = 2 * self._n_mlp
+        fr, fh, w_a, ws = p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
+        b, n, hd = humans.shape
+        m = n + 1
+        # ---- forward, keeping what the backward needs
+        r_in = robot.expand(2, b, robot.shape[-1])
+        h_in = humans.reshape(1, b * n, hd).expand(2, b * n, hd)
+        r_acts, h_acts = [r_in], [h_in]  # inputs of each stacked Linear, then the last output
+        for acts, params in ((r_acts, fr), (h_acts, fh)):
+            for i in range(0, len(params), 2):
+                acts.append(torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2)).relu_())
+        xr, xh = r_acts[-1], h_acts[-1]
+        d = xr.shape[-1]
+        x = torch.cat([xr[:, :, None, :], xh.view(2, b, n, d)], dim=2).view(2 * b, m, d)  # (2B, M, D)
+        xw = torch.bmm(x.view(2, b * m, d), w_a).view(2 * b, m, d)  # X W_a
+        logits = torch.bmm(xw, x.transpose(1, 2))
+        a = masked_softmax(logits.view(2, b, m, m), _node_mask(mask)[:, None, :]).view(2 * b, m, m)
+        hs, zs, ss = [x], [], []
+        for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
+            z = torch.bmm(hs[-1].view(2, b * m, d), w).view(2 * b, m, d)
+            s_ = torch.bmm(a, z)
+            zs.append(z)
+            ss.append(s_)
+            hs.append(torch.relu(s_) + hs[-1])
+        top = hs[-1].view(2, b, m, d)
+        v_acts = self._head_forward(self.value_head, top[0, :, 0, :])
+        m_acts = self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
+        v = v_acts[-1][:, 0]
+        pred = m_acts[-1].view(b, n, hd)
+        w_m = mask[..., None].to(pred.dtype)
+        err_v = v - target
+        loss_v = (err_v * err_v).mean()
+        err_m = pred - next_humans
+        err_mw = err_m * w_m
+        den = (w_m.sum() * hd).clamp(min=1.0)
+        loss_m = (err_mw * err_m).sum() / den
+        # ---- backward
+        g_hv = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
+        g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
+        g_h = torch.zeros(2, b, m, d, dtype=x.dtype)
+        g_h[0, :, 0] = g_hv
+        g_h[1, :, 1:] = g_hm.view(b, n, d)
+        g_h = g_h.view(2 * b, m, d)
+        g_a = torch.zeros_like(a)
+        g_ws = []
+        for layer in range(len(ws) - 1, -1, -1):
+            g_s = _relu_grad(g_h, ss[layer], 0.0)
+            g_a.baddbmm_(g_s, zs[layer].transpose(1, 2))
+            g_z = torch.bmm(a.transpose(1, 2), g_s).view(2, b * m, d)
+            g_ws.append(torch.bmm(hs[layer].view(2, b * m, d).transpose(1, 2), g_z))
+            g_h = g_h + torch.bmm(g_z, ws[layer].transpose(1, 2)).view(2 * b, m, d)  # residual + through W
+        g_ws.reverse()
+        g_logits = a * (g_a - (g_a * a).sum(dim=-1, keepdim=True))  # softmax; padded columns have a = 0
+        g_xw = torch.bmm(g_logits, x)
+        g_wa = torch.bmm(x.view(2, b * m, d).transpose(1, 2), g_xw.view(2, b * m, d))
+        g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(2, b * m, d), w_a.transpose(1, 2)).view(2 * b, m, d)
+        g_x = g_x.view(2, b, m, d)
+        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(2, b * n, d))
+        for param, g in zip(p, grads + [g_wa] + g_ws):
+            param.grad = g
+        return loss_v, loss_m
+
+    @staticmethod
+    def _head_forward(head: nn.Sequential, x: torch.Tensor) -> list[torch.Tensor]:
+        """[input, output of each Linear (after its ReLU, none after the last)]."""
+        lins = _linears(head)
+        acts = [x]
+        for i, lin in enumerate(lins):
+            y = torch.addmm(lin.bias, acts[-1], lin.weight.t())
+            acts.append(y.relu_() if i < len(lins) - 1 else y)
+        return acts
+
+    @staticmethod
+    def _head_backward(head: nn.Sequential, acts: list[torch.Tensor], g: torch.Tensor) -> torch.Tensor:
+        """Sets the head's weight and bias grads from g = dLoss/d(output); returns dLoss/d(input)."""
+        lins = _linears(head)
+        for i in range(len(lins) - 1, -1, -1):
+            lins[i].weight.grad = g.t() @ acts[i]
+            lins[i].bias.grad = g.sum(0)
+            g = g @ lins[i].weight
+            if i > 0:
+                g = _relu_grad(g, acts[i], 0.0)
+        return g
+
+    @staticmethod
+    def _mlp_backward(acts: list[torch.Tensor], params: list[torch.Tensor], g: torch.Tensor) -> list[torch.Tensor]:
+        """Grads [w1, b1, w2, b2, ...] of a stacked Linear+ReLU stack from g = dLoss/d(last output)."""
+        grads: list[torch.Tensor] = []
+        for i in range(len(params) // 2 - 1, -1, -1):
+            g = _relu_grad(g, acts[i + 1], 0.0)
+            grads = [torch.bmm(g.transpose(1, 2), acts[i]), g.sum(1)] + grads
+            if i > 0:
+                g = torch.bmm(g, params[2 * i])
+        return grads

@@ -282,11 +282,12 @@ class Trainer:
     def _step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
         """One fused Adam step on the value loss plus (MP-RGL) the motion loss: both networks'
         parameters are disjoint, so one optimiser over the sum equals two separate updates."""
-        if self.fused is not None:
-            v, pred = self.fused(robot, humans, mask)
-        else:
-            v = self._value(self.value_net, robot, humans, mask)
-            pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
+        if self.fused is not None:  # MP-RGL: both losses and their gradients by hand (no autograd graph)
+            loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.config.motion_loss_weight)
+            self.optimizer.step()
+            return loss_v, loss_m
+        v = self._value(self.value_net, robot, humans, mask)
+        pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
         if pred is not None:
