@@ -264,3 +264,38 @@ def test_fused_mp_rgl_update_equals_the_eager_one(tmp_path):
     p = load_policy(tmp_path / "p.safetensors")
     for k, v in p.state_dict().items():
         assert torch.equal(v, sa[k])
+
+
+def test_async_collection_is_seeded_and_its_first_round_equals_inline_collection(tmp_path):
+    """Two async runs with one seed log the same episodes and losses; the first round (both act
+    with the post-IL weights) equals the in-process collection's, later rounds act one round
+    behind and differ."""
+    cfg = tiny(rl_episodes=6)
+    logs = []
+    for name, c in (("a", cfg), ("b", cfg), ("inline", cfg.replace(async_collection=False))):
+        Trainer(c, tmp_path / name, progress=False).learn()
+        logs.append([(r["episode"], r["seed"], r["steps"], r["value_loss"]) for r in rows(tmp_path / name / "episodes.csv")
+                     if r["phase"] == "rl"])
+    a, b, inline = logs
+    assert a == b and len(a) == 6
+    assert a[:2] == inline[:2]  # num_envs = 2: round 0
+    assert a != inline
+
+
+def test_collector_worker_failures_raise_with_the_cause():
+    from crowdnav_env import CrowdNavConfig
+    from rgl_agent.training.collector import CollectorError, ProcessCollector, RoundSpec
+
+    env = CrowdNavConfig().to_dict()
+    with pytest.raises(CollectorError, match="depth"):
+        ProcessCollector("mp-rgl-onestep", {"depth": 0}, env, 1)
+    col = ProcessCollector("mp-rgl-onestep", {}, env, 1)
+    try:
+        with pytest.raises(CollectorError, match="no round"):
+            col.result()
+        col._proc.kill()
+        col._proc.join(5)
+        with pytest.raises(CollectorError, match="died"):
+            col.submit({}, RoundSpec(0, (10_000,), (0.1,), (0, 3, 0)))
+    finally:
+        col.close()

@@ -45,6 +45,10 @@ class TrainConfig:
     IL); the checkpoint with the best validation average return is kept.
     num_envs: episodes collected at once, the planner batched across them (the policy is
     updated after each round of ``num_envs`` episodes, ``train_batches`` per episode).
+    async_collection: RL episodes are collected by a second process (:mod:`.collector`) while the
+    previous round's updates run, so both cores work; the episodes of round k+1 then act with the
+    weights from before round k's updates (a one-round lag). False: each round is collected in
+    this process with the current weights, then its updates run.
     checkpoint_interval: RL episodes between resumable checkpoints.
     planning_depth / planning_width: None = the method's own (d, w) (multistep: 2, 2).
     fused_update: MP-RGL only: run f_V's and f_P's relational graphs as one stacked pass in the
@@ -74,6 +78,7 @@ class TrainConfig:
     val_interval: int = 1000
     val_episodes: int = 100
     num_envs: int = 4
+    async_collection: bool = True
     checkpoint_interval: int = 100
     torch_threads: int = 1
     # planning
@@ -114,6 +119,8 @@ class TrainConfig:
                 raise TrainConfigError(f"{name} must be None or an integer >= 1, got {v!r}")
         if not isinstance(self.fused_update, bool):
             raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
+        if not isinstance(self.async_collection, bool):
+            raise TrainConfigError(f"async_collection must be True or False, got {self.async_collection!r}")
         if not isinstance(self.mask_terminal, bool):
             raise TrainConfigError(f"mask_terminal must be True or False, got {self.mask_terminal!r}")
         if not isinstance(self.env, CrowdNavConfig):

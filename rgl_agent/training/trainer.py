@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import json
@@ -30,6 +31,7 @@ from crowdnav_env import TRAIN_SEED_RANGE, benchmark_seeds
 
 from ..nets import MPRGLValueNetwork
 from ..policies import ORCAPolicy, PlanningPolicy, make_policy
+from .collector import ProcessCollector, RoundSpec, collect_round
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from .config import TrainConfig
 from .fused import FusedMPRGL, can_fuse
@@ -137,6 +139,8 @@ class Trainer:
         if cfg.planning_width is not None:
             kwargs["width"] = cfg.planning_width
         self.policy: PlanningPolicy = make_policy(cfg.method, obs_space, act_space, **kwargs)  # type: ignore[assignment]
+        self._policy_kwargs = {k: v for k, v in kwargs.items() if k != "config"}
+        self._acting: dict[str, torch.Tensor] | None = None  # async collection: the weights of the round in flight
         self.value_net = self.policy.value_net
         self.motion_net = self.policy.motion_net
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
@@ -153,7 +157,8 @@ class Trainer:
                                       "best_episode": -1, "il_kept": 0}
         self.timing: dict[str, float] = {"il_collect_s": 0.0, "il_train_s": 0.0, "rl_collect_s": 0.0,
                                          "rl_update_s": 0.0, "val_s": 0.0, "il_episodes": 0, "il_updates": 0,
-                                         "rl_episodes": 0, "rl_updates": 0, "rl_steps": 0, "il_steps": 0}
+                                         "rl_episodes": 0, "rl_updates": 0, "rl_steps": 0, "il_steps": 0,
+                                         "rl_worker_collect_s": 0.0}
         self._val_envs = None
         self.out = None if out_dir is None else Path(out_dir)
         if self.out is not None:
@@ -206,6 +211,8 @@ class Trainer:
             "optimizer": self.optimizer.state_dict(),
             "memory": self.memory.state_dict(),
         }
+        if self._acting is not None:
+            state["acting"] = self._acting
         save_checkpoint(self.out / "last.pt", state)
         atomic_write_text(self.out / "timing.json", json.dumps(self.timing_report(), indent=2) + "\n")
 
@@ -216,6 +223,7 @@ class Trainer:
         self.target_net.load_state_dict(ck["target"])
         self.optimizer.load_state_dict(ck["optimizer"])
         self.memory.load_state_dict(ck["memory"])
+        self._acting = ck.get("acting")  # absent: the next round acts with the restored weights
 
     # ------------------------------------------------------------------ SB3-style API
     def learn(self, progress_bar: bool | None = None, stop_after_s: float | None = None) -> "Trainer":
@@ -396,64 +404,94 @@ class Trainer:
         bar.close()
 
     # ------------------------------------------------------------------ reinforcement learning
+    def _round(self, done0: int) -> RoundSpec:
+        """The round of RL episodes that starts at episode ``done0``."""
+        cfg = self.config
+        n = min(cfg.num_envs, cfg.rl_episodes - done0)
+        return RoundSpec(done0, tuple(episode_seed(cfg.seed, PHASE_RL, done0 + i) for i in range(n)),
+                         tuple(cfg.epsilon(done0 + i) for i in range(n)), (cfg.seed, PHASE_EXPLORE, done0))
+
+    def _collector(self):
+        if not self.config.async_collection:
+            return contextlib.nullcontext(None)
+        return ProcessCollector(self.config.method, self._policy_kwargs, self.env_config.to_dict(), self.config.num_envs)
+
     def _reinforcement_learning(self) -> None:
         cfg = self.config
         st = self.state
+        if st["rl_episodes"] >= cfg.rl_episodes:
+            return
         bar = self._bar(cfg.rl_episodes, "RL episodes", initial=min(st["rl_episodes"], cfg.rl_episodes))
-        while st["rl_episodes"] < cfg.rl_episodes:
-            done0 = st["rl_episodes"]
-            n = min(cfg.num_envs, cfg.rl_episodes - done0)
-            t0 = time.perf_counter()
-            seeds = [episode_seed(cfg.seed, PHASE_RL, done0 + i) for i in range(n)]
-            eps_rates = [cfg.epsilon(done0 + i) for i in range(n)]
-            rng = np.random.default_rng([cfg.seed, PHASE_EXPLORE, done0])
-            episodes = run_episodes(self.envs[:n], seeds, planner_chooser(self.policy, eps_rates, rng))
-            t1 = time.perf_counter()
-            self.timing["rl_collect_s"] += t1 - t0
-            for e in episodes:
-                idx = self.memory.push(e.transitions(self.gamma))
-                self.memory.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
-                self.timing["rl_steps"] += e.steps
-            g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_BATCH, done0))
-            rows = []
-            m = self.memory
-            for j, e in enumerate(episodes):
-                lv, lm = [], []
-                if cfg.train_batches:
-                    idx = torch.randint(0, len(m), (cfg.train_batches, cfg.batch_size), generator=g)
-                    lv, lm = self._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], self.gamma))
-                self.timing["rl_updates"] += len(lv)
-                row = self._episode_row("rl", done0 + j, e, eps_rates[j], True, t0)
-                if lv:
-                    row["value_loss"] = float(torch.stack(lv).mean())
-                    row["motion_loss"] = float(torch.stack(lm).mean())
-                rows.append(row)
-            self.timing["rl_update_s"] += time.perf_counter() - t1
-            self.timing["rl_episodes"] += n
-            st["rl_episodes"] = done1 = done0 + n
-            if self.out is not None:
-                self.log_episodes.write(rows)
-            bar.update(n)
-            bar.set_postfix(eps=f"{eps_rates[-1]:.2f}", succ=f"{np.mean([e.event == 'success' for e in episodes]):.2f}")
+        with self._collector() as collector:
+            if collector is not None:  # the first round: with the weights it was due to use (saved in the checkpoint)
+                if self._acting is None:
+                    self._acting = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+                collector.submit(self._acting, self._round(st["rl_episodes"]))
+            while st["rl_episodes"] < cfg.rl_episodes:
+                done0 = st["rl_episodes"]
+                spec = self._round(done0)
+                t0 = time.perf_counter()
+                if collector is None:
+                    episodes = collect_round(self.policy, self.envs, spec)
+                else:
+                    episodes = collector.result()
+                    self.timing["rl_worker_collect_s"] += collector.last_busy_s
+                    # the next round is collected during this round's updates, with the weights from before them
+                    self._acting = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+                    if done0 + len(spec.seeds) < cfg.rl_episodes:
+                        collector.submit(self._acting, self._round(done0 + len(spec.seeds)))
+                t1 = time.perf_counter()
+                self.timing["rl_collect_s"] += t1 - t0
+                self._train_round(spec, episodes, t0)
+                self.timing["rl_update_s"] += time.perf_counter() - t1
+                n = len(episodes)
+                self.timing["rl_episodes"] += n
+                st["rl_episodes"] = done1 = done0 + n
+                bar.update(n)
+                bar.set_postfix(eps=f"{spec.epsilons[-1]:.2f}", succ=f"{np.mean([e.event == 'success' for e in episodes]):.2f}")
 
-            def crossed(k: int) -> bool:
-                return done1 // k > done0 // k or done1 == cfg.rl_episodes
+                def crossed(k: int) -> bool:
+                    return done1 // k > done0 // k or done1 == cfg.rl_episodes
 
-            if done1 // cfg.target_update_interval > done0 // cfg.target_update_interval:
-                self._update_target()
-            validated = False
-            if crossed(cfg.val_interval):
-                self._validate()
-                validated = True
-            if validated or crossed(cfg.checkpoint_interval):
-                self._checkpoint()
-            if self._deadline is not None and time.perf_counter() > self._deadline and st["rl_episodes"] < cfg.rl_episodes:
-                self.stopped_early = True
-                if not validated:
+                if done1 // cfg.target_update_interval > done0 // cfg.target_update_interval:
+                    self._update_target()
+                validated = False
+                if crossed(cfg.val_interval):
                     self._validate()
-                self._checkpoint()
-                break
+                    validated = True
+                if validated or crossed(cfg.checkpoint_interval):
+                    self._checkpoint()
+                if self._deadline is not None and time.perf_counter() > self._deadline and st["rl_episodes"] < cfg.rl_episodes:
+                    self.stopped_early = True
+                    if not validated:
+                        self._validate()
+                    self._checkpoint()
+                    break
         bar.close()
+
+    def _train_round(self, spec: RoundSpec, episodes: list[Episode], t0: float) -> None:
+        """Push a round's episodes into the memory, then ``train_batches`` updates per episode."""
+        cfg = self.config
+        m = self.memory
+        for e in episodes:
+            idx = m.push(e.transitions(self.gamma))
+            m.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
+            self.timing["rl_steps"] += e.steps
+        g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_BATCH, spec.first_episode))
+        rows = []
+        for j, e in enumerate(episodes):
+            lv, lm = [], []
+            if cfg.train_batches:
+                idx = torch.randint(0, len(m), (cfg.train_batches, cfg.batch_size), generator=g)
+                lv, lm = self._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], self.gamma))
+            self.timing["rl_updates"] += len(lv)
+            row = self._episode_row("rl", spec.first_episode + j, e, spec.epsilons[j], True, t0)
+            if lv:
+                row["value_loss"] = float(torch.stack(lv).mean())
+                row["motion_loss"] = float(torch.stack(lm).mean())
+            rows.append(row)
+        if self.out is not None:
+            self.log_episodes.write(rows)
 
     def _validate(self) -> dict[str, float] | None:
         cfg = self.config
@@ -502,6 +540,7 @@ class Trainer:
             "il_ms_per_update": rate(1000 * t["il_train_s"], t["il_updates"]),
             "rl_episodes_per_s": rate(t["rl_episodes"], t["rl_collect_s"] + t["rl_update_s"]),
             "rl_collect_episodes_per_s": rate(t["rl_episodes"], t["rl_collect_s"]),
+            "rl_worker_collect_episodes_per_s": rate(t["rl_episodes"], t["rl_worker_collect_s"]),
             "rl_ms_per_update": rate(1000 * t["rl_update_s"], t["rl_updates"]),
             "rl_ms_per_step_collect": rate(1000 * t["rl_collect_s"], t["rl_steps"]),
         }
