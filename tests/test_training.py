@@ -299,3 +299,27 @@ def test_collector_worker_failures_raise_with_the_cause():
             col.submit({}, RoundSpec(0, (10_000,), (0.1,), (0, 3, 0)))
     finally:
         col.close()
+
+
+def test_cli_boolean_settings_are_parsed_strictly(capsys):
+    from rgl_agent.training.cli import build_parser
+
+    p = build_parser()
+    base = ["--method", "rgl-linear", "--out", "x"]
+    assert p.parse_args(base + ["--async-collection", "off"]).async_collection is False
+    assert p.parse_args(base + ["--mask-terminal", "True"]).mask_terminal is True
+    with pytest.raises(SystemExit):
+        p.parse_args(base + ["--async-collection", "ture"])
+    err = capsys.readouterr().err
+    assert "expected true/false" in err and "'ture'" in err
+
+
+def test_learn_flushes_denormals_and_restores_the_setting():
+    from rgl_agent.training.trainer import flush_denormals
+
+    tiny_value = torch.tensor([1e-39])
+    assert float(tiny_value * 1.0) != 0.0
+    with flush_denormals() as supported:
+        if supported:
+            assert float(tiny_value * 1.0) == 0.0
+    assert float(tiny_value * 1.0) != 0.0

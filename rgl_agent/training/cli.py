@@ -42,13 +42,21 @@ def build_parser() -> argparse.ArgumentParser:
         default = getattr(defaults, f.name)
         hint = hints[f.name]
         if hint is bool:
-            p.add_argument(opt, type=lambda s: s.lower() in ("1", "true", "yes"), default=default, metavar="BOOL",
-                           help=f"default {default}")
+            p.add_argument(opt, type=_parse_bool, default=default, metavar="BOOL", help=f"default {default}")
         elif default is None or hint in (typing.Optional[int],):
             p.add_argument(opt, type=_parse_optional_int, default=default, help=f"default {default}")
         else:
             p.add_argument(opt, type=type(default), default=default, help=f"default {default}")
     return p
+
+
+def _parse_bool(s: str) -> bool:
+    v = s.strip().lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false (or 1/0, yes/no, on/off), got {s!r}")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:

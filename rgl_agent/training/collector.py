@@ -53,6 +53,7 @@ def collect_round(policy, envs: Sequence, spec: RoundSpec) -> list:
 def _worker(conn, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int) -> None:
     try:
         torch.set_num_threads(1)
+        torch.set_flush_denormal(True)  # as the trainer (see trainer.flush_denormals)
         from crowdnav_env import CrowdNavConfig
 
         from ..policies import make_policy

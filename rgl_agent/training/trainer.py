@@ -11,6 +11,11 @@
   ``final.safetensors``: the policy at the end;
 - ``episodes.csv`` (one row per episode, both phases: outcome, epsilon, losses), ``il.csv``
   (one row per IL epoch), ``val.csv`` (one row per validation), ``timing.json``.
+
+With ``async_collection`` (the default) RL episodes are collected by a worker process started
+with the ``spawn`` method (:mod:`rgl_agent.training.collector`): a script that calls
+:meth:`Trainer.learn` must guard its entry point with ``if __name__ == "__main__":``, as for any
+Python multiprocessing (the ``crowdnav-train`` command and notebooks need nothing).
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from .fused import FusedMPRGL, can_fuse
 from .memory import ReplayMemory, td_targets
 from .rollout import Episode, discounted_returns, evaluate, make_envs, orca_chooser, planner_chooser, run_episodes
 
-__all__ = ["Trainer", "episode_seed", "derive_seed", "RunFolderError"]
+__all__ = ["flush_denormals", "Trainer", "episode_seed", "derive_seed", "RunFolderError"]
 
 PHASE_IL, PHASE_RL, PHASE_EXPLORE, PHASE_BATCH, PHASE_SHUFFLE = 1, 2, 3, 4, 5
 EPISODE_FIELDS = ["phase", "episode", "seed", "epsilon", "event", "steps", "return_t0", "avg_return", "kept",
@@ -61,6 +66,21 @@ def episode_seed(seed: int, phase: int, index: int) -> int:
     """The env seed of training episode ``index`` of ``phase``, in ``TRAIN_SEED_RANGE``."""
     lo, hi = TRAIN_SEED_RANGE
     return lo + derive_seed(seed, phase, index) % (hi - lo)
+
+
+@contextlib.contextmanager
+def flush_denormals():
+    """Flush denormal floats to zero inside (torch's process-wide setting; off again after).
+
+    Adam's moment estimates of parameters whose gradient stays 0 (e.g. the weights of a ReLU
+    unit that never fires) decay geometrically into the denormal range, where x86 arithmetic is
+    tens of times slower: in a full MP-RGL run a third of Adam's state was denormal and an
+    update took 7.8 ms instead of 2.5 ms. Values below 1.2e-38 change nothing in training."""
+    supported = torch.set_flush_denormal(True)
+    try:
+        yield supported
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:
@@ -230,11 +250,17 @@ class Trainer:
         """Run (or resume) the whole schedule: IL demonstrations, IL epochs, RL episodes.
 
         stop_after_s: wall-clock budget in s; once spent, RL stops after the current round with
-        a checkpoint (the run stays resumable and not "done"; ``self.stopped_early`` is set)."""
+        a checkpoint (the run stays resumable and not "done"; ``self.stopped_early`` is set).
+        Runs with denormal floats flushed to zero (:func:`flush_denormals`)."""
         if progress_bar is not None:
             self.progress = progress_bar
         self._deadline = None if stop_after_s is None else time.perf_counter() + stop_after_s
         self.stopped_early = False
+        with flush_denormals():
+            self._run_schedule()
+        return self
+
+    def _run_schedule(self) -> None:
         st = self.state
         if st["stage"] == "start":
             self._collect_demonstrations()
@@ -252,14 +278,13 @@ class Trainer:
         if st["stage"] in ("rl", "done"):
             self._reinforcement_learning()
             if self.stopped_early:
-                return self
+                return
             st["stage"] = "done"
             self._checkpoint()
             if self.out is not None:
                 self.policy.save(self.out / "final.safetensors")
                 if not (self.out / "best.safetensors").exists():
                     self.policy.save(self.out / "best.safetensors")
-        return self
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """The policy's SB3 ``predict`` (greedy planning)."""
