@@ -15,6 +15,7 @@ projection of the paper's schedule (2000 IL + 10000 RL episodes x 100 updates) f
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -108,6 +109,35 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
             "planning": {"depth": cur.policy.planner.depth, "width": cur.policy.planner.width}}
 
 
+def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
+    """ms per MP-RGL update from a run's ``last.pt`` (weights, Adam state, replay memory) with and
+    without flushing denormals to zero; the optimiser state is reloaded before every measurement
+    (a flushed step rewrites the denormal moments as zeros). Also counts the denormal entries."""
+    from .checkpoint import load_checkpoint
+    from .trainer import flush_denormals
+
+    ck = load_checkpoint(checkpoint)
+    cfg = TrainConfig.from_dict(json.loads((checkpoint.parent / "config.json").read_text()))
+    tr = Trainer(cfg.replace(il_episodes=0, rl_episodes=0, val_episodes=0, num_envs=1), None, progress=False)
+    tr.policy.load_state_dict(ck["policy"])
+    tr.memory.load_state_dict(ck["memory"])
+    moments = [v for st in ck["optimizer"]["state"].values() for k, v in st.items() if k != "step"]
+    denormal = sum(int(((v != 0) & (v.abs() < torch.finfo(torch.float32).tiny)).sum()) for v in moments)
+    g = torch.Generator().manual_seed(0)
+    times: dict[str, list[float]] = {"denormals_kept": [], "flushed": []}
+    for _ in range(repeats):
+        for key in times:
+            tr.optimizer.load_state_dict(ck["optimizer"])
+            idx = torch.randint(0, len(tr.memory), (updates, 100), generator=g)
+            with flush_denormals() if key == "flushed" else contextlib.nullcontext():
+                t = time.perf_counter()
+                tr._train_on(idx, lambda i: td_targets(tr.memory.reward[i], tr.memory.next_value[i], tr.memory.done[i], tr.gamma))
+                times[key].append(1000 * (time.perf_counter() - t) / updates)
+    return {"checkpoint": str(checkpoint), "rl_episodes_done": ck["state"]["rl_episodes"],
+            "adam_moment_entries": sum(v.numel() for v in moments), "adam_moment_entries_denormal": denormal,
+            **{f"ms_per_update_{k}": float(np.median(v)) for k, v in times.items()}}
+
+
 def bench_demos(n: int = 40) -> float:
     from ..policies import ORCAPolicy
     from .rollout import orca_chooser
@@ -126,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--methods", nargs="*", default=list(METHODS))
     p.add_argument("--out", default="benchmarks/results")
+    p.add_argument("--denormal-checkpoint", type=Path, default=None,
+                   help="a run's last.pt: also measure updates from its Adam state with and without flushing denormals")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     load0 = os.getloadavg()
@@ -134,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     for m in a.methods:
         res["methods"][m] = bench_method(m, a.updates, a.repeats)
         print(m, json.dumps(res["methods"][m]), flush=True)
+    if a.denormal_checkpoint is not None:
+        res["denormals"] = bench_denormals(a.denormal_checkpoint, a.updates, a.repeats)
+        print("denormals", json.dumps(res["denormals"]), flush=True)
     ms = res["methods"].get("mp-rgl-multistep")
     if ms:
         il_updates = 45_650  # 50 epochs over the ~91k kept demonstration transitions (measured)

@@ -5,6 +5,6 @@
 # change training). Resumable: re-running a command continues its run folder from last.pt.
 source /work/venv/bin/activate
 cd /work/main
-m=${1:-mp-rgl-multistep}; k=${2:-0}
-crowdnav-train --method $m --seed $k --out runs/full/$m-seed$k --val-interval 500 --no-progress \
+m=${1:-mp-rgl-multistep}; k=${2:-0}  # further arguments go to crowdnav-train
+crowdnav-train --method $m --seed $k --out runs/full/$m-seed$k --val-interval 500 --no-progress "${@:3}" \
   >> runs/full/$m-seed$k.out 2>> runs/full/$m-seed$k.err

@@ -1,79 +1,102 @@
-"""Build benchmarks/results/training_results.md from the shipped metadata and test JSONs."""
+"""Build benchmarks/results/training_results.md from the shipped metadata and the test JSONs.
+
+    python benchmarks/results/training_scripts/make_results.py
+
+Runs are grouped by schedule (``schedule_run.paper_schedule`` in ``rgl_agent/pretrained/*.json``):
+means are taken only over seeds trained with the same schedule. The reduced-schedule MP-RGL-Multistep
+seed-0 run of the first session, superseded in the package by the full-schedule run, is kept under
+``benchmarks/results/reduced_schedule/``.
+"""
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, ".")
-from rgl_agent.training.report import table  # noqa: E402
+from rgl_agent.training.report import PAPER_TABLE1, table  # noqa: E402
 
 R = Path("benchmarks/results")
 P = Path("rgl_agent/pretrained")
-methods = ["lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep"]
-res = [R / "training_test_orca_margin0.json", R / "training_test_orca_margin0.2.json"]
-from rgl_agent.training.report import PAPER_TABLE1  # noqa: E402
+OLD = R / "reduced_schedule"
+METHODS = ["lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep"]
+KEYS = ("success", "collision", "timeout", "extra_time", "avg_return", "max_diff", "discomfort_per_s")
 
 
-def learned_rows() -> str:
+def runs() -> list[dict]:
+    """One dict per trained checkpoint with a test result: method, seed, full (bool), meta, test."""
+    out = []
+    metas = [(p, P) for p in P.glob("*-seed*.json")] + [(p, OLD) for p in OLD.glob("pretrained_meta_*.json")]
+    for mp, where in metas:
+        meta = json.loads(mp.read_text())
+        m, seed = meta["method"], meta["seed"]
+        test = (R if where == P else OLD) / f"training_test_{m}-seed{seed}.json"
+        full = meta["schedule_run"]["paper_schedule"] == "paper schedule"
+        if where == P and not full and (OLD / f"pretrained_meta_{m}-seed{seed}.json").is_file():
+            continue  # superseded: the same name now ships the full-schedule run
+        if not test.is_file():
+            continue
+        out.append({"method": m, "seed": seed, "full": full, "meta": meta, "test": json.loads(test.read_text()),
+                    "shipped": where == P})
+    return sorted(out, key=lambda r: (METHODS.index(r["method"]), not r["full"], r["seed"]))
+
+
+def fmt(k: str, v: float) -> str:
+    return f"{v:.2f}" if k == "extra_time" else f"{v:.3f}"
+
+
+def rows(rs: list[dict], full: bool) -> str:
     lines = []
-    keys = ("success", "collision", "timeout", "extra_time", "avg_return", "max_diff", "discomfort_per_s")
-    for m in methods:
-        files = sorted(R.glob(f"training_test_{m}-seed*.json"))
-        if not files:
+    for m in METHODS:
+        group = [r for r in rs if r["method"] == m and r["full"] == full]
+        if not group:
             continue
         ps = PAPER_TABLE1[m]
         lines.append(f"| {m} | paper (5 seeds) | {ps[0]} | {ps[1]} | | {ps[2]} | {ps[3]} | {ps[4]} | |")
-        rs = []
-        for f in files:
-            r = json.loads(f.read_text())
-            rs.append(r)
-            seed = f.stem.rsplit("seed", 1)[1]
-            lines.append(f"| {m} | measured, seed {seed} | " + " | ".join(
-                f"{r[k]:.3f}" if k != "extra_time" else f"{r[k]:.2f}" for k in keys) + " |")
-        if len(rs) > 1:
-            import numpy as np
+        for r in group:
+            lines.append(f"| {m} | measured, seed {r['seed']} | " + " | ".join(fmt(k, r["test"][k]) for k in KEYS) + " |")
+        if len(group) > 1:
             cells = []
-            for k in keys:
-                v = np.array([r[k] for r in rs])
-                cells.append(f"{v.mean():.3f} +- {v.std():.3f}" if k != "extra_time" else f"{v.mean():.2f} +- {v.std():.2f}")
-            lines.append(f"| {m} | measured, mean +- std of {len(rs)} seeds | " + " | ".join(cells) + " |")
+            for k in KEYS:
+                v = np.array([r["test"][k] for r in group])
+                cells.append(f"{fmt(k, v.mean())} +- {fmt(k, v.std())}")
+            lines.append(f"| {m} | measured, mean +- std of {len(group)} seeds | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-out = []
-w = out.append
-w("# Training results (issue 5): REDUCED schedule, one training seed (two for RGL-Linear)\n")
-w("**Read this first.** The numbers below come from a *reduced* schedule, not the paper's: one training seed "
-  "(seed 0) per method (RGL-Linear also seed 1, with a 12-minute RL budget), the paper's imitation-learning phase (2000 ORCA demonstrations, 50 epochs) but at most "
-  "3000 planned RL episodes, cut further by a wall-clock budget of about 54 minutes per method on a shared 2-vCPU "
-  "machine (two runs at a time, other users' jobs running beside them). The paper uses 10000 RL episodes and "
-  "five seeds. RGL-Linear completed its 3000; the others were stopped earlier (table below). "
-  "The exploration schedule and the target-network interval were scaled down with it (below). "
-  "They are *not* the paper's protocol; a later session must run the full schedule and more seeds.\n")
-w("## Test set: 500 test seeds (`benchmark_seeds(\"test\")`), best-validation checkpoint, greedy\n")
-w("Paper rows: REFERENCE section 5 (mean +- std over five seeds). Measured rows: this repo, one seed. "
-  "Extra Time = mean navigation time of successful episodes - 8 s; Avg. Return as REFERENCE section 5; "
-  "Max Diff. = 0.6846 - Avg. Return. ORCA runs as a continuous controller (its command = velocity / v_pref).\n")
-w(table(res) + learned_rows())
-w("")
-w("## Schedules actually run\n")
-w("| method | IL demos (kept) | IL epochs / updates | RL episodes done (planned) | RL updates | best val. at RL episode | wall time IL / RL (min) | RL episodes/s | ms/update IL / RL | planning (d, w) |")
-w("|---|---|---|---|---|---|---|---|---|---|")
-for m in methods:
-  for mp in sorted(P.glob(f"{m}-seed*.json")):
-    seed = mp.stem.rsplit("seed", 1)[1]
-    if not (R / f"training_test_{m}-seed{seed}.json").is_file():
-        continue
-    meta = json.loads(mp.read_text())
-    s, t = meta["schedule_run"], meta["timing"]
-    bv = meta["best_val"] or {}
-    test = meta.get("test", {})
-    pl = test.get("planning", {})
-    il_min = (t["il_collect_s"] + t["il_train_s"]) / 60
-    rl_min = (t["rl_collect_s"] + t["rl_update_s"] + t["val_s"]) / 60
-    w(f"| {m} seed {seed} | {s['il_episodes']} ({s.get('il_kept', '?')}) | {s['il_epochs']} / {s['il_updates']} | {s['rl_episodes_done']} ({s['rl_episodes_planned']}) | "
-      f"{s['rl_updates']} | {bv.get('rl_episode', '?')} | {il_min:.1f} / {rl_min:.1f} | {t['rl_episodes_per_s']:.2f} | "
-      f"{t['il_ms_per_update']:.1f} / {t['rl_ms_per_update']:.1f} | ({pl.get('depth')}, {pl.get('width')}) |")
-w("")
-w(open("runs/results_tail.md").read())
-(R / "training_results.md").write_text("\n".join(out) + "\n")
-print((R / "training_results.md").read_text())
+def schedule_rows(rs: list[dict]) -> str:
+    head = ("| run | schedule | IL demos (kept) | IL updates | RL episodes done (planned) | RL updates | best val. at RL episode | "
+            "wall time IL / RL (min) | RL episodes/s | ms/update IL / RL | collection | shipped |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rs:
+        meta = r["meta"]
+        s, t, cfg = meta["schedule_run"], meta["timing"], meta["train_config"]
+        bv = meta["best_val"] or {}
+        il_min = (t["il_collect_s"] + t["il_train_s"]) / 60
+        rl_min = (t["rl_collect_s"] + t["rl_update_s"] + t["val_s"]) / 60
+        coll = "worker process" if cfg.get("async_collection", False) else "in-process"
+        lines.append(
+            f"| {r['method']} seed {r['seed']} | {'paper' if r['full'] else 'reduced'} | {s['il_episodes']} ({s.get('il_kept', '?')}) | "
+            f"{s['il_updates']} | {s['rl_episodes_done']} ({s['rl_episodes_planned']}) | {s['rl_updates']} | {bv.get('rl_episode', '?')} | "
+            f"{il_min:.1f} / {rl_min:.1f} | {t['rl_episodes_per_s']:.2f} | {t['il_ms_per_update']:.1f} / {t['rl_ms_per_update']:.1f} | "
+            f"{coll} | {'yes' if r['shipped'] else 'no (superseded)'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    rs = runs()
+    head = (R / "training_scripts" / "results_head.md").read_text()
+    tail = (R / "training_scripts" / "results_tail.md").read_text()
+    orca = table([R / "training_test_orca_margin0.json", R / "training_test_orca_margin0.2.json"])
+    hdr = "| method | source | Success | Collision | Timeout | Extra Time (s) | Avg. Return | Max Diff. | discomfort /s |\n|---|---|---|---|---|---|---|---|---|\n"
+    text = (head + "\n## Test set, paper's schedule (500 test seeds, best-validation checkpoint, greedy)\n\n"
+            + hdr + rows(rs, True)
+            + "\n## Test set, reduced schedule (first session; see below for what was reduced)\n\n"
+            + orca + rows(rs, False)
+            + "\n## Schedules actually run\n\n" + schedule_rows(rs) + "\n" + tail)
+    (R / "training_results.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
