@@ -179,6 +179,10 @@ def main(argv: list[str] | None = None) -> int:
             proj[k] = {"il_s": 2000 / res["demos_episodes_per_s"] + il_updates * u,
                        "rl_s": 10_000 * (100 * u + 1 / act), "total_min": None}
             proj[k]["total_min"] = (proj[k]["il_s"] + proj[k]["rl_s"]) / 60
+        # with the collection worker (async_collection) acting overlaps the updates: the slower of the two counts
+        u = ms["ms_per_update_current"] / 1000
+        rl = 10_000 * max(100 * u, 1 / act)
+        proj["current_async_collection"] = {"il_s": proj["current"]["il_s"], "rl_s": rl, "total_min": (proj["current"]["il_s"] + rl) / 60}
         res["paper_schedule_projection_mp_rgl_multistep"] = proj
     res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
                       "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),

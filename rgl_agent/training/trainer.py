@@ -36,8 +36,8 @@ from crowdnav_env import TRAIN_SEED_RANGE, benchmark_seeds
 
 from ..nets import MPRGLValueNetwork
 from ..policies import ORCAPolicy, PlanningPolicy, make_policy
-from .collector import ProcessCollector, RoundSpec, collect_round
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from .collector import ProcessCollector, RoundSpec, collect_round
 from .config import TrainConfig
 from .fused import FusedMPRGL, can_fuse
 from .memory import ReplayMemory, td_targets
