@@ -123,6 +123,11 @@ def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     tr.memory.load_state_dict(ck["memory"])
     moments = [v for st in ck["optimizer"]["state"].values() for k, v in st.items() if k != "step"]
     denormal = sum(int(((v != 0) & (v.abs() < torch.finfo(torch.float32).tiny)).sum()) for v in moments)
+    try:
+        tr.optimizer.load_state_dict(ck["optimizer"])
+    except ValueError as e:
+        raise ValueError(f"{checkpoint}: its optimiser state does not fit the current update path of {cfg.method} "
+                         f"(a run from an older version?): {e}") from e
     g = torch.Generator().manual_seed(0)
     times: dict[str, list[float]] = {"denormals_kept": [], "flushed": []}
     for _ in range(repeats):
