@@ -103,11 +103,12 @@ class ProcessCollector:
         self._receive()  # "ready": construction errors surface here
 
     def submit(self, weights: dict[str, torch.Tensor], spec: RoundSpec) -> None:
-        """Start collecting ``spec`` with ``weights`` (a state dict; copied on sending)."""
+        """Start collecting ``spec`` with ``weights`` (a state dict; pickled, so copied, by ``send``
+        before this returns: the caller may go on changing the tensors)."""
         if self._in_flight is not None:
             raise CollectorError(f"round {self._in_flight.first_episode} is still in flight; call result() first")
         try:
-            self._conn.send(({k: v.detach().clone() for k, v in weights.items()}, spec))
+            self._conn.send((weights, spec))
         except (BrokenPipeError, OSError) as e:
             self._proc.join(1.0)
             raise CollectorError(f"the collection worker died (exit code {self._proc.exitcode})") from e

@@ -21,6 +21,8 @@ against about 100 autograd nodes). At batch 100 it is about 1.5x faster than ``f
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from torch import nn
 
@@ -73,7 +75,7 @@ class FusedMPRGL(nn.Module):
         super().__init__()
         if not can_fuse(value_net, motion_net):
             raise ValueError("the value and motion relational graphs differ in shape; cannot fuse")
-        self.value_head = value_net.head
+        self.value_head = value_net.head  # registered as submodules: parameters() includes the heads
         self.motion_head = motion_net.head
         self.num_layers = value_net.graph.num_layers
         self.stacked = nn.ParameterList()
@@ -82,35 +84,55 @@ class FusedMPRGL(nn.Module):
             a.data = s.data[0]
             b.data = s.data[1]
             self.stacked.append(s)
-        # keep the heads registered as submodules so parameters() includes them
         self._n_mlp = len(_linears(value_net.graph.f_r))
 
-    def _mlp(self, x: torch.Tensor, params: list[torch.Tensor]) -> torch.Tensor:
-        """x (2, R, in) through stacked Linear+ReLU layers (ReLU after each, as f_r / f_h)."""
-        for i in range(0, len(params), 2):
-            w, b = params[i], params[i + 1]
-            x = torch.relu(torch.baddbmm(b[:, None, :], x, w.transpose(1, 2)))
-        return x
+    def _split(self) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor, list[torch.Tensor]]:
+        """The stacked parameters as (f_r's [w1, b1, ...], f_h's [w1, b1, ...], W_a, [W(0), W(1), ...])."""
+        p = list(self.stacked)
+        k = 2 * self._n_mlp
+        return p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
+
+    def _forward_parts(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, Any]:
+        """The stacked forward, keeping every intermediate the hand-written backward needs.
+
+        Shapes: B samples, N humans, M = N + 1 nodes, D = x_dim; graph index 0 is f_V's, 1 f_P's.
+        r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (2, B, .) / f_h
+        (2, B N, .); x: X (2 B, M, D); xw: X W_a; a: A (2 B, M, M); hs: [H(0), ..., H(L)],
+        zs / ss: per layer H(l) W(l) and A H(l) W(l); v_acts / m_acts: [input, output of each
+        Linear] of the value head on f_V's robot row (B, D) and of the motion head on f_P's human
+        rows (B N, D). Differentiable (autograd sees it when :meth:`forward` runs with grad on)."""
+        fr, fh, w_a, ws = self._split()
+        b, n, hd = humans.shape
+        m = n + 1
+        r_acts = [robot.expand(2, b, robot.shape[-1])]
+        h_acts = [humans.reshape(1, b * n, hd).expand(2, b * n, hd)]
+        for acts, params in ((r_acts, fr), (h_acts, fh)):
+            for i in range(0, len(params), 2):
+                acts.append(torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2)).relu_())
+        xr, xh = r_acts[-1], h_acts[-1]
+        d = xr.shape[-1]
+        x = torch.cat([xr[:, :, None, :], xh.view(2, b, n, d)], dim=2).view(2 * b, m, d)
+        # products with a weight matrix fold the batch into rows: one (2, B M, D) bmm each
+        xw = torch.bmm(x.view(2, b * m, d), w_a).view(2 * b, m, d)
+        logits = torch.bmm(xw, x.transpose(1, 2))
+        a = masked_softmax(logits.view(2, b, m, m), _node_mask(mask)[:, None, :]).view(2 * b, m, m)
+        hs, zs, ss = [x], [], []
+        for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
+            z = torch.bmm(hs[-1].view(2, b * m, d), w).view(2 * b, m, d)
+            s_ = torch.bmm(a, z)
+            zs.append(z)
+            ss.append(s_)
+            hs.append(torch.relu(s_) + hs[-1])
+        top = hs[-1].view(2, b, m, d)
+        return {"r_acts": r_acts, "h_acts": h_acts, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss,
+                "v_acts": self._head_forward(self.value_head, top[0, :, 0, :]),
+                "m_acts": self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))}
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5))."""
-        p = list(self.stacked)
-        k = 2 * self._n_mlp
-        fr, fh, w_a, ws = p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
-        b, n = humans.shape[:2]
-        xr = self._mlp(robot.expand(2, b, robot.shape[-1]), fr)  # (2, B, D)
-        xh = self._mlp(humans.reshape(1, b * n, humans.shape[-1]).expand(2, b * n, humans.shape[-1]), fh)
-        x = torch.cat([xr[:, :, None, :], xh.view(2, b, n, -1)], dim=2)  # (2, B, N+1, D)
-        d = x.shape[-1]
-        # products with a weight matrix fold the batch into rows: one (2, B (N+1), D) bmm each
-        logits = torch.bmm(x.view(2, -1, d), w_a).view_as(x) @ x.transpose(-1, -2)
-        a = masked_softmax(logits, _node_mask(mask)[:, None, :])
-        h = x
-        for w in ws:
-            h = torch.relu(a @ torch.bmm(h.reshape(2, -1, d), w).view_as(h)) + h
-        value = self.value_head(h[0, :, 0, :])[..., 0]
-        pred = self.motion_head(h[1, :, 1:, :])
-        return value, torch.where(mask[..., None] > 0.5, pred, humans)
+        f = self._forward_parts(robot, humans, mask)
+        pred = f["m_acts"][-1].view(humans.shape)
+        return f["v_acts"][-1][:, 0], torch.where(mask[..., None] > 0.5, pred, humans)
 
     @torch.no_grad()
     def loss_and_grad(
@@ -125,34 +147,13 @@ class FusedMPRGL(nn.Module):
         mask, the same as the eager training step, and sets ``.grad`` of every parameter in
         :meth:`parameters` to the gradient of ``value loss + motion_weight * motion loss``.
         """
-        p = list(self.stacked)
-        k = 2 * self._n_mlp
-        fr, fh, w_a, ws = p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
+        fr, fh, w_a, ws = self._split()
         b, n, hd = humans.shape
         m = n + 1
-        # ---- forward, keeping what the backward needs
-        r_in = robot.expand(2, b, robot.shape[-1])
-        h_in = humans.reshape(1, b * n, hd).expand(2, b * n, hd)
-        r_acts, h_acts = [r_in], [h_in]  # inputs of each stacked Linear, then the last output
-        for acts, params in ((r_acts, fr), (h_acts, fh)):
-            for i in range(0, len(params), 2):
-                acts.append(torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2)).relu_())
-        xr, xh = r_acts[-1], h_acts[-1]
-        d = xr.shape[-1]
-        x = torch.cat([xr[:, :, None, :], xh.view(2, b, n, d)], dim=2).view(2 * b, m, d)  # (2B, M, D)
-        xw = torch.bmm(x.view(2, b * m, d), w_a).view(2 * b, m, d)  # X W_a
-        logits = torch.bmm(xw, x.transpose(1, 2))
-        a = masked_softmax(logits.view(2, b, m, m), _node_mask(mask)[:, None, :]).view(2 * b, m, m)
-        hs, zs, ss = [x], [], []
-        for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
-            z = torch.bmm(hs[-1].view(2, b * m, d), w).view(2 * b, m, d)
-            s_ = torch.bmm(a, z)
-            zs.append(z)
-            ss.append(s_)
-            hs.append(torch.relu(s_) + hs[-1])
-        top = hs[-1].view(2, b, m, d)
-        v_acts = self._head_forward(self.value_head, top[0, :, 0, :])
-        m_acts = self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
+        f = self._forward_parts(robot, humans, mask)
+        r_acts, h_acts, x, xw, a, hs, zs, ss = (f[k] for k in ("r_acts", "h_acts", "x", "xw", "a", "hs", "zs", "ss"))
+        v_acts, m_acts = f["v_acts"], f["m_acts"]
+        d = x.shape[-1]
         v = v_acts[-1][:, 0]
         pred = m_acts[-1].view(b, n, hd)
         w_m = mask[..., None].to(pred.dtype)
@@ -184,7 +185,7 @@ class FusedMPRGL(nn.Module):
         g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(2, b * m, d), w_a.transpose(1, 2)).view(2 * b, m, d)
         g_x = g_x.view(2, b, m, d)
         grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(2, b * n, d))
-        for param, g in zip(p, grads + [g_wa] + g_ws):
+        for param, g in zip(self.stacked, grads + [g_wa] + g_ws):
             param.grad = g
         return loss_v, loss_m
 

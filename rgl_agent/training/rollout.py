@@ -143,10 +143,7 @@ def planner_chooser(policy, epsilon: float | Sequence[float] = 0.0, rng: np.rand
 
 
 #: Avg. Return of the straight-line robot reaching the goal at 8 s: (1/32) sum_j gamma^j.
-upper_bound_return = return_upper_bound
-
-
-UPPER_BOUND_RETURN = upper_bound_return(CrowdNavConfig())
+UPPER_BOUND_RETURN = return_upper_bound(CrowdNavConfig())
 
 
 def summarize(episodes: Sequence[Episode], config: CrowdNavConfig) -> dict[str, float]:

@@ -436,6 +436,10 @@ class Trainer:
         return RoundSpec(done0, tuple(episode_seed(cfg.seed, PHASE_RL, done0 + i) for i in range(n)),
                          tuple(cfg.epsilon(done0 + i) for i in range(n)), (cfg.seed, PHASE_EXPLORE, done0))
 
+    def _weights_snapshot(self) -> dict[str, torch.Tensor]:
+        """A copy of the policy's weights (the optimiser changes them in place)."""
+        return {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+
     def _collector(self):
         if not self.config.async_collection:
             return contextlib.nullcontext(None)
@@ -450,7 +454,7 @@ class Trainer:
         with self._collector() as collector:
             if collector is not None:  # the first round: with the weights it was due to use (saved in the checkpoint)
                 if self._acting is None:
-                    self._acting = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+                    self._acting = self._weights_snapshot()
                 collector.submit(self._acting, self._round(st["rl_episodes"]))
             while st["rl_episodes"] < cfg.rl_episodes:
                 done0 = st["rl_episodes"]
@@ -462,7 +466,7 @@ class Trainer:
                     episodes = collector.result()
                     self.timing["rl_worker_collect_s"] += collector.last_busy_s
                     # the next round is collected during this round's updates, with the weights from before them
-                    self._acting = {k: v.detach().clone() for k, v in self.policy.state_dict().items()}
+                    self._acting = self._weights_snapshot()
                     if done0 + len(spec.seeds) < cfg.rl_episodes:
                         collector.submit(self._acting, self._round(done0 + len(spec.seeds)))
                 t1 = time.perf_counter()
