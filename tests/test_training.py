@@ -69,6 +69,35 @@ def test_terminal_transition_is_stored_with_its_reward_and_done_flag():
     torch.testing.assert_close(mc[:-1], tr["reward"][:-1] + GAMMA * mc[1:])
 
 
+@pytest.mark.parametrize("store_last", [True, False])
+def test_store_last_transition_false_drops_every_episodes_last_step(tmp_path, store_last):
+    """The ablation of RGL's bug: without the last transitions no stored row is terminal, and the
+    memory holds steps - 1 rows per kept episode (IL and RL alike)."""
+    cfg = tiny(method="rgl-linear", rl_episodes=2, il_epochs=1, val_episodes=0, store_last_transition=store_last)
+    tr = Trainer(cfg, tmp_path / "run", progress=False)
+    tr.learn()
+    ep = [r for r in rows(tmp_path / "run" / "episodes.csv") if r["kept"] == "1"]
+    steps = sum(int(r["steps"]) for r in ep)
+    terminal = sum(r["event"] in ("success", "collision") for r in ep)
+    m = tr.memory
+    assert len(m) == (steps if store_last else steps - len(ep))
+    assert float(m.done[: len(m)].sum()) == (terminal if store_last else 0)
+    assert terminal > 0
+
+
+def test_dropping_the_last_transition_keeps_the_monte_carlo_targets_of_the_others():
+    env = make_envs(CrowdNavConfig(), 1)
+    straight = 1 + 4 * 5 + 4
+    ep = run_episodes(env, [benchmark_seeds("val")[0]], lambda slots, batch: [straight] * len(slots))[0]
+    full, cut = ep.transitions(GAMMA), ep.transitions(GAMMA, drop_last=True)
+    assert set(cut) == set(full)
+    for k in full:
+        assert cut[k].shape[0] == ep.steps - 1
+        torch.testing.assert_close(cut[k], full[k][:-1])
+    assert float(cut["done"].sum()) == 0.0
+    assert float(cut["mc_value"][-1]) == pytest.approx(float(full["reward"][-2] + GAMMA * full["mc_value"][-1]))
+
+
 def test_memory_wraps_around_and_round_trips():
     mem = ReplayMemory(5, 2)
     for k in range(3):

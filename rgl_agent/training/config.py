@@ -55,6 +55,11 @@ class TrainConfig:
     updates (same function, fewer ops; :mod:`rgl_agent.training.fused`).
     mask_terminal: the planner drops the bootstrap after a predicted collision or success
     (consistent with the done-masked TD target).
+    store_last_transition: False reproduces a bug of RGL's code for ablations: the last transition
+    of every episode (the one carrying the +1 or -0.25, or a timeout's last step) is never put in
+    the replay memory, in IL or RL, so no stored transition is terminal; IL's Monte-Carlo targets
+    of the earlier steps still include the final reward. True (the fix, the default) stores it
+    with its bootstrap masked.
     """
 
     method: str = "mp-rgl-multistep"
@@ -85,6 +90,7 @@ class TrainConfig:
     planning_depth: int | None = None
     planning_width: int | None = None
     mask_terminal: bool = True
+    store_last_transition: bool = True
     motion_loss_weight: float = 1.0
     fused_update: bool = True
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
@@ -121,8 +127,9 @@ class TrainConfig:
             raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
         if not isinstance(self.async_collection, bool):
             raise TrainConfigError(f"async_collection must be True or False, got {self.async_collection!r}")
-        if not isinstance(self.mask_terminal, bool):
-            raise TrainConfigError(f"mask_terminal must be True or False, got {self.mask_terminal!r}")
+        for name in ("mask_terminal", "store_last_transition"):
+            if not isinstance(getattr(self, name), bool):
+                raise TrainConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if not isinstance(self.env, CrowdNavConfig):
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":

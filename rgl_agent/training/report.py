@@ -209,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     pl = sub.add_parser("plot")
     pl.add_argument("run_dir")
     pl.add_argument("--out", required=True)
+    pl.add_argument("--title", default=None)
     s = sub.add_parser("ship")
     s.add_argument("run_dir")
     s.add_argument("--test", default=None)
@@ -224,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(a.out).write_text(json.dumps(r, indent=2) + "\n")
         print(json.dumps({k: r[k] for k in ("method", "success", "collision", "timeout", "extra_time", "avg_return", "max_diff", "wall_s")}))
     elif a.cmd == "plot":
-        plot_run(Path(a.run_dir), Path(a.out))
+        plot_run(Path(a.run_dir), Path(a.out), a.title)
     else:
         print(ship_run(Path(a.run_dir), None if a.test is None else Path(a.test), a.note))
     return 0

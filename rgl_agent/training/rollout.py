@@ -34,9 +34,16 @@ class Episode:
     def steps(self) -> int:
         return len(self.rewards)
 
-    def transitions(self, gamma: float | None = None) -> dict[str, torch.Tensor]:
+    def transitions(self, gamma: float | None = None, drop_last: bool = False) -> dict[str, torch.Tensor]:
         """(s, r, s', done) tensors with leading dim T; done is 1 only on a terminal last step;
-        ``mc_value``: the Monte-Carlo return from s discounted by ``gamma`` per step (0 if None)."""
+        ``mc_value``: the Monte-Carlo return from s discounted by ``gamma`` per step (0 if None).
+        ``drop_last``: leave out the last transition (T - 1 rows; the Monte-Carlo returns of the
+        others still include its reward): RGL's bug, kept for ablations
+        (``TrainConfig.store_last_transition``)."""
+        out = self._transitions(gamma)
+        return {k: v[:-1] for k, v in out.items()} if drop_last else out
+
+    def _transitions(self, gamma: float | None) -> dict[str, torch.Tensor]:
         t = self.steps
         arr = {k: np.stack([o[k] for o in self.obs]) for k in KEYS}
         done = np.zeros(t, np.float32)

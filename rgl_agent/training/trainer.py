@@ -378,7 +378,7 @@ class Trainer:
             for j, e in enumerate(eps):
                 keep = e.event in ("success", "collision")
                 if keep:
-                    tr = e.transitions(self.gamma)
+                    tr = e.transitions(self.gamma, drop_last=not cfg.store_last_transition)
                     self.memory.push(tr)
                     kept += 1
                 rows.append(self._episode_row("il", start + j, e, None, keep, t0))
@@ -503,7 +503,7 @@ class Trainer:
         cfg = self.config
         m = self.memory
         for e in episodes:
-            idx = m.push(e.transitions(self.gamma))
+            idx = m.push(e.transitions(self.gamma, drop_last=not cfg.store_last_transition))
             m.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
             self.timing["rl_steps"] += e.steps
         g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_BATCH, spec.first_episode))
