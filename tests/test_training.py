@@ -240,41 +240,59 @@ def test_load_pretrained_errors():
     assert set(PRETRAINED_NAMES) == set(POLICY_NAMES)
 
 
-def test_hand_written_mp_rgl_gradients_equal_autograd():
-    """FusedMPRGL.loss_and_grad: the same losses as the stacked forward and the same gradient for
-    every parameter as autograd, with padded humans, a sample without humans, motion weight 0.5."""
-    from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork
-    from rgl_agent.training.fused import FusedMPRGL
+def _autograd_and_hand_written(f, robot, humans, mask, target, nxt, motion_weight):
+    """(losses, grads) of autograd through ``f.forward`` and of ``f.loss_and_grad``."""
+    v, pred = f(robot, humans, mask)
+    lv = ((v - target) ** 2).mean()
+    lm = torch.zeros(())
+    if pred is not None:
+        w = mask[..., None]
+        lm = (((pred - nxt) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
+    params = f.optimizer_params()
+    for q in params:
+        q.grad = None
+    (lv + motion_weight * lm).backward()
+    want = [q.grad.clone() for q in params]
+    for q in params:
+        q.grad = None
+    got_l = f.loss_and_grad(robot, humans, mask, target, nxt, motion_weight=motion_weight)
+    return (lv.detach(), lm.detach()), want, got_l, [q.grad for q in params]
+
+
+@pytest.mark.parametrize("method", ["mp-rgl", "rgl-linear"])
+def test_hand_written_gradients_equal_autograd(method):
+    """FusedGraphs.loss_and_grad: the same losses as the stacked forward and the same gradient for
+    every optimised parameter as autograd, with padded humans, a sample without humans, motion
+    weight 0.5; for RGL-Linear (one graph) the forward is the value network's own."""
+    from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork
+    from rgl_agent.training.fused import FusedGraphs
 
     torch.manual_seed(3)
-    f = FusedMPRGL(MPRGLValueNetwork(), MotionNetwork())
+    value = MPRGLValueNetwork() if method == "mp-rgl" else RGLLinearValueNetwork()
+    f = FusedGraphs(value, MotionNetwork() if method == "mp-rgl" else None)
     b, n = 12, 4
     robot, humans, nxt = torch.randn(b, 9), torch.randn(b, n, 5), torch.randn(b, n, 5)
     mask, target = torch.ones(b, n), torch.randn(b)
     mask[2, 1:] = 0
     mask[5] = 0
-    v, pred = f(robot, humans, mask)
-    lv = ((v - target) ** 2).mean()
-    w = mask[..., None]
-    lm = (((pred - nxt) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
-    for q in f.parameters():
-        q.grad = None
-    (lv + 0.5 * lm).backward()
-    want = [q.grad.clone() for q in f.parameters()]
-    lv2, lm2 = f.loss_and_grad(robot, humans, mask, target, nxt, motion_weight=0.5)
-    torch.testing.assert_close(lv2, lv.detach())
-    torch.testing.assert_close(lm2, lm.detach())
-    got = [q.grad for q in f.parameters()]
-    assert len(got) == len(want) == 11 + 8 + 4  # stacked graph params, value head, motion head
+    if method == "rgl-linear":
+        torch.testing.assert_close(f(robot, humans, mask)[0], value(robot[:, None], humans, mask)[:, 0])
+        assert [id(q) for q in f.optimizer_params()] == [id(q) for q in value.parameters()]
+    want_l, want, got_l, got = _autograd_and_hand_written(f, robot, humans, mask, target, nxt, 0.5)
+    torch.testing.assert_close(got_l[0], want_l[0])
+    torch.testing.assert_close(got_l[1], want_l[1])
+    assert len(got) == len(want) == (11 + 8 + 4 if method == "mp-rgl" else 11 + 8)  # graph params, value head, motion head
     for g_want, g_got in zip(want, got):
-        assert g_got.shape == g_want.shape
+        assert g_got is not None and g_got.shape == g_want.shape
         torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-6)
 
 
-def test_fused_mp_rgl_update_equals_the_eager_one(tmp_path):
-    """The stacked f_V + f_P pass computes the same losses and steps as the two eager networks,
-    and the policy's modules (planner, save/load) see the optimised weights."""
-    cfg = tiny(method="mp-rgl-multistep", il_epochs=0, rl_episodes=0, val_episodes=0)
+@pytest.mark.parametrize("method", ["mp-rgl-multistep", "rgl-linear"])
+def test_fused_update_equals_the_eager_one(tmp_path, method):
+    """The fused pass (MP-RGL: f_V + f_P stacked; RGL-Linear: its value graph) computes the same
+    losses and steps as the eager networks, and the policy's modules (planner, save/load) see the
+    optimised weights."""
+    cfg = tiny(method=method, il_epochs=0, rl_episodes=0, val_episodes=0)
     a = Trainer(cfg, None, progress=False).learn()
     b = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
     assert a.fused is not None and b.fused is None

@@ -6,8 +6,9 @@ Per method, interleaved in one process (one torch thread), so that the ratios su
 shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
 planner's shared-human path, per-parameter Adam loop, two separate graphs for MP-RGL) against
 ``current`` (all minibatches of an episode gathered at once, plain graph for single states,
-fused Adam, MP-RGL's two graphs stacked into one pass with hand-written gradients); for MP-RGL
-also ``fused_autograd`` (the stacked pass differentiated by autograd, the previous version). Also: ORCA demonstration episodes/s,
+fused Adam, MP-RGL's two graphs stacked into one pass and RGL-Linear's graph, both with
+hand-written gradients); for those two also ``fused_autograd`` (the same forward differentiated
+by autograd, the previous version for MP-RGL). Also: ORCA demonstration episodes/s,
 RL collection episodes/s with 1 and 4 envs (the planner batched across envs), and the
 projection of the paper's schedule (2000 IL + 10000 RL episodes x 100 updates) from them.
 """
@@ -51,7 +52,7 @@ def _baseline_update(tr: Trainer, opt: torch.optim.Optimizer, g: torch.Generator
 
 
 def _fused_autograd_update(tr: Trainer, g: torch.Generator, n: int) -> None:
-    """The previous MP-RGL path: the stacked forward, then ``loss.backward()`` (autograd)."""
+    """The previous MP-RGL path: the stacked (fused) forward, then ``loss.backward()`` (autograd)."""
     m = tr.memory
     idx = torch.randint(0, len(m), (n, 100), generator=g)
     target = td_targets(m.reward[idx], m.next_value[idx], m.done[idx], tr.gamma)
@@ -59,8 +60,10 @@ def _fused_autograd_update(tr: Trainer, g: torch.Generator, n: int) -> None:
         i = idx[u]
         mask = m.mask[i]
         v, pred = tr.fused(m.robot[i], m.humans[i], mask)
-        w = mask[..., None]
-        loss = torch.nn.functional.mse_loss(v, target[u]) + (((pred - m.next_humans[i]) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
+        loss = torch.nn.functional.mse_loss(v, target[u])
+        if pred is not None:
+            w = mask[..., None]
+            loss = loss + (((pred - m.next_humans[i]) ** 2) * w).sum() / (w.sum() * 5).clamp(min=1.0)
         tr.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         tr.optimizer.step()

@@ -1,22 +1,27 @@
-"""A fused training forward for MP-RGL: f_V's and f_P's relational graphs in one stacked pass.
+"""Fused training updates for the relational graph methods: MP-RGL's f_V and f_P graphs in one
+stacked pass, RGL-Linear's value graph alone, both with hand-written gradients.
 
 MP-RGL has two relational graph models of identical shape (not shared). Per training update
 the eager path runs both graphs one after the other (~70 small ops forward, as many autograd
 nodes backward); at batch 100 per-op overhead, not arithmetic, dominates. Here every weight
 pair is stacked into one (2, ...) parameter and each op of the graph runs once over the stacked
-dimension (batched matmuls), halving the op count of the graph part.
+dimension (batched matmuls), halving the op count of the graph part. RGL-Linear's single value
+graph runs the same code with a stack of one (its robot-centric features, which have no
+parameters, computed first).
 
-The policy's modules keep their own ``nn.Parameter`` objects, but their storage becomes a view
-of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the stacked
-parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_dict`` see the
-same numbers with no copy per step. The function computed is the same as the eager one (the
-value head reads the robot row of the last layer, which the eager ``robot_row_only`` path
-computes alone); :func:`tests.test_training` checks the losses and gradients against it.
+The policy's modules keep their own ``nn.Parameter`` objects. For two graphs their storage
+becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
+stacked parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_dict``
+see the same numbers with no copy per step. For one graph the module's own parameters are used
+as they are (viewed with a leading dim of 1), so the optimiser sees exactly the eager path's
+parameter list. The function computed is the same as the eager one (the value head reads the
+robot row of the last layer, which the eager ``robot_row_only`` path computes alone).
 
-:meth:`FusedMPRGL.loss_and_grad` is the training step's path: the same forward without an
-autograd graph, then the gradients of both losses written out by hand (about 40 tensor ops,
-against about 100 autograd nodes). At batch 100 it is about 1.5x faster than ``forward`` +
-``backward``; the test checks that losses and every gradient equal autograd's.
+:meth:`FusedGraphs.loss_and_grad` is the training step's path: the same forward without an
+autograd graph, then the gradients of the losses written out by hand (about 40 tensor ops for
+MP-RGL, against about 100 autograd nodes). At batch 100 it is about 1.5x faster than
+``forward`` + ``backward`` for MP-RGL; :mod:`tests.test_training` checks that the losses and
+every gradient equal autograd's.
 """
 
 from __future__ import annotations
@@ -26,9 +31,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from ..nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, _node_mask, masked_softmax
+from ..nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork, _node_mask, masked_softmax
 
-__all__ = ["FusedMPRGL", "can_fuse"]
+__all__ = ["FusedGraphs", "can_fuse"]
 
 _relu_grad = torch.ops.aten.threshold_backward.default  # grad * (out > 0): one kernel, no bool temporaries
 
@@ -55,138 +60,183 @@ def _is_plain_mlp(seq: nn.Sequential, last_relu: bool) -> bool:
     return kinds == want
 
 
+def _graphs(value_net: nn.Module, motion_net: nn.Module | None) -> list[RelationalGraph] | None:
+    """The relational graphs one update trains, or None if the pair is not one :class:`FusedGraphs` knows."""
+    if motion_net is None:
+        return [value_net.graph] if isinstance(value_net, (MPRGLValueNetwork, RGLLinearValueNetwork)) else None
+    if isinstance(value_net, MPRGLValueNetwork) and isinstance(motion_net, MotionNetwork):
+        return [value_net.graph, motion_net.graph]
+    return None
+
+
 def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
-    if not isinstance(value_net, MPRGLValueNetwork) or not isinstance(motion_net, MotionNetwork):
+    """True for MP-RGL (f_V and f_P graphs of one shape) and for RGL-Linear's value network (no
+    motion network), with plain Linear/ReLU MLPs everywhere."""
+    graphs = _graphs(value_net, motion_net)
+    if graphs is None:
         return False
-    a, b = _graph_params(value_net.graph), _graph_params(motion_net.graph)
-    ok_layers = value_net.graph.num_layers == motion_net.graph.num_layers
-    ok_mlps = all(_is_plain_mlp(g.f_r, True) and _is_plain_mlp(g.f_h, True) for g in (value_net.graph, motion_net.graph))
-    ok_heads = _is_plain_mlp(value_net.head, False) and _is_plain_mlp(motion_net.head, False)
-    return ok_layers and ok_mlps and ok_heads and len(a) == len(b) and all(x.shape == y.shape for x, y in zip(a, b))
+    heads = [value_net.head] + ([motion_net.head] if motion_net is not None else [])
+    shapes = [[p.shape for p in _graph_params(g)] for g in graphs]
+    return (all(g.num_layers == graphs[0].num_layers for g in graphs) and all(s == shapes[0] for s in shapes)
+            and all(_is_plain_mlp(g.f_r, True) and _is_plain_mlp(g.f_h, True) for g in graphs)
+            and all(_is_plain_mlp(h, False) for h in heads))
 
 
-class FusedMPRGL(nn.Module):
-    """Stacked view of ``value_net.graph`` (index 0) and ``motion_net.graph`` (index 1).
+class FusedGraphs(nn.Module):
+    """The relational graph(s) of one training update, stacked: graph 0 is the value network's,
+    graph 1 (MP-RGL only) the motion network's.
 
-    ``parameters()`` yields the stacked graph parameters followed by both heads' parameters:
-    give exactly these to the optimiser (the modules' own graph parameters get no gradient)."""
+    Give :meth:`optimizer_params` to the optimiser: for MP-RGL the stacked graph parameters and
+    both heads' parameters (the modules' own graph parameters then get no gradient); for one
+    graph the value network's own ``parameters()``, unchanged."""
 
-    def __init__(self, value_net: MPRGLValueNetwork, motion_net: MotionNetwork) -> None:
+    def __init__(self, value_net: nn.Module, motion_net: nn.Module | None = None) -> None:
         super().__init__()
-        if not can_fuse(value_net, motion_net):
-            raise ValueError("the value and motion relational graphs differ in shape; cannot fuse")
+        graphs = _graphs(value_net, motion_net)
+        if graphs is None or not can_fuse(value_net, motion_net):
+            raise ValueError(f"cannot fuse {type(value_net).__name__} with {type(motion_net).__name__}: "
+                             "MP-RGL's value and motion networks (graphs of one shape) or RGL-Linear's value network alone")
         self.value_head = value_net.head  # registered as submodules: parameters() includes the heads
-        self.motion_head = motion_net.head
-        self.num_layers = value_net.graph.num_layers
+        self.motion_head = motion_net.head if motion_net is not None else None
+        self.num_graphs = len(graphs)
+        self.num_layers = graphs[0].num_layers
+        self._features = value_net._features if isinstance(value_net, RGLLinearValueNetwork) else None
         self.stacked = nn.ParameterList()
-        for a, b in zip(_graph_params(value_net.graph), _graph_params(motion_net.graph)):
-            s = nn.Parameter(torch.stack([a.detach(), b.detach()]).contiguous())
-            a.data = s.data[0]
-            b.data = s.data[1]
-            self.stacked.append(s)
-        self._n_mlp = len(_linears(value_net.graph.f_r))
+        if self.num_graphs == 1:
+            self.stacked.extend(_graph_params(graphs[0]))
+            self._optimizer_params = list(value_net.parameters())
+        else:
+            for ps in zip(*(_graph_params(g) for g in graphs)):
+                st = nn.Parameter(torch.stack([q.detach() for q in ps]).contiguous())
+                for i, q in enumerate(ps):
+                    q.data = st.data[i]
+                self.stacked.append(st)
+            self._optimizer_params = list(self.parameters())
+        self._n_mlp = len(_linears(graphs[0].f_r))
+
+    def optimizer_params(self) -> list[nn.Parameter]:
+        """The parameters whose ``.grad`` :meth:`loss_and_grad` sets, in the optimiser's order."""
+        return list(self._optimizer_params)
+
+    def _inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The graph's node inputs: the raw states (MP-RGL) or RGL-Linear's robot-centric
+        features, robot (B, 6) and humans (B, N, 7)."""
+        if self._features is None:
+            return robot, humans
+        self_f, human_f = self._features(robot[:, None], humans)
+        return self_f[:, 0], human_f[:, 0]
 
     def _split(self) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor, list[torch.Tensor]]:
         """The stacked parameters as (f_r's [w1, b1, ...], f_h's [w1, b1, ...], W_a, [W(0), W(1), ...])."""
-        p = list(self.stacked)
+        p = list(self.stacked) if self.num_graphs > 1 else [q[None] for q in self.stacked]
         k = 2 * self._n_mlp
         return p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
 
     def _forward_parts(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, Any]:
         """The stacked forward, keeping every intermediate the hand-written backward needs.
 
-        Shapes: B samples, N humans, M = N + 1 nodes, D = x_dim; graph index 0 is f_V's, 1 f_P's.
-        r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (2, B, .) / f_h
-        (2, B N, .); x: X (2 B, M, D); xw: X W_a; a: A (2 B, M, M); hs: [H(0), ..., H(L)],
+        robot (B, R), humans (B, N, F): the graph's node inputs (:meth:`_inputs`). Shapes: G graphs
+        (graph index 0 is f_V's, 1 f_P's), B samples, N humans, M = N + 1 nodes, D = x_dim.
+        r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) / f_h
+        (G, B N, .); x: X (G B, M, D); xw: X W_a; a: A (G B, M, M); hs: [H(0), ..., H(L)],
         zs / ss: per layer H(l) W(l) and A H(l) W(l); v_acts / m_acts: [input, output of each
         Linear] of the value head on f_V's robot row (B, D) and of the motion head on f_P's human
-        rows (B N, D). Differentiable (autograd sees it when :meth:`forward` runs with grad on)."""
+        rows (B N, D) (None without a motion network). Differentiable (autograd sees it when
+        :meth:`forward` runs with grad on)."""
         fr, fh, w_a, ws = self._split()
+        g = self.num_graphs
         b, n, hd = humans.shape
         m = n + 1
-        r_acts = [robot.expand(2, b, robot.shape[-1])]
-        h_acts = [humans.reshape(1, b * n, hd).expand(2, b * n, hd)]
+        r_acts = [robot.expand(g, b, robot.shape[-1])]
+        h_acts = [humans.reshape(1, b * n, hd).expand(g, b * n, hd)]
         for acts, params in ((r_acts, fr), (h_acts, fh)):
             for i in range(0, len(params), 2):
                 acts.append(torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2)).relu_())
         xr, xh = r_acts[-1], h_acts[-1]
         d = xr.shape[-1]
-        x = torch.cat([xr[:, :, None, :], xh.view(2, b, n, d)], dim=2).view(2 * b, m, d)
-        # products with a weight matrix fold the batch into rows: one (2, B M, D) bmm each
-        xw = torch.bmm(x.view(2, b * m, d), w_a).view(2 * b, m, d)
+        x = torch.cat([xr[:, :, None, :], xh.view(g, b, n, d)], dim=2).view(g * b, m, d)
+        # products with a weight matrix fold the batch into rows: one (G, B M, D) bmm each
+        xw = torch.bmm(x.view(g, b * m, d), w_a).view(g * b, m, d)
         logits = torch.bmm(xw, x.transpose(1, 2))
-        a = masked_softmax(logits.view(2, b, m, m), _node_mask(mask)[:, None, :]).view(2 * b, m, m)
+        a = masked_softmax(logits.view(g, b, m, m), _node_mask(mask)[:, None, :]).view(g * b, m, m)
         hs, zs, ss = [x], [], []
         for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
-            z = torch.bmm(hs[-1].view(2, b * m, d), w).view(2 * b, m, d)
+            z = torch.bmm(hs[-1].view(g, b * m, d), w).view(g * b, m, d)
             s_ = torch.bmm(a, z)
             zs.append(z)
             ss.append(s_)
             hs.append(torch.relu(s_) + hs[-1])
-        top = hs[-1].view(2, b, m, d)
+        top = hs[-1].view(g, b, m, d)
+        motion = None if self.motion_head is None else self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
         return {"r_acts": r_acts, "h_acts": h_acts, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss,
-                "v_acts": self._head_forward(self.value_head, top[0, :, 0, :]),
-                "m_acts": self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))}
+                "v_acts": self._head_forward(self.value_head, top[0, :, 0, :]), "m_acts": motion}
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5))."""
-        f = self._forward_parts(robot, humans, mask)
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5),
+        or None without a motion network)."""
+        f = self._forward_parts(*self._inputs(robot, humans), mask)
+        if f["m_acts"] is None:
+            return f["v_acts"][-1][:, 0], None
         pred = f["m_acts"][-1].view(humans.shape)
         return f["v_acts"][-1][:, 0], torch.where(mask[..., None] > 0.5, pred, humans)
 
     @torch.no_grad()
     def loss_and_grad(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
-        next_humans: torch.Tensor, motion_weight: float = 1.0,
+        next_humans: torch.Tensor | None = None, motion_weight: float = 1.0,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Both training losses and their gradients, without autograd.
+        """The training losses and their gradients, without autograd.
 
         robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
-        next_humans (B, N, 5) the true next human states. Returns (value loss, motion loss):
-        ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w the
-        mask, the same as the eager training step, and sets ``.grad`` of every parameter in
-        :meth:`parameters` to the gradient of ``value loss + motion_weight * motion loss``.
+        next_humans (B, N, 5) the true next human states (MP-RGL). Returns (value loss, motion
+        loss): ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w
+        the mask (0 without a motion network), the same as the eager training step, and sets
+        ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
+        ``value loss + motion_weight * motion loss``.
         """
         fr, fh, w_a, ws = self._split()
-        b, n, hd = humans.shape
+        g = self.num_graphs
+        b, n = mask.shape
         m = n + 1
-        f = self._forward_parts(robot, humans, mask)
+        f = self._forward_parts(*self._inputs(robot, humans), mask)
         r_acts, h_acts, x, xw, a, hs, zs, ss = (f[k] for k in ("r_acts", "h_acts", "x", "xw", "a", "hs", "zs", "ss"))
         v_acts, m_acts = f["v_acts"], f["m_acts"]
         d = x.shape[-1]
-        v = v_acts[-1][:, 0]
-        pred = m_acts[-1].view(b, n, hd)
-        w_m = mask[..., None].to(pred.dtype)
-        err_v = v - target
+        err_v = v_acts[-1][:, 0] - target
         loss_v = (err_v * err_v).mean()
-        err_m = pred - next_humans
-        err_mw = err_m * w_m
-        den = (w_m.sum() * hd).clamp(min=1.0)
-        loss_m = (err_mw * err_m).sum() / den
         # ---- backward
-        g_hv = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
-        g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
-        g_h = torch.zeros(2, b, m, d, dtype=x.dtype)
-        g_h[0, :, 0] = g_hv
-        g_h[1, :, 1:] = g_hm.view(b, n, d)
-        g_h = g_h.view(2 * b, m, d)
+        g_h = torch.zeros(g, b, m, d, dtype=x.dtype)
+        g_h[0, :, 0] = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
+        if m_acts is None:
+            loss_m = torch.zeros((), dtype=loss_v.dtype)
+        else:
+            hd = humans.shape[-1]
+            pred = m_acts[-1].view(b, n, hd)
+            w_m = mask[..., None].to(pred.dtype)
+            err_m = pred - next_humans
+            err_mw = err_m * w_m
+            den = (w_m.sum() * hd).clamp(min=1.0)
+            loss_m = (err_mw * err_m).sum() / den
+            g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
+            g_h[1, :, 1:] = g_hm.view(b, n, d)
+        g_h = g_h.view(g * b, m, d)
         g_a = torch.zeros_like(a)
         g_ws = []
         for layer in range(len(ws) - 1, -1, -1):
             g_s = _relu_grad(g_h, ss[layer], 0.0)
             g_a.baddbmm_(g_s, zs[layer].transpose(1, 2))
-            g_z = torch.bmm(a.transpose(1, 2), g_s).view(2, b * m, d)
-            g_ws.append(torch.bmm(hs[layer].view(2, b * m, d).transpose(1, 2), g_z))
-            g_h = g_h + torch.bmm(g_z, ws[layer].transpose(1, 2)).view(2 * b, m, d)  # residual + through W
+            g_z = torch.bmm(a.transpose(1, 2), g_s).view(g, b * m, d)
+            g_ws.append(torch.bmm(hs[layer].view(g, b * m, d).transpose(1, 2), g_z))
+            g_h = g_h + torch.bmm(g_z, ws[layer].transpose(1, 2)).view(g * b, m, d)  # residual + through W
         g_ws.reverse()
         g_logits = a * (g_a - (g_a * a).sum(dim=-1, keepdim=True))  # softmax; padded columns have a = 0
         g_xw = torch.bmm(g_logits, x)
-        g_wa = torch.bmm(x.view(2, b * m, d).transpose(1, 2), g_xw.view(2, b * m, d))
-        g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(2, b * m, d), w_a.transpose(1, 2)).view(2 * b, m, d)
-        g_x = g_x.view(2, b, m, d)
-        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(2, b * n, d))
-        for param, g in zip(self.stacked, grads + [g_wa] + g_ws):
-            param.grad = g
+        g_wa = torch.bmm(x.view(g, b * m, d).transpose(1, 2), g_xw.view(g, b * m, d))
+        g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(g, b * m, d), w_a.transpose(1, 2)).view(g * b, m, d)
+        g_x = g_x.view(g, b, m, d)
+        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(g, b * n, d))
+        for param, grad in zip(self.stacked, grads + [g_wa] + g_ws):
+            param.grad = grad.view(param.shape)
         return loss_v, loss_m
 
     @staticmethod

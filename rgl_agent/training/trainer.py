@@ -39,7 +39,7 @@ from ..policies import ORCAPolicy, PlanningPolicy, make_policy
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from .collector import ProcessCollector, RoundSpec, collect_round
 from .config import TrainConfig
-from .fused import FusedMPRGL, can_fuse
+from .fused import FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
 from .rollout import Episode, discounted_returns, evaluate, make_envs, orca_chooser, planner_chooser, run_episodes
 
@@ -164,9 +164,9 @@ class Trainer:
         self.value_net = self.policy.value_net
         self.motion_net = self.policy.motion_net
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
-        self.fused = FusedMPRGL(self.value_net, self.motion_net) if cfg.fused_update and can_fuse(self.value_net, self.motion_net) else None
+        self.fused = FusedGraphs(self.value_net, self.motion_net) if cfg.fused_update and can_fuse(self.value_net, self.motion_net) else None
         if self.fused is not None:
-            params = list(self.fused.parameters())
+            params = self.fused.optimizer_params()
         else:
             params = list(self.value_net.parameters()) + (list(self.motion_net.parameters()) if self.motion_net is not None else [])
         self.optimizer = _adam(params, cfg.il_lr)
@@ -315,7 +315,7 @@ class Trainer:
     def _step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
         """One fused Adam step on the value loss plus (MP-RGL) the motion loss: both networks'
         parameters are disjoint, so one optimiser over the sum equals two separate updates."""
-        if self.fused is not None:  # MP-RGL: both losses and their gradients by hand (no autograd graph)
+        if self.fused is not None:  # MP-RGL, RGL-Linear: the losses and their gradients by hand (no autograd graph)
             loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.config.motion_loss_weight)
             self.optimizer.step()
             return loss_v, loss_m
