@@ -1,0 +1,85 @@
+"""Where the extra time goes: successful test episodes of trained checkpoints, split into detour and
+slowness.
+
+    python benchmarks/results/training_scripts/extra_time_split.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] \
+        [--episodes 500] [--out benchmarks/results/ablation/extra_time_split.md]
+
+For a successful episode with navigation time T (s) and robot path length L (m), the extra time
+T - T_min (T_min = 8 s: the 8 m start-goal distance at v_pref = 1 m/s) is split exactly into
+  detour   = (L - 8 m) / v_pref   path beyond the straight line (side steps and back-and-forth
+                                  dithering count here; reaching within the 0.3 m goal radius
+                                  makes it slightly negative for a straight run),
+  slowness = T - L / v_pref       time not spent moving at full speed along the path.
+Also: the fraction of steps slower than 0.5 v_pref, and of steps with the stop action. Greedy
+actions, the benchmark's test seeds, one process (torch threads 1).
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, ".")
+from benchmarks.common import git_rev, machine_line, write_atomic  # noqa: E402
+from crowdnav_env import benchmark_seeds  # noqa: E402
+from crowdnav_env.metrics import minimum_time  # noqa: E402
+from rgl_agent.policies import load_policy  # noqa: E402
+from rgl_agent.training.rollout import evaluate  # noqa: E402
+
+
+def split(path: str, episodes: int) -> dict[str, float]:
+    policy = load_policy(path)
+    cfg = policy.config
+    summary, eps = evaluate(policy, benchmark_seeds("test")[:episodes], cfg)
+    v, dt, t_min = cfg.robot_v_pref, cfg.time_step, minimum_time(cfg)
+    ok = [e for e in eps if e.event == "success"]
+    t = np.array([e.steps * dt for e in ok])
+    length, slow_steps, stop_steps, steps = [], 0, 0, 0
+    for e in ok:
+        p = np.stack([o["robot"][:2] for o in e.obs]).astype(np.float64)
+        seg = np.hypot(*np.diff(p, axis=0).T)
+        length.append(seg.sum())
+        slow_steps += int((seg / dt < 0.5 * v).sum())
+        stop_steps += sum(int(a) == 0 for a in e.actions)
+        steps += e.steps
+    length = np.array(length)
+    return {"success": summary["success"], "collision": summary["collision"], "extra_time": float(t.mean() - t_min),
+            "detour_s": float((length.mean() - t_min * v) / v), "slowness_s": float(t.mean() - length.mean() / v),
+            "path_m": float(length.mean()), "slow_step_frac": slow_steps / steps, "stop_frac": stop_steps / steps}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("runs", nargs="+", help="LABEL=CHECKPOINT")
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--out", default="benchmarks/results/ablation/extra_time_split.md")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    t0 = time.time()
+    for spec in a.runs:
+        if "=" not in spec:
+            ap.error(f"expected LABEL=CHECKPOINT, got {spec!r}")
+        label, path = spec.split("=", 1)
+        if not Path(path).is_file():
+            ap.error(f"checkpoint {path!r} of {label!r} does not exist")
+        r = split(path, a.episodes)
+        rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | {r['detour_s']:.2f} | "
+                    f"{r['slowness_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} |")
+        print(rows[-1], flush=True)
+    cmd = "python benchmarks/results/training_scripts/extra_time_split.py " + " ".join(sys.argv[1:])
+    text = (f"# Where the extra time goes ({a.episodes} test seeds, successful episodes)\n\n"
+            f"Command: `{cmd}`  \nMachine: {machine_line()}; commit {git_rev()}; "
+            f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n"
+            "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
+            "(`extra_time_split.py` docstring).\n\n"
+            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | path (m) | steps < 0.5 v_pref | stop actions |\n"
+            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+    write_atomic(Path(a.out), text)
+    print(a.out)
+
+
+if __name__ == "__main__":
+    main()
