@@ -10,8 +10,10 @@ T - T_min (T_min = 8 s: the 8 m start-goal distance at v_pref = 1 m/s) is split 
                                   dithering count here; reaching within the 0.3 m goal radius
                                   makes it slightly negative for a straight run),
   slowness = T - L / v_pref       time not spent moving at full speed along the path.
-Also: the fraction of steps slower than 0.5 v_pref, and of steps with the stop action. Greedy
-actions, the benchmark's test seeds, one process (torch threads 1).
+Also: the time until the robot first passes the midpoint of the start-goal line (its progress
+projected on that line; 4 s at least) and the time after it, the fraction of steps slower than
+0.5 v_pref, and of steps with the stop action. Greedy actions, the benchmark's test seeds, one
+process (torch threads 1).
 """
 import argparse
 import sys
@@ -36,16 +38,21 @@ def split(path: str, episodes: int) -> dict[str, float]:
     v, dt, t_min = cfg.robot_v_pref, cfg.time_step, minimum_time(cfg)
     ok = [e for e in eps if e.event == "success"]
     t = np.array([e.steps * dt for e in ok])
-    length, slow_steps, stop_steps, steps = [], 0, 0, 0
+    length, first_half, slow_steps, stop_steps, steps = [], [], 0, 0, 0
     for e in ok:
         p = np.stack([o["robot"][:2] for o in e.obs]).astype(np.float64)
+        start, goal = p[0], e.obs[0]["robot"][5:7].astype(np.float64)
+        axis = (goal - start) / np.linalg.norm(goal - start)
+        first_half.append(int(np.argmax((p - start) @ axis >= 0.5 * np.linalg.norm(goal - start))) * dt)
         seg = np.hypot(*np.diff(p, axis=0).T)
         length.append(seg.sum())
         slow_steps += int((seg / dt < 0.5 * v).sum())
         stop_steps += sum(int(a) == 0 for a in e.actions)
         steps += e.steps
     length = np.array(length)
+    half = float(np.mean(first_half))
     return {"success": summary["success"], "collision": summary["collision"], "extra_time": float(t.mean() - t_min),
+            "first_half_s": half, "second_half_s": float(t.mean() - half),
             "detour_s": float((length.mean() - t_min * v) / v), "slowness_s": float(t.mean() - length.mean() / v),
             "path_m": float(length.mean()), "slow_step_frac": slow_steps / steps, "stop_frac": stop_steps / steps}
 
@@ -67,16 +74,17 @@ def main() -> None:
             ap.error(f"checkpoint {path!r} of {label!r} does not exist")
         r = split(path, a.episodes)
         rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | {r['detour_s']:.2f} | "
-                    f"{r['slowness_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} |")
+                    f"{r['slowness_s']:.2f} | {r['first_half_s']:.2f} | {r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} |")
         print(rows[-1], flush=True)
     cmd = "python benchmarks/results/training_scripts/extra_time_split.py " + " ".join(sys.argv[1:])
     text = (f"# Where the extra time goes ({a.episodes} test seeds, successful episodes)\n\n"
             f"Command: `{cmd}`  \nMachine: {machine_line()}; commit {git_rev()}; "
             f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n"
             "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
-            "(`extra_time_split.py` docstring).\n\n"
-            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | path (m) | steps < 0.5 v_pref | stop actions |\n"
-            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+            "(`extra_time_split.py` docstring). First / second half: time until the robot first passes the midpoint of the "
+            "start-goal line, and after it (4 s each at least).\n\n"
+            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | first half (s) | second half (s) | path (m) | steps < 0.5 v_pref | stop actions |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
     write_atomic(Path(a.out), text)
     print(a.out)
 
