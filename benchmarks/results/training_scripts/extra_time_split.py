@@ -12,8 +12,9 @@ T - T_min (T_min = 8 s: the 8 m start-goal distance at v_pref = 1 m/s) is split 
   slowness = T - L / v_pref       time not spent moving at full speed along the path.
 Also: the time until the robot first passes the midpoint of the start-goal line (its progress
 projected on that line; 4 s at least) and the time after it, the fraction of steps slower than
-0.5 v_pref, and of steps with the stop action. Greedy actions, the benchmark's test seeds, one
-process (torch threads 1).
+0.5 v_pref, and of steps with the stop action. For the timeouts: the median distance to the goal
+at the end and the mean speed over the last 10 s. Greedy actions, the benchmark's test seeds (or
+``--split val``), one process (torch threads 1).
 """
 import argparse
 import sys
@@ -31,10 +32,10 @@ from rgl_agent.policies import load_policy  # noqa: E402
 from rgl_agent.training.rollout import evaluate  # noqa: E402
 
 
-def split(path: str, episodes: int) -> dict[str, float]:
+def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
     policy = load_policy(path)
     cfg = policy.config
-    summary, eps = evaluate(policy, benchmark_seeds("test")[:episodes], cfg)
+    summary, eps = evaluate(policy, benchmark_seeds(seeds)[:episodes], cfg)
     v, dt, t_min = cfg.robot_v_pref, cfg.time_step, minimum_time(cfg)
     ok = [e for e in eps if e.event == "success"]
     t = np.array([e.steps * dt for e in ok])
@@ -51,16 +52,23 @@ def split(path: str, episodes: int) -> dict[str, float]:
         steps += e.steps
     length = np.array(length)
     half = float(np.mean(first_half))
+    late = [e for e in eps if e.event == "timeout"]
+    end_dist = [float(np.hypot(*(e.obs[-1]["robot"][:2] - e.obs[0]["robot"][5:7]))) for e in late]
+    last = int(round(10.0 / dt))
+    end_speed = [float(np.hypot(*np.diff(np.stack([o["robot"][:2] for o in e.obs[-last - 1:]]), axis=0).T).mean() / dt) for e in late]
     return {"success": summary["success"], "collision": summary["collision"], "extra_time": float(t.mean() - t_min),
             "first_half_s": half, "second_half_s": float(t.mean() - half),
             "detour_s": float((length.mean() - t_min * v) / v), "slowness_s": float(t.mean() - length.mean() / v),
-            "path_m": float(length.mean()), "slow_step_frac": slow_steps / steps, "stop_frac": stop_steps / steps}
+            "path_m": float(length.mean()), "slow_step_frac": slow_steps / steps, "stop_frac": stop_steps / steps,
+            "timeout": summary["timeout"], "timeout_end_dist_m": float(np.median(end_dist)) if late else float("nan"),
+            "timeout_end_speed": float(np.mean(end_speed)) if late else float("nan")}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", help="LABEL=CHECKPOINT")
     ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--split", default="test", choices=("test", "val"))
     ap.add_argument("--out", default="benchmarks/results/ablation/extra_time_split.md")
     a = ap.parse_args()
     torch.set_num_threads(1)
@@ -72,19 +80,20 @@ def main() -> None:
         label, path = spec.split("=", 1)
         if not Path(path).is_file():
             ap.error(f"checkpoint {path!r} of {label!r} does not exist")
-        r = split(path, a.episodes)
+        r = split(path, a.episodes, a.split)
         rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | {r['detour_s']:.2f} | "
-                    f"{r['slowness_s']:.2f} | {r['first_half_s']:.2f} | {r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} |")
+                    f"{r['slowness_s']:.2f} | {r['first_half_s']:.2f} | {r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} | "
+                    f"{r['timeout']:.3f} | {r['timeout_end_dist_m']:.2f} | {r['timeout_end_speed']:.2f} |")
         print(rows[-1], flush=True)
     cmd = "python benchmarks/results/training_scripts/extra_time_split.py " + " ".join(sys.argv[1:])
-    text = (f"# Where the extra time goes ({a.episodes} test seeds, successful episodes)\n\n"
+    text = (f"# Where the extra time goes ({a.episodes} {a.split} seeds, successful episodes; and where the timeouts end)\n\n"
             f"Command: `{cmd}`  \nMachine: {machine_line()}; commit {git_rev()}; "
             f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n"
             "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
             "(`extra_time_split.py` docstring). First / second half: time until the robot first passes the midpoint of the "
             "start-goal line, and after it (4 s each at least).\n\n"
-            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | first half (s) | second half (s) | path (m) | steps < 0.5 v_pref | stop actions |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | first half (s) | second half (s) | path (m) | steps < 0.5 v_pref | stop actions | timeout | timeouts: end distance to goal (m) | timeouts: speed, last 10 s (m/s) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
     write_atomic(Path(a.out), text)
     print(a.out)
 
