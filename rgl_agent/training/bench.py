@@ -136,10 +136,9 @@ def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     for _ in range(repeats):
         for key in times:
             tr.optimizer.load_state_dict(ck["optimizer"])
-            idx = torch.randint(0, len(tr.memory), (updates, 100), generator=g)
             with flush_denormals() if key == "flushed" else contextlib.nullcontext():
                 t = time.perf_counter()
-                tr._train_on(idx, lambda i: td_targets(tr.memory.reward[i], tr.memory.next_value[i], tr.memory.done[i], tr.gamma))
+                _current_update(tr, g, updates)
                 times[key].append(1000 * (time.perf_counter() - t) / updates)
     return {"checkpoint": str(checkpoint), "rl_episodes_done": ck["state"]["rl_episodes"],
             "adam_moment_entries": sum(v.numel() for v in moments), "adam_moment_entries_denormal": denormal,

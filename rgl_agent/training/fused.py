@@ -92,10 +92,10 @@ class FusedGraphs(nn.Module):
 
     def __init__(self, value_net: nn.Module, motion_net: nn.Module | None = None) -> None:
         super().__init__()
-        graphs = _graphs(value_net, motion_net)
-        if graphs is None or not can_fuse(value_net, motion_net):
+        if not can_fuse(value_net, motion_net):
             raise ValueError(f"cannot fuse {type(value_net).__name__} with {type(motion_net).__name__}: "
                              "MP-RGL's value and motion networks (graphs of one shape) or RGL-Linear's value network alone")
+        graphs = _graphs(value_net, motion_net)
         self.value_head = value_net.head  # registered as submodules: parameters() includes the heads
         self.motion_head = motion_net.head if motion_net is not None else None
         self.num_graphs = len(graphs)

@@ -40,10 +40,6 @@ class Episode:
         ``drop_last``: leave out the last transition (T - 1 rows; the Monte-Carlo returns of the
         others still include its reward): RGL's bug, kept for ablations
         (``TrainConfig.store_last_transition``)."""
-        out = self._transitions(gamma)
-        return {k: v[:-1] for k, v in out.items()} if drop_last else out
-
-    def _transitions(self, gamma: float | None) -> dict[str, torch.Tensor]:
         t = self.steps
         arr = {k: np.stack([o[k] for o in self.obs]) for k in KEYS}
         done = np.zeros(t, np.float32)
@@ -54,7 +50,7 @@ class Episode:
         out["reward"] = torch.tensor(self.rewards, dtype=torch.float32)
         out["done"] = torch.from_numpy(done)
         out["mc_value"] = torch.from_numpy(discounted_returns(self.rewards, gamma)).float() if gamma is not None else torch.zeros(t)
-        return out
+        return {k: v[:-1] for k, v in out.items()} if drop_last else out
 
 
 def discounted_returns(rewards: Sequence[float], gamma: float) -> np.ndarray:

@@ -355,6 +355,11 @@ class Trainer:
         return self._step(m.robot[idx], m.humans[idx], m.mask[idx], target,
                           m.next_humans[idx] if self.motion_net is not None else None)
 
+    def _stored_transitions(self, e: Episode) -> dict[str, torch.Tensor]:
+        """What the replay memory receives of episode ``e`` (IL and RL): all its transitions, or all
+        but the last with ``store_last_transition=False`` (the RGL ablation)."""
+        return e.transitions(self.gamma, drop_last=not self.config.store_last_transition)
+
     def _update_target(self) -> None:
         self.target_net.load_state_dict(self.value_net.state_dict())
         self.memory.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k))
@@ -378,8 +383,7 @@ class Trainer:
             for j, e in enumerate(eps):
                 keep = e.event in ("success", "collision")
                 if keep:
-                    tr = e.transitions(self.gamma, drop_last=not cfg.store_last_transition)
-                    self.memory.push(tr)
+                    self.memory.push(self._stored_transitions(e))
                     kept += 1
                 rows.append(self._episode_row("il", start + j, e, None, keep, t0))
                 self.timing["il_steps"] += e.steps
@@ -503,7 +507,7 @@ class Trainer:
         cfg = self.config
         m = self.memory
         for e in episodes:
-            idx = m.push(e.transitions(self.gamma, drop_last=not cfg.store_last_transition))
+            idx = m.push(self._stored_transitions(e))
             m.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
             self.timing["rl_steps"] += e.steps
         g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_BATCH, spec.first_episode))
