@@ -85,6 +85,23 @@ def test_store_last_transition_false_drops_every_episodes_last_step(tmp_path, st
     assert terminal > 0
 
 
+@pytest.mark.parametrize("store_timeouts", [True, False])
+def test_rl_store_timeouts_false_keeps_timeouts_out_of_the_memory(tmp_path, store_timeouts):
+    """RGL's explorer stored only RL episodes that end in success or collision: with
+    ``rl_store_timeouts=False`` a timed-out RL episode is logged with kept 0 and adds no row."""
+    cfg = tiny(method="rgl-linear", rl_episodes=6, il_epochs=1, val_episodes=0, rl_store_timeouts=store_timeouts,
+               env=CrowdNavConfig(time_limit=10.0))
+    tr = Trainer(cfg, tmp_path / "run", progress=False)
+    tr.learn()
+    log = rows(tmp_path / "run" / "episodes.csv")
+    rl = [r for r in log if r["phase"] == "rl"]
+    timeouts = [r for r in rl if r["event"] == "timeout"]
+    assert timeouts, "the setting needs at least one RL timeout"
+    assert all(r["kept"] == ("1" if store_timeouts else "0") for r in timeouts)
+    assert all(r["kept"] == "1" for r in rl if r["event"] != "timeout")
+    assert len(tr.memory) == sum(int(r["steps"]) for r in log if r["kept"] == "1")
+
+
 def test_dropping_the_last_transition_keeps_the_monte_carlo_targets_of_the_others():
     env = make_envs(CrowdNavConfig(), 1)
     straight = 1 + 4 * 5 + 4

@@ -61,6 +61,10 @@ class TrainConfig:
     the replay memory, in IL or RL, so no stored transition is terminal; IL's Monte-Carlo targets
     of the earlier steps still include the final reward. True (the fix, the default) stores it
     with its bootstrap masked.
+    rl_store_timeouts: True (the default) puts every RL episode in the replay memory, timeouts
+    included (their last step is a truncation: its bootstrap stays). False reproduces RGL's and
+    CrowdNav's explorer, which stores only RL episodes that end in success or collision; an
+    ablation setting. (IL always keeps only those.)
     """
 
     method: str = "mp-rgl-multistep"
@@ -92,6 +96,7 @@ class TrainConfig:
     planning_width: int | None = None
     mask_terminal: bool = True
     store_last_transition: bool = True
+    rl_store_timeouts: bool = True
     motion_loss_weight: float = 1.0
     fused_update: bool = True
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
@@ -128,7 +133,7 @@ class TrainConfig:
             raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
         if not isinstance(self.async_collection, bool):
             raise TrainConfigError(f"async_collection must be True or False, got {self.async_collection!r}")
-        for name in ("mask_terminal", "store_last_transition"):
+        for name in ("mask_terminal", "store_last_transition", "rl_store_timeouts"):
             if not isinstance(getattr(self, name), bool):
                 raise TrainConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if not isinstance(self.env, CrowdNavConfig):

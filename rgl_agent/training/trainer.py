@@ -506,9 +506,11 @@ class Trainer:
         """Push a round's episodes into the memory, then ``train_batches`` updates per episode."""
         cfg = self.config
         m = self.memory
-        for e in episodes:
-            idx = m.push(self._stored_transitions(e))
-            m.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
+        kept = [cfg.rl_store_timeouts or e.event != "timeout" for e in episodes]
+        for e, keep in zip(episodes, kept):
+            if keep:
+                idx = m.push(self._stored_transitions(e))
+                m.refresh_next_values(lambda r, h, k: self._value(self.target_net, r, h, k), idx)
             self.timing["rl_steps"] += e.steps
         g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_BATCH, spec.first_episode))
         rows = []
@@ -518,7 +520,7 @@ class Trainer:
                 idx = torch.randint(0, len(m), (cfg.train_batches, cfg.batch_size), generator=g)
                 lv, lm = self._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], self.gamma))
             self.timing["rl_updates"] += len(lv)
-            row = self._episode_row("rl", spec.first_episode + j, e, spec.epsilons[j], True, t0)
+            row = self._episode_row("rl", spec.first_episode + j, e, spec.epsilons[j], kept[j], t0)
             if lv:
                 row["value_loss"] = float(torch.stack(lv).mean())
                 row["motion_loss"] = float(torch.stack(lm).mean())
