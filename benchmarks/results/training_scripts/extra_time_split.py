@@ -25,11 +25,13 @@ import numpy as np
 import torch
 
 sys.path.insert(0, ".")
-from benchmarks.common import git_rev, machine_line, write_atomic  # noqa: E402
-from crowdnav_env import benchmark_seeds  # noqa: E402
-from crowdnav_env.metrics import minimum_time  # noqa: E402
-from rgl_agent.policies import load_policy  # noqa: E402
-from rgl_agent.training.rollout import evaluate  # noqa: E402
+sys.path.insert(0, str(Path(__file__).parent))
+from diagnostics import parse_checkpoints, write_report
+
+from crowdnav_env import benchmark_seeds
+from crowdnav_env.metrics import minimum_time
+from rgl_agent.policies import load_policy
+from rgl_agent.training.rollout import evaluate
 
 
 def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
@@ -54,7 +56,7 @@ def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
     half = float(np.mean(first_half))
     late = [e for e in eps if e.event == "timeout"]
     end_dist = [float(np.hypot(*(e.obs[-1]["robot"][:2] - e.obs[0]["robot"][5:7]))) for e in late]
-    last = int(round(10.0 / dt))
+    last = round(10.0 / dt)
     end_speed = [float(np.hypot(*np.diff(np.stack([o["robot"][:2] for o in e.obs[-last - 1:]]), axis=0).T).mean() / dt) for e in late]
     return {"success": summary["success"], "collision": summary["collision"], "extra_time": float(t.mean() - t_min),
             "first_half_s": half, "second_half_s": float(t.mean() - half),
@@ -74,28 +76,20 @@ def main() -> None:
     torch.set_num_threads(1)
     rows = []
     t0 = time.time()
-    for spec in a.runs:
-        if "=" not in spec:
-            ap.error(f"expected LABEL=CHECKPOINT, got {spec!r}")
-        label, path = spec.split("=", 1)
-        if not Path(path).is_file():
-            ap.error(f"checkpoint {path!r} of {label!r} does not exist")
+    for label, path in parse_checkpoints(ap, a.runs):
         r = split(path, a.episodes, a.split)
         rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | {r['detour_s']:.2f} | "
                     f"{r['slowness_s']:.2f} | {r['first_half_s']:.2f} | {r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} | "
                     f"{r['timeout']:.3f} | {r['timeout_end_dist_m']:.2f} | {r['timeout_end_speed']:.2f} |")
         print(rows[-1], flush=True)
-    cmd = "python benchmarks/results/training_scripts/extra_time_split.py " + " ".join(sys.argv[1:])
-    text = (f"# Where the extra time goes ({a.episodes} {a.split} seeds, successful episodes; and where the timeouts end)\n\n"
-            f"Command: `{cmd}`  \nMachine: {machine_line()}; commit {git_rev()}; "
-            f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n"
-            "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
-            "(`extra_time_split.py` docstring). First / second half: time until the robot first passes the midpoint of the "
-            "start-goal line, and after it (4 s each at least).\n\n"
-            "| run | success | collision | extra time (s) | detour (s) | slowness (s) | first half (s) | second half (s) | path (m) | steps < 0.5 v_pref | stop actions | timeout | timeouts: end distance to goal (m) | timeouts: speed, last 10 s (m/s) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
-    write_atomic(Path(a.out), text)
-    print(a.out)
+    write_report(a.out, f"Where the extra time goes ({a.episodes} {a.split} seeds, successful episodes; and where the timeouts end)",
+                 "benchmarks/results/training_scripts/extra_time_split.py", t0,
+                 "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
+                 "(`extra_time_split.py` docstring). First / second half: time until the robot first passes the midpoint of the "
+                 "start-goal line, and after it (4 s each at least).",
+                 ["run", "success", "collision", "extra time (s)", "detour (s)", "slowness (s)", "first half (s)", "second half (s)",
+                  "path (m)", "steps < 0.5 v_pref", "stop actions", "timeout", "timeouts: end distance to goal (m)",
+                  "timeouts: speed, last 10 s (m/s)"], rows)
 
 
 if __name__ == "__main__":

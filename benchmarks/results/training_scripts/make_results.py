@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, ".")
-from rgl_agent.training.report import PAPER_TABLE1, table  # noqa: E402
+from rgl_agent.training.report import PAPER_TABLE1, table
 
 R = Path("benchmarks/results")
 P = Path("rgl_agent/pretrained")

@@ -18,11 +18,13 @@ import numpy as np
 import torch
 
 sys.path.insert(0, ".")
-from benchmarks.common import git_rev, machine_line, write_atomic  # noqa: E402
-from crowdnav_env import benchmark_seeds  # noqa: E402
-from rgl_agent.models import LinearModel  # noqa: E402
-from rgl_agent.policies import load_policy  # noqa: E402
-from rgl_agent.training.rollout import evaluate  # noqa: E402
+sys.path.insert(0, str(Path(__file__).parent))
+from diagnostics import parse_checkpoints, write_report
+
+from crowdnav_env import benchmark_seeds
+from rgl_agent.models import LinearModel
+from rgl_agent.policies import load_policy
+from rgl_agent.training.rollout import evaluate
 
 
 def prediction_error(policy, episodes) -> dict[str, float]:
@@ -53,12 +55,7 @@ def main() -> None:
     torch.set_num_threads(1)
     seeds = benchmark_seeds(a.split)[:a.episodes]
     rows, t0 = [], time.time()
-    for spec in a.runs:
-        if "=" not in spec:
-            ap.error(f"expected LABEL=CHECKPOINT, got {spec!r}")
-        label, path = spec.split("=", 1)
-        if not Path(path).is_file():
-            ap.error(f"checkpoint {path!r} of {label!r} does not exist")
+    for label, path in parse_checkpoints(ap, a.runs):
         policy = load_policy(path)
         if policy.motion_net is None:
             ap.error(f"{label!r} ({path}) is a {policy.method} checkpoint; model_swap needs MP-RGL's learned model")
@@ -79,17 +76,12 @@ def main() -> None:
         rows.append(f"| {label} | one-step human position error (m), learned / linear | | | "
                     f"{err['learned']:.4f} / {err['linear']:.4f} | | | | |")
         print(rows[-1], flush=True)
-    cmd = "python benchmarks/results/training_scripts/model_swap.py " + " ".join(sys.argv[1:])
-    text = (f"# MP-RGL with its learned motion model or with linear propagation ({a.episodes} {a.split} seeds)\n\n"
-            f"Command: `{cmd}`  \nMachine: {machine_line()}; commit {git_rev()}; "
-            f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n"
-            "Same value network f_V in every row of a checkpoint; only the humans' predicted next states and the "
-            "planning budget change. Error rows: mean distance (m) between predicted and real next human position, "
-            "over every step of the learned-model d = 2 episodes.\n\n"
-            "| checkpoint | human model | d | w | success | collision | timeout | extra time (s) | avg return |\n"
-            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
-    write_atomic(Path(a.out), text)
-    print(a.out)
+    write_report(a.out, f"MP-RGL with its learned motion model or with linear propagation ({a.episodes} {a.split} seeds)",
+                 "benchmarks/results/training_scripts/model_swap.py", t0,
+                 "Same value network f_V in every row of a checkpoint; only the humans' predicted next states and the "
+                 "planning budget change. Error rows: mean distance (m) between predicted and real next human position, "
+                 "over every step of the learned-model d = 2 episodes.",
+                 ["checkpoint", "human model", "d", "w", "success", "collision", "timeout", "extra time (s)", "avg return"], rows)
 
 
 if __name__ == "__main__":
