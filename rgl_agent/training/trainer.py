@@ -355,6 +355,12 @@ class Trainer:
         return self._step(m.robot[idx], m.humans[idx], m.mask[idx], target,
                           m.next_humans[idx] if self.motion_net is not None else None)
 
+    def _keeps(self, e: Episode, phase: str) -> bool:
+        """Whether the replay memory receives episode ``e`` of ``phase`` (PHASE_IL or PHASE_RL):
+        episodes that end in success or collision always; RL timeouts unless
+        ``rl_store_timeouts=False`` (RGL's explorer); IL timeouts never."""
+        return e.event in ("success", "collision") or (phase == PHASE_RL and self.config.rl_store_timeouts)
+
     def _stored_transitions(self, e: Episode) -> dict[str, torch.Tensor]:
         """What the replay memory receives of episode ``e`` (IL and RL): all its transitions, or all
         but the last with ``store_last_transition=False`` (the RGL ablation)."""
@@ -381,7 +387,7 @@ class Trainer:
             eps = run_episodes(envs, wave, choose)
             rows = []
             for j, e in enumerate(eps):
-                keep = e.event in ("success", "collision")
+                keep = self._keeps(e, PHASE_IL)
                 if keep:
                     self.memory.push(self._stored_transitions(e))
                     kept += 1
@@ -506,7 +512,7 @@ class Trainer:
         """Push a round's episodes into the memory, then ``train_batches`` updates per episode."""
         cfg = self.config
         m = self.memory
-        kept = [cfg.rl_store_timeouts or e.event != "timeout" for e in episodes]
+        kept = [self._keeps(e, PHASE_RL) for e in episodes]
         for e, keep in zip(episodes, kept):
             if keep:
                 idx = m.push(self._stored_transitions(e))
