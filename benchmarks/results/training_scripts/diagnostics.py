@@ -1,4 +1,4 @@
-"""What the diagnostic scripts beside this file share: LABEL=CHECKPOINT arguments and the Markdown
+"""What the diagnostic scripts beside this file share: their arguments (LABEL=CHECKPOINT ...) and the Markdown
 report with its command, machine, commit and time.
 """
 import argparse
@@ -8,6 +8,17 @@ from pathlib import Path
 
 sys.path.insert(0, ".")
 from benchmarks.common import git_rev, machine_line, write_atomic
+
+
+def checkpoint_parser(default_out: str, runs_help: str = "LABEL=CHECKPOINT") -> argparse.ArgumentParser:
+    """The arguments every diagnostic takes: checkpoints as LABEL=PATH, ``--episodes`` (first N seeds
+    of the split), ``--split`` (test or val) and ``--out`` (the Markdown report)."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("runs", nargs="+", help=runs_help)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--split", default="test", choices=("test", "val"))
+    ap.add_argument("--out", default=default_out)
+    return ap
 
 
 def parse_checkpoints(ap: argparse.ArgumentParser, specs: list[str]) -> list[tuple[str, str]]:

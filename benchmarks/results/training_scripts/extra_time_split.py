@@ -16,7 +16,6 @@ projected on that line; 4 s at least) and the time after it, the fraction of ste
 at the end and the mean speed over the last 10 s. Greedy actions, the benchmark's test seeds (or
 ``--split val``), one process (torch threads 1).
 """
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ import torch
 
 sys.path.insert(0, ".")
 sys.path.insert(0, str(Path(__file__).parent))
-from diagnostics import parse_checkpoints, write_report
+from diagnostics import checkpoint_parser, parse_checkpoints, write_report
 
 from crowdnav_env import benchmark_seeds
 from crowdnav_env.metrics import minimum_time
@@ -67,11 +66,7 @@ def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("runs", nargs="+", help="LABEL=CHECKPOINT")
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--split", default="test", choices=("test", "val"))
-    ap.add_argument("--out", default="benchmarks/results/ablation/extra_time_split.md")
+    ap = checkpoint_parser("benchmarks/results/ablation/extra_time_split.md")
     a = ap.parse_args()
     torch.set_num_threads(1)
     rows = []

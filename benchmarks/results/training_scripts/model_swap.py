@@ -9,7 +9,6 @@ along the learned-model d = 2 episodes.
 
 Greedy actions, one process, torch threads 1. Diagnostic only: nothing here is shipped or tuned.
 """
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -19,7 +18,7 @@ import torch
 
 sys.path.insert(0, ".")
 sys.path.insert(0, str(Path(__file__).parent))
-from diagnostics import parse_checkpoints, write_report
+from diagnostics import checkpoint_parser, parse_checkpoints, write_report
 
 from crowdnav_env import benchmark_seeds
 from rgl_agent.models import LinearModel
@@ -46,11 +45,7 @@ def prediction_error(policy, episodes) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("runs", nargs="+", help="LABEL=CHECKPOINT (MP-RGL checkpoints)")
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--split", default="test", choices=("test", "val"))
-    ap.add_argument("--out", default="benchmarks/results/ablation/model_swap.md")
+    ap = checkpoint_parser("benchmarks/results/ablation/model_swap.md", "LABEL=CHECKPOINT (MP-RGL checkpoints)")
     a = ap.parse_args()
     torch.set_num_threads(1)
     seeds = benchmark_seeds(a.split)[:a.episodes]
