@@ -33,10 +33,16 @@ __all__ = [
     "SARLValueNetwork",
     "ROBOT_STATE_DIM",
     "HUMAN_STATE_DIM",
+    "GRAPH_INITS",
+    "init_relational_graphs",
 ]
 
 ROBOT_STATE_DIM = 9
 HUMAN_STATE_DIM = 5
+#: Initialisations of the relational graph's W_a and W(l): ``xavier`` (Xavier normal, std
+#: sqrt(2 / (2 x_dim)) = 0.18 for x_dim 32; this package's default) or ``normal`` (standard normal,
+#: std 1, as RGL's code: ``Parameter(torch.randn(X_dim, X_dim))``).
+GRAPH_INITS = ("xavier", "normal")
 
 
 def mlp(input_dim: int, dims: Sequence[int], last_relu: bool = False) -> nn.Sequential:
@@ -87,9 +93,20 @@ class RelationalGraph(nn.Module):
         self.f_h = mlp(human_dim, [hidden, x_dim], last_relu=True)
         self.w_a = nn.Parameter(torch.empty(x_dim, x_dim))
         self.w = nn.ParameterList([nn.Parameter(torch.empty(x_dim, x_dim)) for _ in range(num_layers)])
-        nn.init.xavier_normal_(self.w_a)
-        for p in self.w:
-            nn.init.xavier_normal_(p)
+        self.init_relation_weights("xavier")
+
+    @torch.no_grad()
+    def init_relation_weights(self, scheme: str, generator: torch.Generator | None = None) -> None:
+        """Re-draw W_a and every W(l) by ``scheme`` (one of :data:`GRAPH_INITS`); f_r and f_h keep
+        their weights."""
+        if scheme not in GRAPH_INITS:
+            raise ValueError(f"graph init must be one of {list(GRAPH_INITS)}, got {scheme!r}")
+        for p in (self.w_a, *self.w):
+            if scheme == "xavier":
+                fan_in, fan_out = p.shape
+                p.normal_(0.0, (2.0 / (fan_in + fan_out)) ** 0.5, generator=generator)
+            else:
+                p.normal_(0.0, 1.0, generator=generator)
 
     def forward(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, robot_row_only: bool = False
@@ -154,6 +171,15 @@ class RelationalGraph(nn.Module):
         a0 = a[..., 0, :]  # (M, K, N+1)
         agg = (a0[..., None] * t).sum(dim=2) + a0[..., :1] * xr + a0[..., 1:] @ xh  # (M, K, D)
         return torch.relu(agg @ w1) + t[..., 0, :] + xr
+
+
+def init_relational_graphs(module: nn.Module, scheme: str, generator: torch.Generator | None = None) -> int:
+    """:meth:`RelationalGraph.init_relation_weights` on every relational graph inside ``module``
+    (in module order, one generator); returns how many graphs it re-drew."""
+    graphs = [m for m in module.modules() if isinstance(m, RelationalGraph)]
+    for g in graphs:
+        g.init_relation_weights(scheme, generator)
+    return len(graphs)
 
 
 class MPRGLValueNetwork(nn.Module):

@@ -144,6 +144,34 @@ def test_config_round_trips_and_validates(tmp_path):
         TrainConfig(num_envs=0)
 
 
+@pytest.mark.parametrize("method", ["mp-rgl-multistep", "rgl-linear"])
+def test_graph_init_normal_redraws_only_the_relation_weights(method):
+    """``graph_init="normal"`` (RGL's code: torch.randn) gives W_a and W(l) std 1 instead of
+    Xavier's sqrt(2 / 64) = 0.177, leaves f_r, f_h and the heads as the default draws them, and
+    the target network starts as a copy of the re-drawn value network."""
+    def trainer(init):
+        return Trainer(tiny(method, il_episodes=0, rl_episodes=0, num_envs=1, async_collection=False, graph_init=init),
+                       progress=False)
+
+    default, normal, again = trainer("xavier"), trainer("normal"), trainer("normal")
+    nets = lambda t: [n for n in (t.value_net, t.motion_net) if n is not None]
+    assert len(nets(normal)) == (2 if method.startswith("mp-rgl") else 1)
+    for d, n, a in zip(nets(default), nets(normal), nets(again)):
+        for p in (d.graph.w_a, *d.graph.w):
+            assert 0.15 < p.std().item() < 0.21
+        for p in (n.graph.w_a, *n.graph.w):
+            assert 0.9 < p.std().item() < 1.1
+        assert torch.equal(n.graph.w_a, a.graph.w_a)  # seeded
+        assert not torch.equal(n.graph.w[0], n.graph.w[1])
+        redrawn = {"graph.w_a", "graph.w.0", "graph.w.1"}
+        for (name, pd), (_, pn) in zip(d.named_parameters(), n.named_parameters()):
+            assert torch.equal(pd, pn) == (name not in redrawn), name
+    for k, v in normal.target_net.state_dict().items():
+        assert torch.equal(v, normal.value_net.state_dict()[k])
+    with pytest.raises(ValueError, match=r"graph_init must be one of \['xavier', 'normal'\], got 'kaiming'"):
+        TrainConfig(graph_init="kaiming")
+
+
 # --------------------------------------------------------------------------- a tiny run
 def test_tiny_run_writes_checkpoint_and_resume_equals_uninterrupted(tmp_path):
     full = tiny(rl_episodes=6)
@@ -195,6 +223,12 @@ def test_other_settings_in_the_folder_need_overwrite(tmp_path):
     with pytest.raises(RunFolderError, match="overwrite"):
         Trainer(tiny(rl_episodes=0, il_epochs=1, seed=4), out, progress=False)
     Trainer(tiny(rl_episodes=0, il_epochs=1, seed=4), out, overwrite=True, progress=False)
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("not a run")
+    for overwrite in (False, True):
+        with pytest.raises(RunFolderError, match="notes.txt exists and is not a folder"):
+            Trainer(tiny(rl_episodes=0, il_epochs=1), a_file, overwrite=overwrite, progress=False)
+    assert a_file.read_text() == "not a run"
 
 
 def test_two_runs_with_one_seed_give_the_same_first_losses(tmp_path):

@@ -14,6 +14,8 @@ from typing import Any
 
 from crowdnav_env import CrowdNavConfig
 
+from ..nets import GRAPH_INITS
+
 __all__ = ["TrainConfig", "METHODS", "TrainConfigError"]
 
 #: The learned methods this package trains (``rgl_agent.POLICY_NAMES`` minus ``orca``).
@@ -65,6 +67,9 @@ class TrainConfig:
     included (their last step is a truncation: its bootstrap stays). False reproduces RGL's and
     CrowdNav's explorer, which stores only RL episodes that end in success or collision; an
     ablation setting. (IL always keeps only those.)
+    graph_init: how the relational graphs' W_a and W(l) are drawn at the start of a run (MP-RGL's
+    f_V and f_P, RGL-Linear's value graph; ignored by LM-SARL): ``xavier`` (the default) or
+    ``normal`` (standard normal, RGL's code), see :data:`rgl_agent.nets.GRAPH_INITS`.
     """
 
     method: str = "mp-rgl-multistep"
@@ -99,6 +104,7 @@ class TrainConfig:
     rl_store_timeouts: bool = True
     motion_loss_weight: float = 1.0
     fused_update: bool = True
+    graph_init: str = "xavier"
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
 
     def __post_init__(self) -> None:
@@ -136,6 +142,8 @@ class TrainConfig:
         for name in ("mask_terminal", "store_last_transition", "rl_store_timeouts"):
             if not isinstance(getattr(self, name), bool):
                 raise TrainConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.graph_init not in GRAPH_INITS:
+            raise TrainConfigError(f"graph_init must be one of {list(GRAPH_INITS)}, got {self.graph_init!r}")
         if not isinstance(self.env, CrowdNavConfig):
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from crowdnav_env import TRAIN_SEED_RANGE, benchmark_seeds
 
-from ..nets import MPRGLValueNetwork
+from ..nets import MPRGLValueNetwork, init_relational_graphs
 from ..policies import ORCAPolicy, PlanningPolicy, make_policy
 from .checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from .collector import ProcessCollector, RoundSpec, collect_round
@@ -45,7 +45,7 @@ from .rollout import Episode, discounted_returns, evaluate, make_envs, orca_choo
 
 __all__ = ["flush_denormals", "Trainer", "episode_seed", "derive_seed", "RunFolderError"]
 
-PHASE_IL, PHASE_RL, PHASE_EXPLORE, PHASE_BATCH, PHASE_SHUFFLE = 1, 2, 3, 4, 5
+PHASE_IL, PHASE_RL, PHASE_EXPLORE, PHASE_BATCH, PHASE_SHUFFLE, PHASE_INIT = 1, 2, 3, 4, 5, 6
 EPISODE_FIELDS = ["phase", "episode", "seed", "epsilon", "event", "steps", "return_t0", "avg_return", "kept",
                   "value_loss", "motion_loss", "memory", "wall_s"]
 IL_FIELDS = ["epoch", "value_loss", "motion_loss", "samples", "updates", "wall_s"]
@@ -163,6 +163,11 @@ class Trainer:
         self._acting: dict[str, torch.Tensor] | None = None  # async collection: the weights of the round in flight
         self.value_net = self.policy.value_net
         self.motion_net = self.policy.motion_net
+        if cfg.graph_init != "xavier":  # the policies draw xavier; the other schemes re-draw W_a, W(l)
+            g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_INIT, 0))
+            for net in (self.value_net, self.motion_net):
+                if net is not None:
+                    init_relational_graphs(net, cfg.graph_init, g)
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
         self.fused = FusedGraphs(self.value_net, self.motion_net) if cfg.fused_update and can_fuse(self.value_net, self.motion_net) else None
         if self.fused is not None:
@@ -188,6 +193,8 @@ class Trainer:
     def _prepare_out(self, overwrite: bool) -> None:
         out = self.out
         cfg_path = out / "config.json"
+        if out.exists() and not out.is_dir():
+            raise RunFolderError(f"{out} exists and is not a folder; choose another run folder")
         if out.exists() and any(out.iterdir()):
             if overwrite:
                 shutil.rmtree(out)
