@@ -48,6 +48,7 @@ __all__ = [
     "MPRGLPolicy",
     "MPRGLOnestepPolicy",
     "MPRGLMultistepPolicy",
+    "VALUE_FRAMES",
     "POLICY_NAMES",
     "POLICY_CLASSES",
     "make_policy",
@@ -445,11 +446,31 @@ class RGLLinearPolicy(PlanningPolicy):
         return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
 
 
+#: What MP-RGL's f_V reads: ``world`` (the paper's: raw world-frame states) or ``robot-centric``
+#: (an ablation: RGL-Linear's value network on the robot-centric transform).
+VALUE_FRAMES = ("world", "robot-centric")
+
+
 class MPRGLPolicy(PlanningPolicy):
     """MP-RGL: f_V and f_P, two relational graph models on raw world-frame states, planning with
-    the learned motion model."""
+    the learned motion model.
+
+    value_frame: one of :data:`VALUE_FRAMES`; ``robot-centric`` swaps f_V for
+    :class:`~rgl_agent.nets.RGLLinearValueNetwork` (an ablation; f_P stays world-frame)."""
+
+    def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
+                 width: int | None = -1, mask_terminal: bool = False, value_frame: str = "world") -> None:
+        if value_frame not in VALUE_FRAMES:
+            raise ValueError(f"value_frame must be one of {list(VALUE_FRAMES)}, got {value_frame!r}")
+        self.value_frame = value_frame
+        super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal)
+
+    def settings(self) -> dict[str, Any]:
+        return {**super().settings(), "value_frame": self.value_frame}
 
     def _build_value_net(self) -> torch.nn.Module:
+        if self.value_frame == "robot-centric":
+            return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
         return MPRGLValueNetwork()
 
     def _build_motion_net(self) -> MotionNetwork:

@@ -191,6 +191,29 @@ def test_save_load_gives_identical_actions(env, name, tmp_path):
     assert not list(tmp_path.glob(".*tmp"))  # the temporary file was renamed away
 
 
+@pytest.mark.parametrize("name", ["mp-rgl-onestep", "mp-rgl-multistep"])
+def test_robot_centric_value_frame_ablation_saves_and_loads(env, name, tmp_path):
+    """value_frame="robot-centric" gives MP-RGL RGL-Linear's value network (f_P unchanged); the
+    setting travels with the file; a file without it (older saves) loads as the paper's world frame."""
+    from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork
+
+    default = make_policy(name, env.observation_space, env.action_space, seed=0)
+    assert isinstance(default.value_net, MPRGLValueNetwork) and default.settings()["value_frame"] == "world"
+    policy = make_policy(name, env.observation_space, env.action_space, seed=0, value_frame="robot-centric")
+    assert isinstance(policy.value_net, RGLLinearValueNetwork) and isinstance(policy.motion_net, MotionNetwork)
+    policy.save(tmp_path / "p.safetensors")
+    loaded = load_policy(tmp_path / "p.safetensors")
+    assert loaded.settings() == policy.settings() and isinstance(loaded.value_net, RGLLinearValueNetwork)
+    for obs in _observations(env):
+        assert loaded.predict(obs)[0] == policy.predict(obs)[0]
+    with pytest.raises(ValueError, match=r"value_frame must be one of \['world', 'robot-centric'\], got 'robot'"):
+        make_policy(name, env.observation_space, env.action_space, value_frame="robot")
+    settings = default.settings()
+    del settings["value_frame"]
+    old = type(default)(env.observation_space, env.action_space, **settings)
+    assert isinstance(old.value_net, MPRGLValueNetwork)
+
+
 def test_config_travels_with_the_file(env, tmp_path):
     cfg = CrowdNavConfig(collision_penalty=-1.0, time_step=0.5)
     p = make_policy("rgl-linear", env.observation_space, env.action_space, config=cfg, seed=0)

@@ -172,6 +172,22 @@ def test_graph_init_normal_redraws_only_the_relation_weights(method):
         TrainConfig(graph_init="kaiming")
 
 
+def test_robot_centric_value_frame_trains_and_resumes(tmp_path):
+    """The f_V-input ablation runs end to end (eager updates: the fused path needs f_V and f_P
+    graphs of one shape) and its best checkpoint loads with the setting."""
+    from rgl_agent.nets import RGLLinearValueNetwork
+    from rgl_agent.policies import load_policy
+
+    cfg = tiny("mp-rgl-multistep", value_frame="robot-centric")
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    assert t.fused is None and isinstance(t.value_net, RGLLinearValueNetwork)
+    t.learn()
+    assert t.state["stage"] == "done"
+    assert isinstance(load_policy(tmp_path / "run" / "best.safetensors").value_net, RGLLinearValueNetwork)
+    with pytest.raises(ValueError, match="applies to the mp-rgl methods only"):
+        TrainConfig(method="lm-sarl-linear", value_frame="robot-centric")
+
+
 # --------------------------------------------------------------------------- a tiny run
 def test_tiny_run_writes_checkpoint_and_resume_equals_uninterrupted(tmp_path):
     full = tiny(rl_episodes=6)

@@ -15,6 +15,7 @@ from typing import Any
 from crowdnav_env import CrowdNavConfig
 
 from ..nets import GRAPH_INITS
+from ..policies import VALUE_FRAMES
 
 __all__ = ["TrainConfig", "METHODS", "TrainConfigError"]
 
@@ -70,6 +71,9 @@ class TrainConfig:
     graph_init: how the relational graphs' W_a and W(l) are drawn at the start of a run (MP-RGL's
     f_V and f_P, RGL-Linear's value graph; ignored by LM-SARL): ``xavier`` (the default) or
     ``normal`` (standard normal, RGL's code), see :data:`rgl_agent.nets.GRAPH_INITS`.
+    value_frame: MP-RGL only: what f_V reads, ``world`` (the paper's raw world-frame states, the
+    default) or ``robot-centric`` (an ablation: RGL-Linear's value network; f_P unchanged), see
+    :data:`rgl_agent.policies.VALUE_FRAMES`.
     """
 
     method: str = "mp-rgl-multistep"
@@ -105,6 +109,7 @@ class TrainConfig:
     motion_loss_weight: float = 1.0
     fused_update: bool = True
     graph_init: str = "xavier"
+    value_frame: str = "world"
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
 
     def __post_init__(self) -> None:
@@ -144,6 +149,10 @@ class TrainConfig:
                 raise TrainConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.graph_init not in GRAPH_INITS:
             raise TrainConfigError(f"graph_init must be one of {list(GRAPH_INITS)}, got {self.graph_init!r}")
+        if self.value_frame not in VALUE_FRAMES:
+            raise TrainConfigError(f"value_frame must be one of {list(VALUE_FRAMES)}, got {self.value_frame!r}")
+        if self.value_frame != "world" and not self.method.startswith("mp-rgl"):
+            raise TrainConfigError(f"value_frame {self.value_frame!r} applies to the mp-rgl methods only, not {self.method!r}")
         if not isinstance(self.env, CrowdNavConfig):
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":

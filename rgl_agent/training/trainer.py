@@ -158,6 +158,8 @@ class Trainer:
             kwargs["depth"] = cfg.planning_depth
         if cfg.planning_width is not None:
             kwargs["width"] = cfg.planning_width
+        if cfg.value_frame != "world":
+            kwargs["value_frame"] = cfg.value_frame
         self.policy: PlanningPolicy = make_policy(cfg.method, obs_space, act_space, **kwargs)  # type: ignore[assignment]
         self._policy_kwargs = {k: v for k, v in kwargs.items() if k != "config"}
         self._acting: dict[str, torch.Tensor] | None = None  # async collection: the weights of the round in flight
