@@ -172,7 +172,7 @@ def test_graph_init_normal_redraws_only_the_relation_weights(method):
         TrainConfig(graph_init="kaiming")
 
 
-def test_robot_centric_value_frame_trains_and_resumes(tmp_path):
+def test_robot_centric_value_frame_trains_end_to_end(tmp_path):
     """The f_V-input ablation runs end to end (eager updates: the fused path needs f_V and f_P
     graphs of one shape) and its best checkpoint loads with the setting."""
     from rgl_agent.nets import RGLLinearValueNetwork

@@ -364,7 +364,7 @@ class Trainer:
         return self._step(m.robot[idx], m.humans[idx], m.mask[idx], target,
                           m.next_humans[idx] if self.motion_net is not None else None)
 
-    def _keeps(self, e: Episode, phase: str) -> bool:
+    def _keeps(self, e: Episode, phase: int) -> bool:
         """Whether the replay memory receives episode ``e`` of ``phase`` (PHASE_IL or PHASE_RL):
         episodes that end in success or collision always; RL timeouts unless
         ``rl_store_timeouts=False`` (RGL's explorer); IL timeouts never."""
