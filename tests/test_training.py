@@ -173,14 +173,14 @@ def test_graph_init_normal_redraws_only_the_relation_weights(method):
 
 
 def test_robot_centric_value_frame_trains_end_to_end(tmp_path):
-    """The f_V-input ablation runs end to end (eager updates: the fused path needs f_V and f_P
-    graphs of one shape) and its best checkpoint loads with the setting."""
+    """The f_V-input ablation runs end to end (on the fused update path) and its best checkpoint
+    loads with the setting."""
     from rgl_agent.nets import RGLLinearValueNetwork
     from rgl_agent.policies import load_policy
 
     cfg = tiny("mp-rgl-multistep", value_frame="robot-centric")
     t = Trainer(cfg, tmp_path / "run", progress=False)
-    assert t.fused is None and isinstance(t.value_net, RGLLinearValueNetwork)
+    assert t.fused is not None and isinstance(t.value_net, RGLLinearValueNetwork)
     t.learn()
     assert t.state["stage"] == "done"
     assert isinstance(load_policy(tmp_path / "run" / "best.safetensors").value_net, RGLLinearValueNetwork)
@@ -326,17 +326,19 @@ def _autograd_and_hand_written(f, robot, humans, mask, target, nxt, motion_weigh
     return (lv.detach(), lm.detach()), want, got_l, [q.grad for q in params]
 
 
-@pytest.mark.parametrize("method", ["mp-rgl", "rgl-linear"])
+@pytest.mark.parametrize("method", ["mp-rgl", "rgl-linear", "mp-rgl-robot-centric"])
 def test_hand_written_gradients_equal_autograd(method):
     """FusedGraphs.loss_and_grad: the same losses as the stacked forward and the same gradient for
     every optimised parameter as autograd, with padded humans, a sample without humans, motion
-    weight 0.5; for RGL-Linear (one graph) the forward is the value network's own."""
+    weight 0.5; for RGL-Linear (one graph) the forward is the value network's own; for MP-RGL with
+    the robot-centric f_V (first layers of per-graph shapes) the forward is both networks' own."""
     from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork
     from rgl_agent.training.fused import FusedGraphs
 
     torch.manual_seed(3)
     value = MPRGLValueNetwork() if method == "mp-rgl" else RGLLinearValueNetwork()
-    f = FusedGraphs(value, MotionNetwork() if method == "mp-rgl" else None)
+    motion = None if method == "rgl-linear" else MotionNetwork()
+    f = FusedGraphs(value, motion)
     b, n = 12, 4
     robot, humans, nxt = torch.randn(b, 9), torch.randn(b, n, 5), torch.randn(b, n, 5)
     mask, target = torch.ones(b, n), torch.randn(b)
@@ -345,21 +347,31 @@ def test_hand_written_gradients_equal_autograd(method):
     if method == "rgl-linear":
         torch.testing.assert_close(f(robot, humans, mask)[0], value(robot[:, None], humans, mask)[:, 0])
         assert [id(q) for q in f.optimizer_params()] == [id(q) for q in value.parameters()]
+    if method == "mp-rgl-robot-centric":
+        v, pred = f(robot, humans, mask)
+        torch.testing.assert_close(v, value(robot[:, None], humans, mask)[:, 0])
+        torch.testing.assert_close(pred, motion(robot, humans, mask)[0])
+        # every module parameter is optimised exactly once: stacked (a view) or its own first layer
+        own = {id(q) for q in f.optimizer_params()}
+        assert {id(value.graph.f_r[0].weight), id(motion.graph.f_h[0].weight)} <= own
+        assert len(f.per_graph) == 4 and len(f.stacked) == 11 - 2
     want_l, want, got_l, got = _autograd_and_hand_written(f, robot, humans, mask, target, nxt, 0.5)
     torch.testing.assert_close(got_l[0], want_l[0])
     torch.testing.assert_close(got_l[1], want_l[1])
-    assert len(got) == len(want) == (11 + 8 + 4 if method == "mp-rgl" else 11 + 8)  # graph params, value head, motion head
+    n_params = {"mp-rgl": 11 + 8 + 4, "rgl-linear": 11 + 8, "mp-rgl-robot-centric": 9 + 4 + 8 + 4}[method]
+    assert len(got) == len(want) == n_params  # graph params (stacked, per-graph), value head, motion head
     for g_want, g_got in zip(want, got):
         assert g_got is not None and g_got.shape == g_want.shape
         torch.testing.assert_close(g_got, g_want, rtol=1e-4, atol=1e-6)
 
 
-@pytest.mark.parametrize("method", ["mp-rgl-multistep", "rgl-linear"])
-def test_fused_update_equals_the_eager_one(tmp_path, method):
-    """The fused pass (MP-RGL: f_V + f_P stacked; RGL-Linear: its value graph) computes the same
-    losses and steps as the eager networks, and the policy's modules (planner, save/load) see the
-    optimised weights."""
-    cfg = tiny(method=method, il_epochs=0, rl_episodes=0, val_episodes=0)
+@pytest.mark.parametrize("method, value_frame", [("mp-rgl-multistep", "world"), ("rgl-linear", "world"),
+                                                 ("mp-rgl-multistep", "robot-centric")])
+def test_fused_update_equals_the_eager_one(tmp_path, method, value_frame):
+    """The fused pass (MP-RGL: f_V + f_P stacked, also with the robot-centric f_V; RGL-Linear: its
+    value graph) computes the same losses and steps as the eager networks, and the policy's
+    modules (planner, save/load) see the optimised weights."""
+    cfg = tiny(method=method, il_epochs=0, rl_episodes=0, val_episodes=0, value_frame=value_frame)
     a = Trainer(cfg, None, progress=False).learn()
     b = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
     assert a.fused is not None and b.fused is None

@@ -1,6 +1,6 @@
 """Speed of the training loop: ms per update (batch 100) and episodes per second per phase.
 
-    python -m rgl_agent.training.bench [--updates 200] [--repeats 3] [--out benchmarks/results]
+    python -m rgl_agent.training.bench [--updates 200] [--repeats 3] [--methods ...] [--value-frame] [--out benchmarks/results]
 
 Per method, interleaved in one process (one torch thread), so that the ratios survive a noisy
 shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
@@ -112,6 +112,30 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
             "planning": {"depth": cur.policy.planner.depth, "width": cur.policy.planner.width}}
 
 
+def bench_value_frame(updates: int, repeats: int) -> dict:
+    """ms per update of MP-RGL-Multistep with the robot-centric f_V (the ``value_frame``
+    ablation), eager (``fused_update=False``, the path of its first run) against fused, with the
+    paper's world-frame MP-RGL (fused) as the reference; interleaved in one process."""
+    cfg = TrainConfig(method="mp-rgl-multistep", il_episodes=40, il_epochs=0, rl_episodes=0, val_episodes=0, num_envs=8)
+    rc = cfg.replace(value_frame="robot-centric")
+    trainers = {"robot_centric_eager": Trainer(rc.replace(fused_update=False), None, progress=False).learn(),
+                "robot_centric_fused": Trainer(rc, None, progress=False).learn(),
+                "world_fused": Trainer(cfg, None, progress=False).learn()}
+    g = torch.Generator().manual_seed(0)
+    times: dict[str, list[float]] = {k: [] for k in trainers}
+    for tr in trainers.values():
+        _current_update(tr, g, 10)
+    for _ in range(repeats):
+        for k, tr in trainers.items():
+            t = time.perf_counter()
+            _current_update(tr, g, updates)
+            times[k].append(1000 * (time.perf_counter() - t) / updates)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {**{f"ms_per_update_{k}": v for k, v in med.items()},
+            "speedup_fused_over_eager": med["robot_centric_eager"] / med["robot_centric_fused"],
+            "robot_centric_fused_over_world_fused": med["robot_centric_fused"] / med["world_fused"]}
+
+
 def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     """ms per MP-RGL update from a run's ``last.pt`` (weights, Adam state, replay memory) with and
     without flushing denormals to zero; the optimiser state is reloaded before every measurement
@@ -165,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="benchmarks/results")
     p.add_argument("--denormal-checkpoint", type=Path, default=None,
                    help="a run's last.pt: also measure updates from its Adam state with and without flushing denormals")
+    p.add_argument("--value-frame", action="store_true",
+                   help="also MP-RGL-Multistep with the robot-centric f_V (value_frame ablation): eager against fused")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     load0 = os.getloadavg()
@@ -173,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     for m in a.methods:
         res["methods"][m] = bench_method(m, a.updates, a.repeats)
         print(m, json.dumps(res["methods"][m]), flush=True)
+    if a.value_frame:
+        res["value_frame_robot_centric"] = bench_value_frame(a.updates, a.repeats)
+        print("value_frame_robot_centric", json.dumps(res["value_frame_robot_centric"]), flush=True)
     if a.denormal_checkpoint is not None:
         res["denormals"] = bench_denormals(a.denormal_checkpoint, a.updates, a.repeats)
         print("denormals", json.dumps(res["denormals"]), flush=True)
@@ -198,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "training_speed.json").write_text(json.dumps(res, indent=2) + "\n")
-    print(json.dumps(res.get("paper_schedule_projection_mp_rgl_multistep"), indent=2))
+    if "paper_schedule_projection_mp_rgl_multistep" in res:
+        print(json.dumps(res["paper_schedule_projection_mp_rgl_multistep"], indent=2))
     return 0
 
 

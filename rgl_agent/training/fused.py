@@ -7,12 +7,16 @@ nodes backward); at batch 100 per-op overhead, not arithmetic, dominates. Here e
 pair is stacked into one (2, ...) parameter and each op of the graph runs once over the stacked
 dimension (batched matmuls), halving the op count of the graph part. RGL-Linear's single value
 graph runs the same code with a stack of one (its robot-centric features, which have no
-parameters, computed first).
+parameters, computed first). MP-RGL with the robot-centric f_V (``value_frame="robot-centric"``,
+an ablation: RGL-Linear's value network beside f_P) stacks the two graphs too; only the first
+layers of f_r and f_h differ in shape there (f_V reads 6 + 7 robot-centric features, f_P the raw
+9 + 5 state values), so those two layers run once per graph and everything after them stacked.
 
 The policy's modules keep their own ``nn.Parameter`` objects. For two graphs their storage
 becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
 stacked parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_dict``
-see the same numbers with no copy per step. For one graph the module's own parameters are used
+see the same numbers with no copy per step. First-layer weights of different shapes are not
+stacked: the optimiser steps the modules' own parameters. For one graph the module's own parameters are used
 as they are (viewed with a leading dim of 1), so the optimiser sees exactly the eager path's
 parameter list. The function computed is the same as the eager one (the value head reads the
 robot row of the last layer, which the eager ``robot_row_only`` path computes alone).
@@ -62,24 +66,37 @@ def _is_plain_mlp(seq: nn.Sequential, last_relu: bool) -> bool:
 
 def _graphs(value_net: nn.Module, motion_net: nn.Module | None) -> list[RelationalGraph] | None:
     """The relational graphs one update trains, or None if the pair is not one :class:`FusedGraphs` knows."""
+    if not isinstance(value_net, (MPRGLValueNetwork, RGLLinearValueNetwork)):
+        return None
     if motion_net is None:
-        return [value_net.graph] if isinstance(value_net, (MPRGLValueNetwork, RGLLinearValueNetwork)) else None
-    if isinstance(value_net, MPRGLValueNetwork) and isinstance(motion_net, MotionNetwork):
-        return [value_net.graph, motion_net.graph]
-    return None
+        return [value_net.graph]
+    return [value_net.graph, motion_net.graph] if isinstance(motion_net, MotionNetwork) else None
+
+
+def _first_layer_positions(g: RelationalGraph) -> tuple[int, int]:
+    """Positions in :func:`_graph_params` of f_r's and f_h's first-layer weights: the only
+    parameters whose shape depends on the graph's input features."""
+    return 0, 2 * len(_linears(g.f_r))
 
 
 def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
-    """True for MP-RGL (f_V and f_P graphs of one shape) and for RGL-Linear's value network (no
-    motion network), with plain Linear/ReLU MLPs everywhere."""
+    """True for MP-RGL (f_V and f_P graphs of one shape, or RGL-Linear's value network as f_V:
+    graphs that differ only in their input features) and for RGL-Linear's value network alone
+    (no motion network), with plain Linear/ReLU MLPs everywhere."""
     graphs = _graphs(value_net, motion_net)
     if graphs is None:
         return False
     heads = [value_net.head] + ([motion_net.head] if motion_net is not None else [])
-    shapes = [[p.shape for p in _graph_params(g)] for g in graphs]
-    return (all(g.num_layers == graphs[0].num_layers for g in graphs) and all(s == shapes[0] for s in shapes)
+    if not (all(g.num_layers == graphs[0].num_layers for g in graphs)
             and all(_is_plain_mlp(g.f_r, True) and _is_plain_mlp(g.f_h, True) for g in graphs)
-            and all(_is_plain_mlp(h, False) for h in heads))
+            and all(_is_plain_mlp(h, False) for h in heads)):
+        return False
+    shapes = [[p.shape for p in _graph_params(g)] for g in graphs]
+    if any(len(s) != len(shapes[0]) for s in shapes):
+        return False
+    firsts = _first_layer_positions(graphs[0])
+    return all(s[i] == shapes[0][i] if i not in firsts else s[i][0] == shapes[0][i][0]  # inputs may differ
+               for s in shapes for i in range(len(s)))
 
 
 class FusedGraphs(nn.Module):
@@ -100,16 +117,29 @@ class FusedGraphs(nn.Module):
         self.motion_head = motion_net.head if motion_net is not None else None
         self.num_graphs = len(graphs)
         self.num_layers = graphs[0].num_layers
-        self._features = value_net._features if isinstance(value_net, RGLLinearValueNetwork) else None
+        # per graph: None (it reads the raw states) or RGL-Linear's robot-centric feature transform
+        self._features = [value_net._features if isinstance(value_net, RGLLinearValueNetwork) else None]
+        if motion_net is not None:
+            self._features.append(None)
         self.stacked = nn.ParameterList()
+        #: first-layer weights of different shapes, one per graph, kept apart (the modules' own)
+        self.per_graph = nn.ParameterList()
+        #: for each position of :func:`_graph_params`: ("stacked", i) or ("per_graph", [i per graph])
+        self._layout: list[tuple[str, Any]] = []
         if self.num_graphs == 1:
             self.stacked.extend(_graph_params(graphs[0]))
+            self._layout = [("stacked", i) for i in range(len(self.stacked))]
             self._optimizer_params = list(value_net.parameters())
         else:
             for ps in zip(*(_graph_params(g) for g in graphs)):
+                if any(q.shape != ps[0].shape for q in ps):
+                    self._layout.append(("per_graph", list(range(len(self.per_graph), len(self.per_graph) + len(ps)))))
+                    self.per_graph.extend(ps)
+                    continue
                 st = nn.Parameter(torch.stack([q.detach() for q in ps]).contiguous())
                 for i, q in enumerate(ps):
                     q.data = st.data[i]
+                self._layout.append(("stacked", len(self.stacked)))
                 self.stacked.append(st)
             self._optimizer_params = list(self.parameters())
         self._n_mlp = len(_linears(graphs[0].f_r))
@@ -118,40 +148,75 @@ class FusedGraphs(nn.Module):
         """The parameters whose ``.grad`` :meth:`loss_and_grad` sets, in the optimiser's order."""
         return list(self._optimizer_params)
 
-    def _inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The graph's node inputs: the raw states (MP-RGL) or RGL-Linear's robot-centric
-        features, robot (B, 6) and humans (B, N, 7)."""
-        if self._features is None:
-            return robot, humans
-        self_f, human_f = self._features(robot[:, None], humans)
-        return self_f[:, 0], human_f[:, 0]
+    def _inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """Each graph's node inputs: the raw states robot (B, 9), humans (B, N, 5) (MP-RGL) or
+        RGL-Linear's robot-centric features, robot (B, 6) and humans (B, N, 7)."""
+        robots, humans_ = [], []
+        for features in self._features:
+            if features is None:
+                robots.append(robot)
+                humans_.append(humans)
+            else:
+                self_f, human_f = features(robot[:, None], humans)
+                robots.append(self_f[:, 0])
+                humans_.append(human_f[:, 0])
+        return robots, humans_
 
-    def _split(self) -> tuple[list[torch.Tensor], list[torch.Tensor], torch.Tensor, list[torch.Tensor]]:
-        """The stacked parameters as (f_r's [w1, b1, ...], f_h's [w1, b1, ...], W_a, [W(0), W(1), ...])."""
-        p = list(self.stacked) if self.num_graphs > 1 else [q[None] for q in self.stacked]
+    def _split(self) -> tuple[list[Any], list[Any], torch.Tensor, list[torch.Tensor]]:
+        """The parameters by role: (f_r's [w1, b1, ...], f_h's [w1, b1, ...], W_a, [W(0), W(1), ...]),
+        each stacked (G, ...); a first-layer weight of per-graph shapes is a list of G tensors."""
+        if self.num_graphs == 1:
+            p: list[Any] = [q[None] for q in self.stacked]
+        else:
+            p = [self.stacked[i] if kind == "stacked" else [self.per_graph[j] for j in i] for kind, i in self._layout]
         k = 2 * self._n_mlp
         return p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
 
-    def _forward_parts(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, Any]:
+    def _graph_grads(self, grads: list[torch.Tensor | list[torch.Tensor]]) -> None:
+        """Set ``.grad`` of the graph parameters from per-position gradients (as :meth:`_split`)."""
+        if self.num_graphs == 1:
+            for param, grad in zip(self.stacked, grads):
+                param.grad = grad.view(param.shape)
+            return
+        for (kind, i), grad in zip(self._layout, grads):
+            if kind == "stacked":
+                self.stacked[i].grad = grad.view(self.stacked[i].shape)
+            else:
+                for j, gj in zip(i, grad):
+                    self.per_graph[j].grad = gj
+
+    def _forward_parts(self, robots: list[torch.Tensor], humans: list[torch.Tensor], mask: torch.Tensor) -> dict[str, Any]:
         """The stacked forward, keeping every intermediate the hand-written backward needs.
 
-        robot (B, R), humans (B, N, F): the graph's node inputs (:meth:`_inputs`). Shapes: G graphs
-        (graph index 0 is f_V's, 1 f_P's), B samples, N humans, M = N + 1 nodes, D = x_dim.
-        r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) / f_h
-        (G, B N, .); x: X (G B, M, D); xw: X W_a; a: A (G B, M, M); hs: [H(0), ..., H(L)],
+        robots [(B, R_g)], humans [(B, N, F_g)]: each graph's node inputs (:meth:`_inputs`).
+        Shapes: G graphs (graph index 0 is f_V's, 1 f_P's), B samples, N humans, M = N + 1 nodes,
+        D = x_dim. r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) /
+        f_h (G, B N, .), the input a list of G tensors where the graphs' inputs differ in shape;
+        x: X (G B, M, D); xw: X W_a; a: A (G B, M, M); hs: [H(0), ..., H(L)],
         zs / ss: per layer H(l) W(l) and A H(l) W(l); v_acts / m_acts: [input, output of each
         Linear] of the value head on f_V's robot row (B, D) and of the motion head on f_P's human
         rows (B N, D) (None without a motion network). Differentiable (autograd sees it when
         :meth:`forward` runs with grad on)."""
         fr, fh, w_a, ws = self._split()
         g = self.num_graphs
-        b, n, hd = humans.shape
+        b, n = mask.shape
         m = n + 1
-        r_acts = [robot.expand(g, b, robot.shape[-1])]
-        h_acts = [humans.reshape(1, b * n, hd).expand(g, b * n, hd)]
+        if isinstance(fr[0], list):  # inputs of per-graph shapes: the first layers run once per graph
+            r_acts: list[Any] = [robots]
+            h_acts: list[Any] = [[h.reshape(b * n, h.shape[-1]) for h in humans]]
+        elif all(r is robots[0] for r in robots):  # one input for every graph (MP-RGL): no copy
+            r_acts = [robots[0].expand(g, b, robots[0].shape[-1])]
+            h_acts = [humans[0].reshape(1, b * n, humans[0].shape[-1]).expand(g, b * n, humans[0].shape[-1])]
+        else:
+            r_acts = [torch.stack(robots)]
+            h_acts = [torch.stack(humans).view(g, b * n, -1)]
         for acts, params in ((r_acts, fr), (h_acts, fh)):
             for i in range(0, len(params), 2):
-                acts.append(torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2)).relu_())
+                if isinstance(params[i], list):
+                    y = torch.stack([torch.addmm(params[i + 1][k], acts[-1][k], params[i][k].t()) for k in range(g)])
+                else:
+                    y = torch.baddbmm(params[i + 1][:, None, :], acts[-1], params[i].transpose(1, 2))
+                acts.append(y.relu_())
         xr, xh = r_acts[-1], h_acts[-1]
         d = xr.shape[-1]
         x = torch.cat([xr[:, :, None, :], xh.view(g, b, n, d)], dim=2).view(g * b, m, d)
@@ -235,8 +300,7 @@ class FusedGraphs(nn.Module):
         g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(g, b * m, d), w_a.transpose(1, 2)).view(g * b, m, d)
         g_x = g_x.view(g, b, m, d)
         grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(g, b * n, d))
-        for param, grad in zip(self.stacked, grads + [g_wa] + g_ws):
-            param.grad = grad.view(param.shape)
+        self._graph_grads(grads + [g_wa] + g_ws)
         return loss_v, loss_m
 
     @staticmethod
@@ -262,12 +326,17 @@ class FusedGraphs(nn.Module):
         return g
 
     @staticmethod
-    def _mlp_backward(acts: list[torch.Tensor], params: list[torch.Tensor], g: torch.Tensor) -> list[torch.Tensor]:
-        """Grads [w1, b1, w2, b2, ...] of a stacked Linear+ReLU stack from g = dLoss/d(last output)."""
-        grads: list[torch.Tensor] = []
+    def _mlp_backward(acts: list[Any], params: list[Any], g: torch.Tensor) -> list[Any]:
+        """Grads [w1, b1, w2, b2, ...] of a stacked Linear+ReLU stack from g = dLoss/d(last output)
+        (a list of per-graph grads for a per-graph first layer)."""
+        grads: list[Any] = []
         for i in range(len(params) // 2 - 1, -1, -1):
             g = _relu_grad(g, acts[i + 1], 0.0)
-            grads = [torch.bmm(g.transpose(1, 2), acts[i]), g.sum(1)] + grads
+            if isinstance(params[2 * i], list):  # only a first layer (i = 0): no input gradient needed
+                w_grad: Any = [g[k].t() @ acts[i][k] for k in range(len(params[2 * i]))]
+            else:
+                w_grad = torch.bmm(g.transpose(1, 2), acts[i])
+            grads = [w_grad, g.sum(1)] + grads
             if i > 0:
                 g = torch.bmm(g, params[2 * i])
         return grads
