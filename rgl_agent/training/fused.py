@@ -16,9 +16,9 @@ The policy's modules keep their own ``nn.Parameter`` objects. For two graphs the
 becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
 stacked parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_dict``
 see the same numbers with no copy per step. First-layer weights of different shapes are not
-stacked: the optimiser steps the modules' own parameters. For one graph the module's own parameters are used
-as they are (viewed with a leading dim of 1), so the optimiser sees exactly the eager path's
-parameter list. The function computed is the same as the eager one (the value head reads the
+stacked: the optimiser steps the modules' own parameters. For one graph the module's own
+parameters are used as they are (viewed with a leading dim of 1), so the optimiser sees exactly
+the eager path's parameter list. The function computed is the same as the eager one (the value head reads the
 robot row of the last layer, which the eager ``robot_row_only`` path computes alone).
 
 :meth:`FusedGraphs.loss_and_grad` is the training step's path: the same forward without an
@@ -204,12 +204,9 @@ class FusedGraphs(nn.Module):
         if isinstance(fr[0], list):  # inputs of per-graph shapes: the first layers run once per graph
             r_acts: list[Any] = [robots]
             h_acts: list[Any] = [[h.reshape(b * n, h.shape[-1]) for h in humans]]
-        elif all(r is robots[0] for r in robots):  # one input for every graph (MP-RGL): no copy
+        else:  # graphs of one shape read the same inputs (MP-RGL's f_V and f_P, or a single graph): no copy
             r_acts = [robots[0].expand(g, b, robots[0].shape[-1])]
             h_acts = [humans[0].reshape(1, b * n, humans[0].shape[-1]).expand(g, b * n, humans[0].shape[-1])]
-        else:
-            r_acts = [torch.stack(robots)]
-            h_acts = [torch.stack(humans).view(g, b * n, -1)]
         for acts, params in ((r_acts, fr), (h_acts, fh)):
             for i in range(0, len(params), 2):
                 if isinstance(params[i], list):
