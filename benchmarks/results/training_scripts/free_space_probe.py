@@ -16,7 +16,8 @@
    straight line to the goal (degrees), and the fraction of free steps that are not "full speed
    within one heading bin (22.5 degrees) of the goal direction". A policy may have a reason to
    leave the straight line early (a crossing it foresees), so this is a description, not a
-   verdict; the empty world is the clean case.
+   verdict. The same speed and angle are given for the other steps (some human within the
+   clearance: where the robot interacts).
 
 Greedy actions, one process, torch threads 1.
 """
@@ -62,7 +63,7 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 def free_steps(policy, episodes: int, clearance: float, split: str) -> dict[str, float]:
     cfg = policy.config
     summary, eps = evaluate(policy, benchmark_seeds(split)[:episodes], cfg)
-    speed, err, straight, n_steps = [], [], 0, 0
+    speed, err, straight = {True: [], False: []}, {True: [], False: []}, 0
     for e in eps:
         for t in range(e.steps):
             o, nxt = e.obs[t], e.obs[t + 1]
@@ -70,20 +71,19 @@ def free_steps(policy, episodes: int, clearance: float, split: str) -> dict[str,
             real = o["mask"] > 0.5
             hum = o["humans"][real].astype(np.float64)
             gaps = np.hypot(hum[:, 0] - r[0], hum[:, 1] - r[1]) - hum[:, 4] - r[4]
-            n_steps += 1
-            if len(gaps) and gaps.min() <= clearance:
-                continue
+            free = not (len(gaps) and gaps.min() <= clearance)
             v = nxt["robot"][2:4].astype(np.float64)  # holonomic: the velocity of the action taken
             s = float(np.hypot(*v))
             a = _angle_deg(v, r[5:7] - r[0:2])
-            speed.append(s)
-            err.append(a)
-            straight += int(s >= cfg.robot_v_pref - 1e-6 and a <= HEADING_BIN_DEG + 1e-6)
-    n = len(speed)
-    return {"success": summary["success"], "extra_time": summary["extra_time"], "free_frac": n / n_steps,
-            "free_speed": float(np.mean(speed)) if n else float("nan"),
-            "free_heading_err_deg": float(np.mean(err)) if n else float("nan"),
-            "free_not_straight": 1.0 - straight / n if n else float("nan")}
+            speed[free].append(s)
+            err[free].append(a)
+            straight += int(free and s >= cfg.robot_v_pref - 1e-6 and a <= HEADING_BIN_DEG + 1e-6)
+    n, n_near = len(speed[True]), len(speed[False])
+    mean = lambda xs: float(np.mean(xs)) if xs else float("nan")  # noqa: E731
+    return {"success": summary["success"], "extra_time": summary["extra_time"], "free_frac": n / (n + n_near),
+            "free_speed": mean(speed[True]), "free_heading_err_deg": mean(err[True]),
+            "free_not_straight": 1.0 - straight / n if n else float("nan"),
+            "near_speed": mean(speed[False]), "near_heading_err_deg": mean(err[False])}
 
 
 def main() -> None:
@@ -104,17 +104,20 @@ def main() -> None:
         f = free_steps(policy, a.episodes, a.clearance, a.split)
         rows.append(f"| {label} | {w['event']} | {w['extra_time']:.2f} | {w['path_m']:.2f} | {w['heading_err_deg']:.1f} | "
                     f"{f['success']:.3f} | {f['extra_time']:.2f} | {f['free_frac']:.3f} | {f['free_speed']:.3f} | "
-                    f"{f['free_heading_err_deg']:.1f} | {f['free_not_straight']:.3f} |")
+                    f"{f['free_heading_err_deg']:.1f} | {f['free_not_straight']:.3f} | {f['near_speed']:.3f} | "
+                    f"{f['near_heading_err_deg']:.1f} |")
         print(rows[-1], flush=True)
     write_report(a.out, f"Driving where no human is in the way (empty world; free steps of {a.episodes} {a.split} episodes, "
                  f"clearance {a.clearance:g} m)", "benchmarks/results/training_scripts/free_space_probe.py", t0,
                  "Empty world: no humans, one deterministic episode; the straight run at v_pref has extra time -0.25 s and a "
                  "7.75 m path. Free steps: steps at which every human is more than the clearance away (surface to surface); "
                  "speed (m/s, v_pref = 1) and angle from the goal direction of the action taken, and the fraction of free steps "
-                 "that are not full speed within 22.5 degrees of the goal direction (`free_space_probe.py` docstring).",
+                 "that are not full speed within 22.5 degrees of the goal direction; near steps: the other steps "
+                 "(`free_space_probe.py` docstring).",
                  ["run", "empty world: event", "empty world: extra time (s)", "empty world: path (m)",
                   "empty world: heading error (deg)", "test: success", "test: extra time (s)", "free steps (fraction)",
-                  "free steps: speed (m/s)", "free steps: angle from goal (deg)", "free steps: not straight at full speed"], rows)
+                  "free steps: speed (m/s)", "free steps: angle from goal (deg)", "free steps: not straight at full speed",
+                  "near steps: speed (m/s)", "near steps: angle from goal (deg)"], rows)
 
 
 if __name__ == "__main__":
