@@ -351,7 +351,7 @@ def test_hand_written_gradients_equal_autograd(method):
         v, pred = f(robot, humans, mask)
         torch.testing.assert_close(v, value(robot[:, None], humans, mask)[:, 0])
         torch.testing.assert_close(pred, motion(robot, humans, mask)[0])
-        # every module parameter is optimised exactly once: stacked (a view) or its own first layer
+        # the first layers (per-graph shapes) are optimised as the modules' own parameters, the rest stacked
         own = {id(q) for q in f.optimizer_params()}
         assert {id(value.graph.f_r[0].weight), id(motion.graph.f_h[0].weight)} <= own
         assert len(f.per_graph) == 4 and len(f.stacked) == 11 - 2
