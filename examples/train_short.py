@@ -8,9 +8,10 @@ The defaults are far shorter than the paper's schedule (2000 IL demonstrations, 
 10000 RL episodes; ``crowdnav-train``'s defaults), so expect a weaker policy than the shipped
 one. Measured with the defaults (rgl-linear, seed 0; 12 minutes wall-clock on 2 cores with three
 training runs beside it): success 0.97, collision 0.02, extra time 3.84 s, average return 0.552
-on the first 100 test seeds, against the shipped seed 0's 0.98 / 0.00 / 2.58 s / 0.596. The RL exploration (epsilon 0.5 -> 0.1), the
-target-network copy and validation are spread over the short RL phase by the same proportions
-as the paper's (decay over 40 % of RL, a copy every 10 %, validation every 20 %).
+on the first 100 test seeds, against the shipped seed 0's 0.98 / 0.00 / 2.58 s / 0.596. The RL
+exploration (epsilon 0.5 -> 0.1), the target-network copy and validation are spread over the
+short RL phase by the same proportions as the paper's (decay over 40 % of RL, a copy every 10 %,
+validation every 20 %).
 
 The run folder holds ``config.json``, CSV logs (``il.csv``, ``episodes.csv``, ``val.csv``), the
 resumable ``last.pt`` and the best-validation policy ``best.safetensors``. Interrupt the script
