@@ -173,11 +173,8 @@ class FusedGraphs(nn.Module):
         return p[:k], p[k : 2 * k], p[2 * k], p[2 * k + 1 :]
 
     def _graph_grads(self, grads: list[torch.Tensor | list[torch.Tensor]]) -> None:
-        """Set ``.grad`` of the graph parameters from per-position gradients (as :meth:`_split`)."""
-        if self.num_graphs == 1:
-            for param, grad in zip(self.stacked, grads):
-                param.grad = grad.view(param.shape)
-            return
+        """Set ``.grad`` of the graph parameters from per-position gradients (as :meth:`_split`;
+        one graph's are (1, ...) and are viewed as its modules' own shapes)."""
         for (kind, i), grad in zip(self._layout, grads):
             if kind == "stacked":
                 self.stacked[i].grad = grad.view(self.stacked[i].shape)
