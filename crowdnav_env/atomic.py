@@ -17,18 +17,38 @@ import uuid
 from pathlib import Path
 from typing import IO, Callable, Iterator
 
-__all__ = ["atomic_write", "atomic_open", "temporary_name", "TMP_SUFFIX"]
+__all__ = ["atomic_write", "atomic_open", "atomic_path", "temporary_name", "TMP_SUFFIX"]
 
 #: Suffix of every temporary file; a folder can be swept of leftovers of killed writers with it.
 TMP_SUFFIX = ".tmp"
 
 
-def temporary_name(path: str | os.PathLike) -> Path:
-    """A hidden name beside ``path`` (``.episode.<pid>-<thread>-<random>.mp4.tmp`` for
-    ``episode.mp4``), unique per process, thread and call."""
+def temporary_name(path: str | os.PathLike, keep_suffix: bool = False) -> Path:
+    """A hidden name beside ``path``, unique per process, thread and call:
+    ``.episode.<pid>-<thread>-<random>.mp4.tmp`` for ``episode.mp4``, or with ``keep_suffix``
+    ``.episode.<pid>-<thread>-<random>.tmp.mp4`` (for writers that pick the format by suffix)."""
     path = Path(path)
     token = f"{os.getpid()}-{threading.get_ident()}-{uuid.uuid4().hex[:8]}"
-    return path.with_name(f".{path.stem}.{token}{path.suffix}{TMP_SUFFIX}")
+    tail = f"{TMP_SUFFIX}{path.suffix}" if keep_suffix else f"{path.suffix}{TMP_SUFFIX}"
+    return path.with_name(f".{path.stem}.{token}{tail}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path (with ``path``'s suffix) for a writer that takes a file name, e.g. a video
+    encoder; it replaces ``path`` when the block exits cleanly (after an fsync), and is removed on
+    an exception."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path, keep_suffix=True)
+    try:
+        yield tmp
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 @contextlib.contextmanager

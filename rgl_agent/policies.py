@@ -27,6 +27,7 @@ import numpy as np
 import pyrvo
 import torch
 from crowdnav_env import CrowdNavConfig
+from crowdnav_env.atomic import atomic_write
 from crowdnav_env.humans import preferred_velocity
 from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table, action_to_normalized
 from crowdnav_env.observation import observation_space as make_observation_space
@@ -177,7 +178,7 @@ class CrowdNavPolicy(BasePolicy):
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> None:
         """Write weights and metadata to one safetensors file, atomically (temp file + rename)."""
-        from safetensors.torch import save_file
+        from safetensors.torch import save as save_bytes
 
         path = Path(path)
         meta = {
@@ -195,15 +196,7 @@ class CrowdNavPolicy(BasePolicy):
         }
         tensors = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
         meta["sha256"] = _tensors_digest(tensors)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            save_file(tensors, str(tmp), metadata={_META_KEY: json.dumps(meta)})
-            with open(tmp, "rb") as f:  # the bytes reach the disk before the rename does
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        atomic_write(path, save_bytes(tensors, metadata={_META_KEY: json.dumps(meta)}))
 
     @classmethod
     def load(  # type: ignore[override]

@@ -2,9 +2,9 @@
 
     python -m rgl_agent.training.report evaluate POLICY.safetensors|orca [--margin M] --out result.json
     python -m rgl_agent.training.report plot RUN_DIR --out curves.png
-    python -m rgl_agent.training.report ship RUN_DIR [--test result.json] [--note TEXT]
+    python -m rgl_agent.training.report ship RUN_DIR --dest rgl_agent/pretrained [--test result.json] [--note TEXT]
 
-``ship`` copies the run's best-validation policy to ``rgl_agent/pretrained/<method>-seed<k>.safetensors``
+``ship`` copies the run's best-validation policy to ``DEST/<method>-seed<k>.safetensors``
 with ``<method>-seed<k>.json``: the full TrainConfig, the schedule actually run (episodes done,
 whether it was stopped early by a wall-clock budget), wall times, validation and test metrics.
 """
@@ -14,13 +14,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from crowdnav_env.atomic import atomic_write
 
 __all__ = ["evaluate_file", "plot_run", "ship_run", "main"]
 
@@ -32,41 +32,31 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def evaluate_file(policy_path: str, split: str = "test", margin: float = 0.0, num_envs: int = 100) -> dict[str, Any]:
-    import torch
-    from crowdnav_env import CrowdNavConfig, benchmark_seeds
+def evaluate_file(policy: str, split: str = "test", margin: float = 0.0, workers: int | None = None) -> dict[str, Any]:
+    """Test-set (or validation-set) metrics of a policy file or ``"orca"`` (safety ``margin`` in m),
+    computed by :func:`rgl_agent.evaluation.evaluate` in the policy's own env settings."""
+    from crowdnav_env import benchmark_seeds
 
-    from .rollout import evaluate
+    from ..evaluation import PolicySpec, evaluate
+    from ..policies import load_policy
 
-    torch.set_num_threads(1)
-    if policy_path == "orca":
-        from crowdnav_env.observation import observation_slots, observation_space
+    if policy == "orca":
+        from crowdnav_env import CrowdNavConfig
 
-        from crowdnav_env.gym_env import make_action_space
-
-        from ..policies import ORCAPolicy
-
-        cfg = CrowdNavConfig(action_type="continuous")
-        policy = ORCAPolicy(observation_space(cfg, observation_slots(cfg.human_num, 1)), make_action_space(cfg),
-                            config=cfg, safety_margin=margin)
-        method = "orca"
+        spec = PolicySpec("orca", policy_kwargs={"safety_margin": margin})
+        env = {**CrowdNavConfig().to_dict(), "action_type": "continuous"}
+        extra: dict[str, Any] = {"safety_margin": margin}
     else:
-        from ..policies import load_policy
-
-        policy = load_policy(policy_path)
-        cfg = policy.config
-        method = policy.method
+        loaded = load_policy(policy)
+        spec = PolicySpec(loaded.method, checkpoint=policy)
+        env = {**loaded.config.to_dict(), "action_type": "discrete"}
+        extra = {"planning": {"depth": loaded.planner.depth, "width": loaded.planner.width,
+                              "mask_terminal": loaded.planner.mask_terminal}}
     seeds = benchmark_seeds(split)
     t0 = time.perf_counter()
-    summary, _ = evaluate(policy, seeds, cfg, num_envs=num_envs)
-    out = {"method": method, "policy": policy_path, "split": split, "episodes": len(seeds),
-           "wall_s": time.perf_counter() - t0, **summary}
-    if method == "orca":
-        out["safety_margin"] = margin
-    else:
-        out["planning"] = {"depth": policy.planner.depth, "width": policy.planner.width,
-                           "mask_terminal": policy.planner.mask_terminal}
-    return out
+    summary = evaluate(spec, seeds, env, workers=workers).summary
+    return {"method": spec.method, "policy": policy, "split": split, "episodes": len(seeds),
+            "wall_s": time.perf_counter() - t0, **summary, **extra}
 
 
 def plot_run(run_dir: Path, out: Path, title: str | None = None) -> None:
@@ -125,16 +115,18 @@ def plot_run(run_dir: Path, out: Path, title: str | None = None) -> None:
     ax[1, 1].set_xlabel("RL episode (0 = after IL)")
     fig.suptitle(title or f"{cfg['method']} seed {cfg['seed']}")
     fig.tight_layout()
-    fig.savefig(out, dpi=90)
+    atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=90))
     plt.close(fig)
 
 
-def ship_run(run_dir: Path, test: Path | None = None, note: str = "", dest: Path | None = None) -> Path:
+def ship_run(run_dir: Path, test: Path | None, note: str, dest: Path) -> Path:
+    """Copy ``run_dir``'s best-validation policy into ``dest`` as ``<method>-seed<k>.safetensors``
+    with its ``.json`` record (see the module docstring)."""
     from .config import TrainConfig
 
     run_dir = Path(run_dir)
     cfg = TrainConfig.load(run_dir / "config.json")
-    dest = Path(dest) if dest is not None else Path(__file__).resolve().parent.parent / "pretrained"
+    dest = Path(dest)
     name = f"{cfg.method}-seed{cfg.seed}"
     timing = json.loads((run_dir / "timing.json").read_text()) if (run_dir / "timing.json").is_file() else {}
     val = _rows(run_dir / "val.csv")
@@ -167,67 +159,38 @@ def ship_run(run_dir: Path, test: Path | None = None, note: str = "", dest: Path
     }
     if test is not None:
         meta["test"] = json.loads(Path(test).read_text())
-    shutil.copyfile(run_dir / "best.safetensors", dest / f"{name}.safetensors")
-    (dest / f"{name}.json").write_text(json.dumps(meta, indent=2) + "\n")
+    atomic_write(dest / f"{name}.safetensors", (run_dir / "best.safetensors").read_bytes())
+    atomic_write(dest / f"{name}.json", json.dumps(meta, indent=2) + "\n")
     return dest / f"{name}.safetensors"
-
-
-PAPER_TABLE1 = {  # REFERENCE section 5: circle crossing, 5 humans, invisible robot, 500 test cases
-    "orca": ("0.43", "0.57", "2.93", "0.081", "0.604"),
-    "lm-sarl-linear": ("0.90 +- 0.02", "0.09 +- 0.02", "3.15 +- 0.24", "0.506 +- 0.018", "0.179"),
-    "rgl-linear": ("0.92 +- 0.02", "0.04 +- 0.03", "2.35 +- 0.13", "0.541 +- 0.014", "0.144"),
-    "mp-rgl-onestep": ("0.93 +- 0.02", "0.03 +- 0.02", "2.15 +- 0.13", "0.551 +- 0.025", "0.134"),
-    "mp-rgl-multistep": ("0.96 +- 0.02", "0.02 +- 0.01", "1.86 +- 0.07", "0.591 +- 0.009", "0.094"),
-}
-
-
-def table(results: list[Path]) -> str:
-    """Markdown rows: measured (this repo) beside the paper's Table 1, one row per result JSON."""
-    lines = ["| method | source | Success | Collision | Timeout | Extra Time (s) | Avg. Return | Max Diff. | discomfort /s |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for p in results:
-        r = json.loads(Path(p).read_text())
-        m = r["method"]
-        label = m + (f" (margin {r['safety_margin']})" if m == "orca" else "")
-        if m in PAPER_TABLE1 and not (m == "orca" and r.get("safety_margin", 0) != 0):
-            ps = PAPER_TABLE1[m]
-            lines.append(f"| {label} | paper | {ps[0]} | {ps[1]} | | {ps[2]} | {ps[3]} | {ps[4]} | |")
-        lines.append(f"| {label} | measured | {r['success']:.3f} | {r['collision']:.3f} | {r['timeout']:.3f} | "
-                     f"{r['extra_time']:.2f} | {r['avg_return']:.3f} | {r['max_diff']:.3f} | {r['discomfort_per_s']:.3f} |")
-    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m rgl_agent.training.report")
     sub = p.add_subparsers(dest="cmd", required=True)
-    e = sub.add_parser("evaluate")
-    e.add_argument("policy")
-    e.add_argument("--split", default="test")
-    e.add_argument("--margin", type=float, default=0.0)
-    e.add_argument("--num-envs", type=int, default=100)
-    e.add_argument("--out", required=True)
-    pl = sub.add_parser("plot")
-    pl.add_argument("run_dir")
-    pl.add_argument("--out", required=True)
-    pl.add_argument("--title", default=None)
-    s = sub.add_parser("ship")
-    s.add_argument("run_dir")
-    s.add_argument("--test", default=None)
-    s.add_argument("--note", default="")
-    tb = sub.add_parser("table")
-    tb.add_argument("results", nargs="+")
+    e = sub.add_parser("evaluate", help="test-set metrics of a policy file (or orca) as JSON")
+    e.add_argument("policy", help="a policy file saved by policy.save (e.g. a run's best.safetensors), or orca")
+    e.add_argument("--split", default="test", choices=["test", "val"], help="seed split (default test)")
+    e.add_argument("--margin", type=float, default=0.0, help="ORCA's safety margin in m (default 0)")
+    e.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    e.add_argument("--out", required=True, help="JSON file to write")
+    pl = sub.add_parser("plot", help="learning curves of a run folder as PNG")
+    pl.add_argument("run_dir", help="a crowdnav-train run folder")
+    pl.add_argument("--out", required=True, help="PNG file to write")
+    pl.add_argument("--title", default=None, help="figure title (default: method and seed)")
+    s = sub.add_parser("ship", help="copy a run's best checkpoint and its record into a pretrained folder")
+    s.add_argument("run_dir", help="a finished crowdnav-train run folder")
+    s.add_argument("--dest", required=True, help="folder to ship into (the repo's rgl_agent/pretrained to release it)")
+    s.add_argument("--test", default=None, help="the run's test result JSON (from evaluate) to include")
+    s.add_argument("--note", default="", help="free text kept in the record")
     a = p.parse_args(argv)
-    if a.cmd == "table":
-        print(table([Path(x) for x in a.results]), end="")
-        return 0
     if a.cmd == "evaluate":
-        r = evaluate_file(a.policy, a.split, a.margin, a.num_envs)
-        Path(a.out).write_text(json.dumps(r, indent=2) + "\n")
+        r = evaluate_file(a.policy, a.split, a.margin, a.workers)
+        atomic_write(a.out, json.dumps(r, indent=2) + "\n")
         print(json.dumps({k: r[k] for k in ("method", "success", "collision", "timeout", "extra_time", "avg_return", "max_diff", "wall_s")}))
     elif a.cmd == "plot":
         plot_run(Path(a.run_dir), Path(a.out), a.title)
     else:
-        print(ship_run(Path(a.run_dir), None if a.test is None else Path(a.test), a.note))
+        print(ship_run(Path(a.run_dir), None if a.test is None else Path(a.test), a.note, Path(a.dest)))
     return 0
 
 

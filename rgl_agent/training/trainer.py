@@ -551,7 +551,7 @@ class Trainer:
         seeds = benchmark_seeds("val")[: cfg.val_episodes]
         if self._val_envs is None:
             self._val_envs = make_envs(cfg.env, min(len(seeds), 100), action_type="discrete")
-        summary, _ = evaluate(self.policy, seeds, cfg.env, envs=self._val_envs, keep_obs=False)
+        summary = evaluate(self.policy, seeds, cfg.env, envs=self._val_envs)
         better = summary["avg_return"] > self.state["best_val"]
         if better:
             self.state["best_val"] = summary["avg_return"]

@@ -22,9 +22,11 @@ from typing import Sequence
 
 import numpy as np
 from crowdnav_env import ENV_IDS, CrowdNavConfig
+from crowdnav_env.atomic import atomic_write
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.kinematics import N_ACTIONS
 
+from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_file
 from .episode import Episode, plot_trajectory, run_episode
 from .frames import VALUE_KINDS, FrameRenderer, decision_figure
 from .overlays import Explanation
@@ -36,7 +38,7 @@ __all__ = ["main", "build_parser", "load_for_render", "make_env_for", "render_ep
 KINDS = ("video", "trajectory", "heatmap")
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(FileNotFoundError):
     """No weights for the requested policy; the message says what to do."""
 
 
@@ -46,58 +48,36 @@ def make_env_for(config: CrowdNavConfig) -> CrowdNavEnv:
     return CrowdNavEnv(**kwargs)
 
 
-def _load_pretrained(method: str, train_seed: int | None):
-    import rgl_agent
-
-    loader = getattr(rgl_agent, "load_pretrained", None)
-    if loader is None:
-        raise CheckpointError(
-            f"no shipped checkpoints in this install (rgl_agent.load_pretrained is missing), so there are no "
-            f"trained weights for {method!r}; pass --checkpoint PATH (a file saved by policy.save) or --untrained"
-        )
-    try:
-        return loader(method, seed=train_seed)
-    except (FileNotFoundError, KeyError, LookupError, ValueError) as exc:
-        which = f"{method!r}" + ("" if train_seed is None else f" (training seed {train_seed})")
-        raise CheckpointError(f"no shipped checkpoint for {which}: {exc}; pass --checkpoint PATH or --untrained") from exc
-
-
 def load_for_render(method: str, checkpoint: str | None = None, untrained: bool = False, train_seed: int | None = None,
                     env_id: str | None = None, policy_seed: int = 0):
-    """(policy, env) for ``method``: ``orca`` (no weights); a planning policy from ``checkpoint``,
-    with ``untrained`` weights (seeded by ``policy_seed``), or else from the shipped checkpoints
-    (``rgl_agent.load_pretrained(method, seed=train_seed)``, :class:`CheckpointError` when there is
-    none). The env has the policy's settings, with ``env_id``'s scenario if given."""
-    from rgl_agent import POLICY_NAMES, load_policy, make_policy
+    """(policy, env) for ``method``, resolved by :func:`rgl_agent.evaluation.resolve_policy`:
+    ``orca`` (no weights, the benchmark's continuous controller); a planning policy from
+    ``checkpoint``, with ``untrained`` weights (seeded by ``policy_seed``), or else from the shipped
+    checkpoint of ``train_seed`` (:class:`CheckpointError` when there is none). The env has the
+    policy's settings, with ``env_id``'s scenario if given."""
+    from rgl_agent import POLICY_NAMES
+
+    from ..evaluation import resolve_policy
 
     if method not in POLICY_NAMES:
         raise ValueError(f"unknown method {method!r}; valid are {list(POLICY_NAMES)}")
     if env_id is not None and env_id not in ENV_IDS:
         raise ValueError(f"unknown env {env_id!r}; valid are {list(ENV_IDS)}")
     scenario = {} if env_id is None else ENV_IDS[env_id]
-    if checkpoint is None and method == "orca" and not untrained:
-        import rgl_agent
-
-        if getattr(rgl_agent, "load_pretrained", None) is not None:  # the benchmark's ORCA (continuous)
-            policy = rgl_agent.load_pretrained("orca")
-            config = policy.config.replace(**scenario) if scenario else policy.config
-            return policy, make_env_for(config)
-    if checkpoint is None and (untrained or method == "orca"):
-        config = CrowdNavConfig().replace(**scenario)
-        env = make_env_for(config)
-        return make_policy(method, env.observation_space, env.action_space, config=config, seed=policy_seed), env
     if checkpoint is not None:
-        policy = load_policy(checkpoint)
-        if policy.method != method:
-            raise ValueError(f"{checkpoint} holds a {policy.method!r} policy, not {method!r}")
+        policy = resolve_policy(checkpoint, expect_method=method)
+    elif method == "orca":
+        policy = resolve_policy("orca")
+    elif untrained:
+        policy = resolve_policy(method, untrained=True, seed=policy_seed)
     else:
-        policy = _load_pretrained(method, train_seed)
+        try:
+            policy = resolve_policy(method, seed=train_seed)
+        except FileNotFoundError as exc:
+            which = f"{method!r}" + ("" if train_seed is None else f" (training seed {train_seed})")
+            raise CheckpointError(f"no shipped checkpoint for {which}: {exc}; pass --checkpoint PATH or --untrained") from exc
     config = policy.config.replace(**scenario) if scenario else policy.config
-    env = make_env_for(config)
-    if env.observation_space["humans"].shape != policy.observation_space["humans"].shape:
-        raise ValueError(f"the policy expects {policy.observation_space['humans'].shape[0]} human rows, the env has "
-                         f"{env.observation_space['humans'].shape[0]}")
-    return policy, env
+    return policy, make_env_for(config)
 
 
 def decision_values(policy, observation: dict, depth: int) -> tuple[np.ndarray, int]:
@@ -133,7 +113,7 @@ def render_episode(policy, env, seed: int | None, out: str | Path, kind: str = "
     if kind == "trajectory":
         fig = plot_trajectory(episode, config, every=every, title=f"{policy.method}, seed {seed}: {episode.outcome} "
                               f"at t = {episode.scenes[-1].time:.2f} s (labels: time in s)")
-        fig.savefig(out)
+        _save_figure(fig, out)
         return out
     renderer = FrameRenderer(config, size=size, heatmap=explainable, relation=explainable, attention=explainable,
                              predictions=explainable, values=values, relation_key=relation_key)
@@ -170,47 +150,60 @@ def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0
     fig.suptitle(f"{policy.method}, seed {seed}, t = {scene.time:.2f} s: the values of the 81 actions "
                  f"(red star: the action each depth chooses)", fontsize=10, y=0.97)
     out = Path(out)
-    fig.savefig(out)
+    _save_figure(fig, out)
     return out
+
+
+def _save_figure(fig, out: Path) -> None:
+    """``fig`` to ``out`` atomically, in the format its suffix names."""
+    fmt = out.suffix.lstrip(".").lower() or "png"
+    atomic_write(out, lambda f: fig.savefig(f, format=fmt))
 
 
 def build_parser() -> argparse.ArgumentParser:
     from rgl_agent import POLICY_NAMES
 
     parts = __doc__.split("\n\n")
-    p = argparse.ArgumentParser(prog="crowdnav-render", description=parts[0].replace("``", ""),
+    p = ArgumentParser(prog="crowdnav-render", description=parts[0].replace("``", ""),
                                 epilog=(parts[1] + "\n" + parts[2]).replace("::", ":"),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--method", required=True, choices=POLICY_NAMES)
-    p.add_argument("--seed", type=int, default=0, help="episode seed (env.reset(seed=...)); default 0")
+    p.add_argument("--method", required=True, choices=POLICY_NAMES, help="the policy to run")
+    p.add_argument("--seed", type=int_at_least(0), default=0, help="episode seed (env.reset(seed=...)); default 0")
     p.add_argument("--out", required=True, help="output file: .mp4 / .gif for videos, .png / .pdf / .svg for plots")
     p.add_argument("--kind", choices=KINDS, default=None,
                    help="video, trajectory or heatmap (default: video for .mp4/.gif, else trajectory)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--checkpoint", default=None, help="a policy file saved by policy.save (instead of the shipped one)")
     src.add_argument("--untrained", action="store_true", help="untrained weights (to try the tool; not a real policy)")
-    p.add_argument("--train-seed", type=int, default=None, help="which shipped checkpoint (load_pretrained's seed)")
+    p.add_argument("--train-seed", type=int_at_least(0), default=None, help="which shipped checkpoint (load_pretrained's seed)")
     p.add_argument("--env", default=None, choices=list(ENV_IDS), help="scenario (default: the policy's own)")
-    p.add_argument("--size", type=int, default=480, help="frame height in pixels (videos)")
+    p.add_argument("--size", type=int_at_least(64), default=480, help="frame height in pixels (videos)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default 1 / time_step)")
     p.add_argument("--values", choices=VALUE_KINDS, default="action",
                    help="heatmap values: one-step scores of all actions, or d-step values of the expanded ones")
     p.add_argument("--relation", choices=("relation", "motion_relation"), default="relation",
                    help="which relation matrix to draw: the value network's, or MP-RGL's motion network's")
     p.add_argument("--no-overlays", action="store_true", help="the scene only")
-    p.add_argument("--every", type=int, default=4, help="trajectory: draw positions every this many steps")
-    p.add_argument("--step", type=int, default=0, help="heatmap: the decision at this step of the episode")
-    p.add_argument("--depths", type=int, nargs="+", default=None, help="heatmap: one heatmap per planning depth, e.g. 1 2")
-    p.add_argument("--max-steps", type=int, default=None, help="stop the episode after this many steps")
+    p.add_argument("--every", type=int_at_least(1), default=4, help="trajectory: draw positions every this many steps")
+    p.add_argument("--step", type=int_at_least(0), default=0, help="heatmap: the decision at this step of the episode")
+    p.add_argument("--depths", type=int_at_least(1), nargs="+", default=None, help="heatmap: one heatmap per planning depth, e.g. 1 2")
+    p.add_argument("--max-steps", type=int_at_least(1), default=None, help="stop the episode after this many steps")
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _body(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    out = Path(args.out)
+    if args.fps is not None and not args.fps > 0:
+        raise CLIError(f"--fps must be > 0, got {args.fps}")
+    out = writable_file(args.out)
     kind = args.kind or ("video" if out.suffix.lower() in VIDEO_SUFFIXES else "trajectory")
+    if args.checkpoint is not None:
+        existing_file(args.checkpoint, "--checkpoint")
     try:
         policy, env = load_for_render(args.method, args.checkpoint, args.untrained, args.train_seed, args.env)
+    except ImportError as exc:
+        raise CLIError(str(exc)) from None
+    try:
         if kind == "heatmap":
             written = render_heatmap(policy, env, args.seed, out, step=args.step, depths=args.depths, values=args.values)
         else:
@@ -221,11 +214,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                          gif_fallback=True, relation_key=args.relation)
             for w in caught:
                 print(f"crowdnav-render: warning: {w.message}", file=sys.stderr)
-    except (CheckpointError, ImportError, ValueError, FileNotFoundError) as exc:
-        print(f"crowdnav-render: error: {exc}", file=sys.stderr)
-        return 2
+    except ImportError as exc:  # a missing optional dependency names its extra
+        raise CLIError(str(exc)) from None
     print(written)
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run("crowdnav-render", _body, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

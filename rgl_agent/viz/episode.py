@@ -1,8 +1,8 @@
 """Running one episode for a picture: the policy acts through ``predict`` (exactly as without
 any visualisation), and its :meth:`explain` output is recorded next to each scene.
 
-The env is used through its public API only (``reset``, ``step``, observations and ``info``);
-scenes are built from the observations. Nothing here changes the episode: ``explain`` only reads
+The env is used through its public API (``reset``, ``step``, observations and ``info``); scenes
+are built from the observations. Nothing here changes the episode: ``explain`` only reads
 the policy's networks (no RNG draws), and drawing happens on copies.
 """
 
@@ -63,27 +63,30 @@ class Episode:
 def run_episode(env, policy, seed: int | None = None, explain: bool = True, max_steps: int | None = None,
                 deterministic: bool = True) -> Episode:
     """Run ``policy`` in the Gymnasium ``env`` from ``reset(seed=seed)`` until the episode ends (or
-    ``max_steps`` steps). Actions come from ``policy.predict(obs, deterministic=...)``; with
-    ``explain`` and a policy that has ``explain(observation)``, its output for every decision is
-    kept as an :class:`Explanation`."""
-    obs, info = env.reset(seed=seed)
+    ``max_steps`` steps), through the project's one episode loop (:func:`rgl_agent.rollout.run_episodes`).
+    Actions come from ``policy.predict(obs, deterministic=...)``; with ``explain`` and a policy
+    that has ``explain(observation)``, its output for every decision is kept as an
+    :class:`Explanation`."""
+    from ..rollout import run_episodes
+
     ep = Episode(seed=seed)
-    ep.scenes.append(Scene.from_observation(obs, info.get("time", 0.0)))
-    ep.observations.append({k: np.array(v, copy=True) for k, v in obs.items()})
     can_explain = explain and callable(getattr(policy, "explain", None))
-    steps = 0
-    while max_steps is None or steps < max_steps:
-        action, _ = policy.predict(obs, deterministic=deterministic)
-        ep.explanations.append(Explanation.from_explain(policy.explain(obs)) if can_explain else None)
-        obs, reward, terminated, truncated, info = env.step(action)
-        steps += 1
+
+    def choose(slots, batch):
+        actions, _ = policy.predict(batch, deterministic=deterministic)
+        single = {k: v[0] for k, v in batch.items()}
+        ep.explanations.append(Explanation.from_explain(policy.explain(single)) if can_explain else None)
+        return [int(a) if np.ndim(a) == 0 else a for a in actions]
+
+    def observe(slot, env_, action, info):
         ep.actions.append(action)
-        ep.rewards.append(float(reward))
         ep.infos.append(dict(info))
-        ep.scenes.append(Scene.from_observation(obs, info["time"]))
-        ep.observations.append({k: np.array(v, copy=True) for k, v in obs.items()})
-        if terminated or truncated:
-            break
+
+    (rolled,) = run_episodes([env], [seed], choose, keep_obs=True, observe=observe, max_steps=max_steps)
+    ep.rewards = list(rolled.rewards)
+    ep.observations = [{k: np.array(v, copy=True) for k, v in o.items()} for o in rolled.obs]
+    times = [0.0] + [float(info["time"]) for info in ep.infos]
+    ep.scenes = [Scene.from_observation(o, t) for o, t in zip(rolled.obs, times)]
     return ep
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Iterable
 
 import numpy as np
+from crowdnav_env.atomic import atomic_path
 
 __all__ = ["save_video", "require_imageio", "require_ffmpeg", "has_mp4_encoder", "VIDEO_SUFFIXES"]
 
@@ -74,8 +75,7 @@ def save_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float
                 raise
             path, suffix = path.with_suffix(".gif"), ".gif"
             warnings.warn(f"{exc}; writing a GIF instead: {path}", stacklevel=2)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{suffix}")
-    try:
+    with atomic_path(path) as tmp:
         if suffix == ".mp4":
             h, w = shape[:2]
             if h % 2 or w % 2:  # yuv420p needs even sizes
@@ -86,8 +86,4 @@ def save_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float
                     writer.append_data(f)
         else:
             imageio.mimsave(tmp, frames, format="GIF", duration=1000.0 / fps, loop=0)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

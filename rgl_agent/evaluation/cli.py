@@ -1,0 +1,185 @@
+"""crowdnav-bench: ORCA, LM-SARL-Linear, RGL-Linear and MP-RGL on the paper's protocol (Table 1).
+
+By default every method runs from its shipped checkpoints (all shipped training seeds) on the 500
+test seeds of CrowdCircle-v0, and the table is written with the paper's numbers beside ours:
+
+    crowdnav-bench                                  # the default table
+    crowdnav-bench --methods orca mp-rgl-multistep --episodes 100
+    crowdnav-bench --human-num 10 --robot-visible --split val
+    crowdnav-bench --checkpoint mp-rgl-multistep=runs/x/best.safetensors
+
+Outputs, each written atomically under ``--out`` (default ``./crowdnav-results/table1``):
+``table.md`` (paper layout, ours beside the paper's), ``summary.json`` (per row and per training
+seed), ``episodes.csv`` and ``episodes.json`` (one record per episode), ``table.png`` (bar chart).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Sequence
+
+import crowdnav_env
+from crowdnav_env.atomic import atomic_write
+from crowdnav_env.config import CrowdNavConfig
+
+from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_dir
+from .evaluate import BACKENDS, evaluate_specs
+from .provenance import git_rev, machine_line
+from .resolve import PolicySpec
+from .table import aggregate, bar_chart_png, markdown_table, records_csv
+
+__all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "LEARNED", "ALL_METHODS", "DEFAULT_OUT"]
+
+LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+ALL_METHODS = ("orca",) + LEARNED
+ORCA_ENV = {"action_type": "continuous"}  # ORCA is a velocity controller
+DEFAULT_OUT = Path("crowdnav-results") / "table1"
+
+
+def pretrained_seeds(method: str) -> list[int]:
+    """Training seeds of the checkpoints shipped for ``method``."""
+    from rgl_agent.pretrained import available
+
+    seeds = available().get(method, [])
+    if not seeds:
+        raise FileNotFoundError(f"no pretrained checkpoint is shipped for {method!r}; train one with crowdnav-train")
+    return seeds
+
+
+def default_specs(methods: Sequence[str], checkpoints: dict[str, list[str]], train_seeds: list[int] | None,
+                  orca_margins: Sequence[float]) -> list[PolicySpec]:
+    """The rows to run: ORCA once per margin, each learned method once per checkpoint (its files
+    from ``checkpoints``, else the shipped ones of ``train_seeds``, default all shipped)."""
+    specs = []
+    for method in methods:
+        if method == "orca":
+            for margin in orca_margins:
+                label = "orca" if margin == 0 else f"orca (margin {margin:g})"
+                specs.append(PolicySpec("orca", label=label, policy_kwargs={"safety_margin": margin},
+                                        env_overrides=ORCA_ENV))
+        elif method in checkpoints:
+            specs.extend(PolicySpec(method, checkpoint=path, train_seed=k) for k, path in enumerate(checkpoints[method]))
+        else:
+            seeds = train_seeds if train_seeds is not None else pretrained_seeds(method)
+            specs.extend(PolicySpec(method, train_seed=s) for s in seeds)
+    return specs
+
+
+def _parse_set(items: Sequence[str]) -> dict[str, Any]:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise CLIError(f"--set expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
+
+
+def _parse_checkpoints(items: Sequence[str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = defaultdict(list)
+    for item in items:
+        if "=" not in item:
+            raise CLIError(f"--checkpoint expects METHOD=PATH, got {item!r}")
+        m, p = item.split("=", 1)
+        if m not in LEARNED:
+            raise CLIError(f"--checkpoint {item}: unknown method {m!r}; valid are {list(LEARNED)}")
+        out[m].append(str(existing_file(p, f"--checkpoint {m}=")))
+    return dict(out)
+
+
+def build_parser() -> ArgumentParser:
+    ap = ArgumentParser(prog="crowdnav-bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--env", default="CrowdCircle-v0", choices=sorted(crowdnav_env.ENV_IDS), help="registered env id")
+    ap.add_argument("--human-num", type=int_at_least(0), default=5, help="humans in the crowd (default 5)")
+    ap.add_argument("--robot-visible", action="store_true", help="humans see and avoid the robot")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="any other env setting (a CrowdNavConfig field), e.g. time_limit=40")
+    ap.add_argument("--split", default="test", choices=["test", "val"], help="seed split (default test: 500 seeds)")
+    ap.add_argument("--episodes", type=int_at_least(1), default=None, help="first N seeds of the split (default: all)")
+    ap.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS, metavar="METHOD",
+                    help=f"subset of {list(ALL_METHODS)}")
+    ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
+                    help="training seeds of the shipped checkpoints (default: all shipped)")
+    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD=PATH",
+                    help="evaluate these policy files instead of the shipped ones (repeat for several seeds)")
+    ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0, 0.2], help="ORCA safety margins (m) to report")
+    ap.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: all cores)")
+    ap.add_argument("--backend", default="local", choices=BACKENDS,
+                    help="local worker processes, or Ray tasks (pip install 'crowdnav-rgl[distributed]')")
+    ap.add_argument("--ray-address", default=None, help="with --backend ray: the cluster to join (default: a local one)")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def _body(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    env_kwargs = {**crowdnav_env.ENV_IDS[args.env], "human_num": args.human_num, "robot_visible": args.robot_visible,
+                  **_parse_set(args.set)}
+    config = CrowdNavConfig.from_kwargs(**env_kwargs)  # validates every setting before any work
+    seeds = crowdnav_env.benchmark_seeds(args.split)
+    if args.episodes is not None:
+        if args.episodes > len(seeds):
+            raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {args.split!r}, got {args.episodes}")
+        seeds = seeds[: args.episodes]
+    if any(m < 0 for m in args.orca_margins):
+        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
+    out = writable_dir(args.out)
+    specs = default_specs(args.methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs) * len(seeds), unit="ep", desc="crowdnav-bench")
+    t0 = time.perf_counter()
+    try:
+        evaluations = evaluate_specs(specs, env_kwargs, seeds, workers=args.workers, backend=args.backend,
+                                     progress=bar.update if bar else None, ray_address=args.ray_address)
+    finally:
+        if bar:
+            bar.close()
+    records = [r for e in evaluations for r in e.records]
+    summary = aggregate(records, config)
+    meta = {
+        "command": "crowdnav-bench " + " ".join(sys.argv[1:] if argv is None else argv),
+        "env_id": args.env,
+        "human_num": args.human_num,
+        "robot_visible": args.robot_visible,
+        "changed": sorted(_parse_set(args.set)),
+        "env_kwargs": env_kwargs,
+        "split": args.split,
+        "episodes": len(seeds),
+        "workers": args.workers or os.cpu_count(),
+        "backend": args.backend,
+        "wall_s": time.perf_counter() - t0,
+        "machine": machine_line(),
+        "git": git_rev(),
+        "date": time.strftime("%Y-%m-%d"),
+    }
+    atomic_write(out / "episodes.json", json.dumps(records, indent=1))
+    atomic_write(out / "episodes.csv", records_csv(records))
+    atomic_write(out / "summary.json", json.dumps({"meta": meta, "rows": summary}, indent=2))
+    try:
+        atomic_write(out / "table.png", bar_chart_png(summary, meta))
+    except ImportError:
+        print("crowdnav-bench: matplotlib is missing, no table.png (pip install 'crowdnav-rgl[render]')", file=sys.stderr)
+    table = markdown_table(summary, meta)
+    atomic_write(out / "table.md", table)  # last: its presence means the run completed
+    print(table)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run("crowdnav-bench", _body, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
