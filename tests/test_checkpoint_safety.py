@@ -413,9 +413,9 @@ def test_known_corrupt_training_checkpoint_error_does_not_name_the_file(tmp_path
 # ---------------------------------------------------------------------- benchmark tables
 @pytest.mark.parametrize("fail_at", ["fsync", "replace"])
 def test_benchmark_write_atomic_keeps_the_previous_table(tmp_path, monkeypatch, fail_at):
-    """benchmarks.common.write_atomic (used by run.py for table.md, summary.json, ...): a crash
-    before the rename leaves the previous table whole."""
-    from benchmarks.common import write_atomic
+    """crowdnav_env.atomic.atomic_write (used for table.md, summary.json, ...): a crash before the
+    rename leaves the previous table whole and no temporary file behind."""
+    from crowdnav_env.atomic import atomic_write as write_atomic
 
     table = tmp_path / "table.md"
     write_atomic(table, "| old | table |\n")
@@ -428,7 +428,7 @@ def test_benchmark_write_atomic_keeps_the_previous_table(tmp_path, monkeypatch, 
         write_atomic(table, "| new | table |\n" * 10_000)
     monkeypatch.undo()
     assert table.read_text() == "| old | table |\n"
-    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".md"] == ["table.md"]
+    assert [p.name for p in tmp_path.iterdir()] == ["table.md"]
 
 
 def test_benchmark_tables_survive_sigkill(tmp_path):
@@ -439,7 +439,7 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
     script = textwrap.dedent(
         f"""
         from pathlib import Path
-        from benchmarks.common import write_atomic
+        from crowdnav_env.atomic import atomic_write as write_atomic
         p = Path({str(table)!r})
         a, b = "a" * 1_000_000 + "\\n", "b" * 1_000_000 + "\\n"
         write_atomic(p, a)

@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import torch
 
-from benchmarks import soak
+SOAK = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
+
+
+def _load_soak():
+    """The script as a module, loaded by path (``benchmarks/`` is not a package)."""
+    spec = importlib.util.spec_from_file_location("soak_script", SOAK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_tiny_soak_run(tmp_path, capsys):
+    soak = _load_soak()
     threads = torch.get_num_threads()
     try:
         rc = soak.main(["--steps", "3000", "--decisions", "20", "--out", str(tmp_path)])

@@ -28,7 +28,7 @@ from crowdnav_env.atomic import atomic_write
 from crowdnav_env.config import CrowdNavConfig
 
 from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_dir
-from .evaluate import BACKENDS, evaluate_specs
+from .evaluate import BACKENDS, check_specs, evaluate_specs
 from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
@@ -134,6 +134,7 @@ def _body(argv: Sequence[str] | None) -> int:
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out)
     specs = default_specs(args.methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    check_specs(specs, env_kwargs)
     bar = None
     if not args.no_progress:
         from tqdm import tqdm

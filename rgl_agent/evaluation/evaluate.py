@@ -28,7 +28,7 @@ from crowdnav_env.metrics import summarize
 from ..rollout import greedy_chooser, run_episodes
 from .resolve import PolicySpec
 
-__all__ = ["Evaluation", "evaluate", "evaluate_specs", "env_settings_for", "CHUNK", "BACKENDS"]
+__all__ = ["Evaluation", "evaluate", "evaluate_specs", "check_specs", "env_settings_for", "CHUNK", "BACKENDS"]
 
 CHUNK = 25  # episodes stepped in lock step by one batched policy call
 BACKENDS = ("local", "ray")
@@ -108,6 +108,14 @@ def _run_tasks(tasks: list[tuple[PolicySpec, dict[str, Any], list[int]]], worker
     return results  # type: ignore[return-value]
 
 
+def check_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig) -> None:
+    """Build every spec once in this process: a bad method, setting or missing checkpoint raises
+    here, before any work is spread out."""
+    env_kwargs = env_settings_for(env)
+    for spec in specs:
+        spec.build(CrowdNavEnv(**{**env_kwargs, **spec.env_overrides}))
+
+
 def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig, seeds: Sequence[int],
                    workers: int | None = None, progress: Callable[[int], None] | None = None,
                    backend: str = "local", ray_address: str | None = None) -> list[Evaluation]:
@@ -127,8 +135,7 @@ def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNa
         raise ValueError("evaluate needs at least one seed")
     env_kwargs = env_settings_for(env)
     specs = list(specs)
-    for spec in specs:
-        spec.build(CrowdNavEnv(**{**env_kwargs, **spec.env_overrides}))
+    check_specs(specs, env_kwargs)
     seed_chunks = chunks(seeds)
     tasks = [(spec, env_kwargs, chunk) for spec in specs for chunk in seed_chunks]
     results = _run_tasks(tasks, workers, backend, progress, ray_address)

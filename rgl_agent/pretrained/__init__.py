@@ -8,6 +8,7 @@ TrainConfig, the schedule actually run, wall time, validation and test metrics).
 from __future__ import annotations
 
 import json
+import numbers
 import re
 from importlib import resources
 from pathlib import Path
@@ -64,10 +65,16 @@ def load_pretrained(name: str, seed: int | None = None, device: str = "cpu", obs
     policies act in ``Discrete(81)`` envs (``CrowdCircle-v0``) with the planning (d, w) they
     were trained with. ``observation_space``: the Dict space of the env the policy will act in,
     when its crowd size differs from the benchmark's 5 humans (the networks take any number of
-    humans; e.g. the PettingZoo env's, which adds the other robots). Unknown name -> ValueError;
-    checkpoint not shipped -> FileNotFoundError.
+    humans; e.g. the PettingZoo env's, which adds the other robots). Unknown name, a seed that
+    is not an int, or a seed for ``orca`` -> ValueError; checkpoint not shipped -> FileNotFoundError.
     """
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+            raise ValueError(f"seed must be an int (a training seed) or None, got {seed!r}")
+        seed = int(seed)
     if name == "orca":
+        if seed is not None:
+            raise ValueError(f"orca has no training seeds (it has no weights); got seed={seed!r}, pass none")
         from crowdnav_env import CrowdNavConfig
         from crowdnav_env.gym_env import make_action_space
         from crowdnav_env.observation import observation_slots

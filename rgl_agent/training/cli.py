@@ -14,6 +14,7 @@ import json
 import sys
 import typing
 
+from ..cli_common import ArgumentParser, CLIError, run, writable_dir
 from .config import METHODS, TrainConfig
 
 __all__ = ["main", "build_parser"]
@@ -24,8 +25,8 @@ def _parse_optional_int(s: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="crowdnav-train", description=__doc__.splitlines()[0])
-    p.add_argument("--method", required=True, choices=METHODS)
+    p = ArgumentParser(prog="crowdnav-train", description=__doc__.splitlines()[0])
+    p.add_argument("--method", required=True, choices=METHODS, help="the method to train")
     p.add_argument("--out", required=True, help="run folder (created; resumed if it holds the same run)")
     p.add_argument("--overwrite", action="store_true", help="delete the run folder's contents first")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -65,26 +66,35 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     if args.env:
         from crowdnav_env import CrowdNavConfig
 
-        d["env"] = CrowdNavConfig.from_kwargs(**json.loads(args.env))
+        try:
+            env = json.loads(args.env)
+        except json.JSONDecodeError as e:
+            raise CLIError(f"--env {args.env!r} is not valid JSON: {e}") from None
+        if not isinstance(env, dict):
+            raise CLIError(f"--env must be a JSON object of env settings, got {args.env!r}")
+        d["env"] = CrowdNavConfig.from_kwargs(**env)
     return TrainConfig(**d)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _body(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    from .trainer import RunFolderError, Trainer
+    from .trainer import Trainer
 
-    try:
-        config = config_from_args(args)
-        trainer = Trainer(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
-    except (ValueError, RunFolderError) as e:
-        print(f"crowdnav-train: error: {e}", file=sys.stderr)
-        return 2
+    config = config_from_args(args)
+    if args.stop_after_minutes is not None and not args.stop_after_minutes > 0:
+        raise CLIError(f"--stop-after-minutes must be > 0, got {args.stop_after_minutes}")
+    writable_dir(args.out)
+    trainer = Trainer(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
     trainer.learn(stop_after_s=None if args.stop_after_minutes is None else 60 * args.stop_after_minutes)
     report = trainer.timing_report()
     print(json.dumps({"out": args.out, "stopped_early": trainer.stopped_early,
                       "rl_episodes_done": trainer.state["rl_episodes"], "best_val_avg_return": trainer.state["best_val"],
                       "best_episode": trainer.state["best_episode"], "timing": report}, indent=2))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run("crowdnav-train", _body, argv)
 
 
 if __name__ == "__main__":
