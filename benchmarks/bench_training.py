@@ -1,6 +1,8 @@
 """Speed of the training loop: ms per update (batch 100) and episodes per second per phase.
 
-    python -m rgl_agent.training.bench [--updates 200] [--repeats 3] [--methods ...] [--value-frame] [--out benchmarks/results]
+    python benchmarks/bench_training.py [--updates 200] [--repeats 3] [--methods ...] [--value-frame] [--out DIR]
+
+Writes ``training_speed.json`` into ``--out`` (default: ``benchmarks/results`` beside this script).
 
 Per method, interleaved in one process (one torch thread), so that the ratios survive a noisy
 shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
@@ -26,12 +28,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .config import METHODS, TrainConfig
-from .memory import td_targets
-from .rollout import make_envs, planner_chooser, run_episodes
-from .trainer import Trainer
+from crowdnav_env.atomic import atomic_write
+from rgl_agent.rollout import make_envs, orca_chooser, planner_chooser, run_episodes
+from rgl_agent.training.config import METHODS, TrainConfig
+from rgl_agent.training.memory import td_targets
+from rgl_agent.training.trainer import Trainer
 
 __all__ = ["main"]
+
+#: Where the result goes unless ``--out`` says otherwise: this script's results folder.
+RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def _baseline_update(tr: Trainer, opt: torch.optim.Optimizer, g: torch.Generator, n: int) -> None:
@@ -79,8 +85,8 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
     cfg = TrainConfig(method=method, il_episodes=40, il_epochs=0, rl_episodes=0, val_episodes=0, num_envs=8)
     cur = Trainer(cfg, None, progress=False).learn()
     base = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
-    base_opt = torch.optim.Adam(list(base.value_net.parameters()) + (list(base.motion_net.parameters()) if base.motion_net else []),
-                                lr=1e-3, foreach=False)
+    base_params = list(base.value_net.parameters()) + (list(base.motion_net.parameters()) if base.motion_net else [])
+    base_opt = torch.optim.Adam(base_params, lr=1e-3, foreach=False)
     g = torch.Generator().manual_seed(0)
     _baseline_update(base, base_opt, g, 10)
     _current_update(cur, g, 10)
@@ -105,7 +111,8 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
         with torch.no_grad():
             eps = run_episodes(envs, seeds, planner_chooser(cur.policy, 0.3, rng), keep_obs=True)
         dt = time.perf_counter() - t
-        acting[f"envs_{n_envs}"] = {"episodes_per_s": len(eps) / dt, "ms_per_env_step": 1000 * dt / sum(e.steps for e in eps)}
+        acting[f"envs_{n_envs}"] = {"episodes_per_s": len(eps) / dt,
+                                    "ms_per_env_step": 1000 * dt / sum(e.steps for e in eps)}
     autograd = {"ms_per_update_fused_autograd": float(np.median(ta))} if ta else {}
     return {"ms_per_update_baseline": float(np.median(tb)), **autograd, "ms_per_update_current": float(np.median(tc)),
             "speedup": float(np.median(tb) / np.median(tc)), "acting_epsilon_0.3": acting,
@@ -140,8 +147,8 @@ def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     """ms per MP-RGL update from a run's ``last.pt`` (weights, Adam state, replay memory) with and
     without flushing denormals to zero; the optimiser state is reloaded before every measurement
     (a flushed step rewrites the denormal moments as zeros). Also counts the denormal entries."""
-    from .checkpoint import load_checkpoint
-    from .trainer import flush_denormals
+    from rgl_agent.training.checkpoint import load_checkpoint
+    from rgl_agent.training.trainer import flush_denormals
 
     ck = load_checkpoint(checkpoint)
     cfg = TrainConfig.from_dict(json.loads((checkpoint.parent / "config.json").read_text()))
@@ -170,8 +177,7 @@ def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
 
 
 def bench_demos(n: int = 40) -> float:
-    from ..policies import ORCAPolicy
-    from .rollout import orca_chooser
+    from rgl_agent.policies import ORCAPolicy
 
     cfg = TrainConfig()
     envs = make_envs(cfg.env, 4, action_type="continuous")
@@ -182,11 +188,12 @@ def bench_demos(n: int = 40) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m rgl_agent.training.bench")
+    p = argparse.ArgumentParser(prog="python benchmarks/bench_training.py",
+                                description=(__doc__ or "").split("\n\n")[0])
     p.add_argument("--updates", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--methods", nargs="*", default=list(METHODS))
-    p.add_argument("--out", default="benchmarks/results")
+    p.add_argument("--out", type=Path, default=RESULTS, help="folder of training_speed.json (default: %(default)s)")
     p.add_argument("--denormal-checkpoint", type=Path, default=None,
                    help="a run's last.pt: also measure updates from its Adam state with and without flushing denormals")
     p.add_argument("--value-frame", action="store_true",
@@ -218,15 +225,15 @@ def main(argv: list[str] | None = None) -> int:
         # with the collection worker (async_collection) acting overlaps the updates: the slower of the two counts
         u = ms["ms_per_update_current"] / 1000
         rl = 10_000 * max(100 * u, 1 / act)
-        proj["current_async_collection"] = {"il_s": proj["current"]["il_s"], "rl_s": rl, "total_min": (proj["current"]["il_s"] + rl) / 60}
+        proj["current_async_collection"] = {"il_s": proj["current"]["il_s"], "rl_s": rl,
+                                            "total_min": (proj["current"]["il_s"] + rl) / 60}
         res["paper_schedule_projection_mp_rgl_multistep"] = proj
     res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
                       "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
-                      "note": "shared machine: other users' processes were running; compare ratios, not absolute numbers"}
+                      "note": "shared machine: other users' processes were running; "
+                              "compare ratios, not absolute numbers"}
     res["wall_s"] = time.perf_counter() - t0
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "training_speed.json").write_text(json.dumps(res, indent=2) + "\n")
+    atomic_write(Path(a.out) / "training_speed.json", json.dumps(res, indent=2) + "\n")
     if "paper_schedule_projection_mp_rgl_multistep" in res:
         print(json.dumps(res["paper_schedule_projection_mp_rgl_multistep"], indent=2))
     return 0

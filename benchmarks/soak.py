@@ -13,10 +13,11 @@ observation is inside ``observation_space``; every episode ends (terminated or t
 warm-up episode of every setting, every 100k steps and at the end; the growth from the warm-up
 sample to the end must stay under ``--max-growth-mb`` (default 50 MB).
 
-Writes ``soak.md`` and ``soak.json`` under ``--out`` (atomically); exits 1 when a check fails.
+Writes ``soak.md`` and ``soak.json`` under ``--out`` (default: ``benchmarks/results`` beside this
+script; atomically); exits 1 when a check fails.
 
-    nice -n 10 python -m benchmarks.soak                # the full run (a few minutes)
-    python -m benchmarks.soak --steps 20000 --decisions 50 --out /tmp/soak   # a quick look
+    nice -n 10 python benchmarks/soak.py                # the full run (a few minutes)
+    python benchmarks/soak.py --steps 20000 --decisions 50 --out soak-quick   # a quick look
 """
 
 from __future__ import annotations
@@ -35,10 +36,9 @@ from typing import Any
 import numpy as np
 
 from crowdnav_env import ConfigError
+from crowdnav_env.atomic import atomic_write
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.parallel_env import CrowdNavParallelEnv
-
-from .common import git_rev, machine, write_atomic
 
 #: (label, kind, settings, share of the random-action steps)
 SETTINGS: list[tuple[str, str, dict[str, Any], float]] = [
@@ -52,6 +52,9 @@ SETTINGS: list[tuple[str, str, dict[str, Any], float]] = [
     ("circle, 0 humans, dt = 0.1 s", "gym", {"human_num": 0, "time_step": 0.1}, 0.10),
     ("PettingZoo, 3 robots, 5 humans, discrete", "parallel", {"robot_num": 3, "human_num": 5}, 0.20),
 ]
+
+#: Where soak.md / soak.json go unless ``--out`` says otherwise: this script's results folder.
+RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def rss_mb() -> float:
@@ -187,16 +190,16 @@ def policy_eval(name: str, decisions: int, tally: Tally, check_every: int) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.soak", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python benchmarks/soak.py", description=(__doc__ or "").split("\n\n")[0])
     p.add_argument("--steps", type=int, default=1_000_000, help="random-action env steps in all (default 1e6)")
     p.add_argument("--decisions", type=int, default=5000, help="decisions per policy in part 2 (default 5000)")
     p.add_argument("--max-growth-mb", type=float, default=50.0)
     p.add_argument("--check-space-every", type=int, default=97, help="observation_space.contains every this many steps")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch intra-op threads (default 1: on a shared CPU 2 threads made one MP-RGL decision 60x slower)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    p.add_argument("--out", type=Path, default=RESULTS, help="folder of soak.md and soak.json (default: %(default)s)")
     args = p.parse_args(argv)
-    command = "python -m benchmarks.soak " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+    command = "python benchmarks/soak.py " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
 
     t_start = time.perf_counter()
     cpu0 = time.process_time()
@@ -204,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import rgl_agent  # noqa: F401  (imported before the warm-up sample: ~200 MB of libraries, not growth)
+    from rgl_agent.evaluation.provenance import machine  # here, not at the top: rss_start is before torch
 
     torch.set_num_threads(args.torch_threads)
     rss_imported = rss_mb()
@@ -264,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError:
         load = (float("nan"),) * 3
     result = {
-        "command": command, "git": git_rev(), "machine": machine(),
+        "command": command, "git": _script_rev(), "machine": machine(),
         "load_average_at_end": [round(x, 2) for x in load], "torch_threads": args.torch_threads,
         "niceness": os.nice(0),
         "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(time.time() - duration)),
@@ -275,12 +279,23 @@ def main(argv: list[str] | None = None) -> int:
                       "growth_after_warmup": round(growth, 1), "max_growth_allowed": args.max_growth_mb, "samples": samples},
         "settings": per_setting, "policies": policies, "checks": checks, "passed": all(checks.values()),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_atomic(args.out / "soak.json", json.dumps(result, indent=2) + "\n")
-    write_atomic(args.out / "soak.md", markdown(result))
+    atomic_write(args.out / "soak.json", json.dumps(result, indent=2) + "\n")
+    atomic_write(args.out / "soak.md", markdown(result))
     print(f"{'PASSED' if result['passed'] else 'FAILED'}: {tally.steps} steps in {duration:.0f} s, "
           f"RSS {rss_start:.1f} -> {rss_warm:.1f} (warm) -> {rss_end:.1f} MB; written to {args.out}/soak.md", flush=True)
     return 0 if result["passed"] else 1
+
+
+def _script_rev() -> str:
+    """The commit of the checkout this script is in (not of the current folder)."""
+    from rgl_agent.evaluation.provenance import git_rev
+
+    cwd = os.getcwd()
+    os.chdir(RESULTS.parent)
+    try:
+        return git_rev()
+    finally:
+        os.chdir(cwd)
 
 
 def kwargs_of(env) -> dict[str, Any]:

@@ -6,7 +6,7 @@
 1. The paper's protocol (what ``crowdnav-bench`` runs on all 500 test seeds): greedy episodes on
    the first ``--episodes`` benchmark test seeds, batched across envs, summarised into Table 1's
    metrics (success, collision, extra time in s, average return) by
-   :func:`rgl_agent.training.evaluate`.
+   :func:`rgl_agent.evaluation.evaluate`.
 2. Stable-Baselines3: the same policy object goes into ``evaluate_policy`` over an SB3 VecEnv
    (:func:`crowdnav_env.vector.make_sb3_vec_env`), as any SB3 model would. The success rate
    comes from ``info["is_success"]`` through SB3's callback. The VecEnv seeds its envs
@@ -23,13 +23,13 @@ from stable_baselines3.common.evaluation import evaluate_policy
 import crowdnav_env
 import rgl_agent
 from crowdnav_env.vector import make_sb3_vec_env
-from rgl_agent.training import evaluate
+from rgl_agent.evaluation import evaluate
 
 
 def protocol_row(method: str, seed: int, episodes: int) -> str:
     """Table 1's metrics of one shipped checkpoint on the first ``episodes`` test seeds."""
     policy = rgl_agent.load_pretrained(method, seed=seed)
-    summary, _ = evaluate(policy, crowdnav_env.benchmark_seeds("test")[:episodes])
+    summary = evaluate(policy, crowdnav_env.benchmark_seeds("test")[:episodes]).summary
     return (f"{method:18s} seed {seed}: success {summary['success']:.3f}  collision {summary['collision']:.3f}  "
             f"extra time {summary['extra_time']:.2f} s  avg. return {summary['avg_return']:.3f}")
 

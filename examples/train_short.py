@@ -29,7 +29,8 @@ from pathlib import Path
 
 import crowdnav_env
 import rgl_agent
-from rgl_agent.training import METHODS, RunFolderError, Trainer, TrainConfig, evaluate
+from rgl_agent.evaluation import evaluate
+from rgl_agent.training import METHODS, RunFolderError, Trainer, TrainConfig
 
 
 def short_config(method: str, seed: int, il_episodes: int, il_epochs: int, rl_episodes: int,
@@ -45,7 +46,7 @@ def short_config(method: str, seed: int, il_episodes: int, il_epochs: int, rl_ep
 
 
 def report(name: str, policy, episodes: int) -> str:
-    s, _ = evaluate(policy, crowdnav_env.benchmark_seeds("test")[:episodes])
+    s = evaluate(policy, crowdnav_env.benchmark_seeds("test")[:episodes]).summary
     return (f"{name:36s} success {s['success']:.3f}  collision {s['collision']:.3f}  "
             f"extra time {s['extra_time']:.2f} s  avg. return {s['avg_return']:.3f}")
 

@@ -1,7 +1,7 @@
 """State features of the baselines: the robot-centric transform and the LM-SARL local map.
 
 Everything is vectorised in torch over a batch of states and over humans. A *state* here is the
-world-frame observation layout of ``crowdnav_env`` (REFERENCE section 4):
+world-frame observation layout of ``crowdnav_env`` (docs/env.md, "Observations"):
 
 - ``robot`` (B, 9): px, py (m), vx, vy (m/s), radius (m), gx, gy (m), v_pref (m/s), theta (rad);
 - ``humans`` (B, N, 5): px, py (m), vx, vy (m/s), radius (m);
@@ -77,7 +77,7 @@ def robot_frame_features(
 
 
 def robot_centric(robot: torch.Tensor, humans: torch.Tensor, unicycle: bool = False) -> torch.Tensor:
-    """The 13 features per (robot, human) pair, REFERENCE section 4 order: (B, N, 13)."""
+    """The 13 features per (robot, human) pair, in the order of docs/agents.md: (B, N, 13)."""
     self_feats, human_feats = robot_frame_features(robot, humans, unicycle)
     n = humans.shape[1]
     return torch.cat([self_feats[:, None, :].expand(-1, n, -1), human_feats], dim=-1)

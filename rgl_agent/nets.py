@@ -78,7 +78,7 @@ def _node_mask(mask: torch.Tensor) -> torch.Tensor:
 
 
 class RelationalGraph(nn.Module):
-    """The relational graph model of MP-RGL (paper section III-B, REFERENCE section 6).
+    """The relational graph model of MP-RGL (paper section III-B; docs/agents.md).
 
     X = [f_r(robot); f_h(humans)] (N + 1 nodes, x_dim features), relation matrix
     A = row-softmax(X W_a X^T) (embedded Gaussian; padded humans' columns excluded), then

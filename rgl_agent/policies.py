@@ -239,7 +239,7 @@ def _action_space_from_json(d: dict[str, Any]) -> spaces.Space:
 
 # ---------------------------------------------------------------------- ORCA
 class ORCAPolicy(CrowdNavPolicy):
-    """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (REFERENCE section 6).
+    """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (docs/agents.md, "ORCA").
 
     Every real human in the observation is an RVO2 agent with its observed velocity and zero
     preferred velocity (the robot cannot know their goals), max speed ``config.human_v_pref``;

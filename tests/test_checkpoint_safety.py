@@ -261,19 +261,18 @@ def test_file_of_another_config_loads_with_that_config(tmp_path):
 
 
 # ---------------------------------------------------------------------- atomic save
-def test_crash_inside_the_writer_keeps_the_previous_file(saved, monkeypatch):
+def test_crash_while_writing_keeps_the_previous_file(saved, monkeypatch):
     old = load_policy(saved)
-    import safetensors.torch as st
+    real_fsync = os.fsync
 
-    def crashing_writer(tensors, filename, metadata=None):
-        with open(filename, "wb") as f:  # half a file, then the crash
-            f.write(b"\x10\x00\x00\x00\x00\x00\x00\x00{\"trunc")
+    def crashing_fsync(fd):  # the bytes are in the temporary file, then the disk fills up
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(st, "save_file", crashing_writer)
+    monkeypatch.setattr(os, "fsync", crashing_fsync)
     with pytest.raises(OSError, match="simulated"):
         make(seed=99).save(saved)
     monkeypatch.undo()
+    assert os.fsync is real_fsync
     assert same_weights(load_policy(saved), old), "a failed save damaged the previous file"
     assert sorted(p.name for p in saved.parent.iterdir()) == [saved.name], "a failed save left its temporary file"
 

@@ -274,7 +274,7 @@ def test_cli_kinds(tmp_path):
 def test_cli_missing_checkpoint_is_a_clear_error(tmp_path, monkeypatch, capsys):
     import rgl_agent
 
-    def missing(name, seed=None, device="cpu"):
+    def missing(name, seed=None, **kwargs):
         raise FileNotFoundError(f"no pretrained checkpoint for {name!r}")
 
     monkeypatch.setattr(rgl_agent, "load_pretrained", missing, raising=False)
@@ -282,9 +282,7 @@ def test_cli_missing_checkpoint_is_a_clear_error(tmp_path, monkeypatch, capsys):
     assert render_main(["--method", "mp-rgl-multistep", "--seed", "1017", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "mp-rgl-multistep" in err and "--untrained" in err and "--checkpoint" in err and not out.exists()
-    monkeypatch.delattr(rgl_agent, "load_pretrained")
-    assert render_main(["--method", "rgl-linear", "--seed", "1", "--out", str(out)]) == 2
-    assert "load_pretrained" in capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_cli_loads_a_checkpoint_file(tmp_path):

@@ -274,7 +274,7 @@ def test_imitation_learning_beats_a_random_policy():
     cfg = TrainConfig(method="mp-rgl-onestep", seed=0, il_episodes=40, il_epochs=30, rl_episodes=0, val_episodes=0, num_envs=8)
     tr = Trainer(cfg, None, progress=False).learn()
     seeds = benchmark_seeds("val")[:20]
-    il, _ = evaluate(tr.policy, seeds, cfg.env, num_envs=20, keep_obs=False)
+    il = evaluate(tr.policy, seeds, cfg.env, num_envs=20)
     rng = np.random.default_rng(0)
     rand = summarize(run_episodes(make_envs(cfg.env, 20), seeds, lambda s, b: [int(a) for a in rng.integers(0, 81, len(s))],
                                   keep_obs=False), cfg.env)

@@ -13,9 +13,5 @@ TABLE1 = {
     "mp-rgl-multistep": {"success": (0.96, 0.02), "collision": (0.02, 0.01), "extra_time": (1.86, 0.07), "avg_return": (0.591, 0.009), "max_diff": (0.094, None)},
 }
 
-#: The ORCA robot with the RGL test script's default margin of 0.2 m, measured with the original
-#: code on its 500 test cases (not in the paper): 7 timeouts.
-ORCA_MARGIN_02 = {"success": (0.94, None), "collision": (0.05, None), "timeout": (0.014, None)}
-
 #: Planning budget: MP-RGL-Onestep checkpoints tested with d=2, w=2.
 PLANNING = {("mp-rgl-onestep", 1, 1): {"extra_time": 2.15, "avg_return": 0.551}, ("mp-rgl-onestep", 2, 2): {"extra_time": 2.06, "avg_return": 0.572}}

@@ -13,7 +13,7 @@ import numpy as np
 from crowdnav_env.config import CrowdNavConfig
 from crowdnav_env.metrics import SUMMARY_KEYS, summarize
 
-from .paper import ORCA_MARGIN_02, TABLE1
+from .paper import TABLE1
 
 __all__ = ["LABELS", "aggregate", "markdown_table", "bar_chart_png", "records_csv", "paper_row"]
 
@@ -49,7 +49,7 @@ def paper_row(row: str, meta: dict[str, Any]) -> dict[str, tuple]:
                      and not meta.get("robot_visible") and meta.get("split") == "test" and not meta.get("changed"))
     if not paper_setting:
         return {}
-    return TABLE1.get(row) or (ORCA_MARGIN_02 if row == "orca (margin 0.2)" else {})
+    return TABLE1.get(row, {})
 
 
 def _fmt(mean: float | None, std: float | None, n: int, digits: int) -> str:

@@ -1,6 +1,6 @@
 """The training settings: one typed, frozen, validated dataclass saved as JSON next to every run.
 
-Defaults are the paper's schedule (REFERENCE section 6, RGL's code where the paper is silent).
+Defaults are the paper's schedule (RGL's code where the paper is silent; see docs/training.md).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Where the extra time goes: successful test episodes of trained checkpoints, split into detour and
 slowness.
 
-    python benchmarks/results/training_scripts/extra_time_split.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] \
-        [--episodes 500] [--out benchmarks/results/ablation/extra_time_split.md]
+    python benchmarks/experiments/ablations/extra_time_split.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] \
+        [--episodes 500] [--out benchmarks/experiments/ablations/extra_time_split.md]
 
 For a successful episode with navigation time T (s) and robot path length L (m), the extra time
 T - T_min (T_min = 8 s: the 8 m start-goal distance at v_pref = 1 m/s) is split exactly into
@@ -23,20 +23,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, ".")
-sys.path.insert(0, str(Path(__file__).parent))
-from diagnostics import checkpoint_parser, parse_checkpoints, write_report
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from diagnostics import checkpoint_parser, greedy_episodes, parse_checkpoints, write_report  # noqa: E402
 
-from crowdnav_env import benchmark_seeds
-from crowdnav_env.metrics import minimum_time
-from rgl_agent.policies import load_policy
-from rgl_agent.training.rollout import evaluate
+from crowdnav_env import benchmark_seeds  # noqa: E402
+from crowdnav_env.metrics import minimum_time  # noqa: E402
+from rgl_agent.policies import load_policy  # noqa: E402
 
 
 def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
     policy = load_policy(path)
     cfg = policy.config
-    summary, eps = evaluate(policy, benchmark_seeds(seeds)[:episodes], cfg)
+    summary, eps = greedy_episodes(policy, benchmark_seeds(seeds)[:episodes], cfg)
     v, dt, t_min = cfg.robot_v_pref, cfg.time_step, minimum_time(cfg)
     ok = [e for e in eps if e.event == "success"]
     t = np.array([e.steps * dt for e in ok])
@@ -56,7 +54,8 @@ def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
     late = [e for e in eps if e.event == "timeout"]
     end_dist = [float(np.hypot(*(e.obs[-1]["robot"][:2] - e.obs[0]["robot"][5:7]))) for e in late]
     last = round(10.0 / dt)
-    end_speed = [float(np.hypot(*np.diff(np.stack([o["robot"][:2] for o in e.obs[-last - 1:]]), axis=0).T).mean() / dt) for e in late]
+    end_speed = [float(np.hypot(*np.diff(np.stack([o["robot"][:2] for o in e.obs[-last - 1:]]), axis=0).T).mean() / dt)
+                 for e in late]
     return {"success": summary["success"], "collision": summary["collision"], "extra_time": float(t.mean() - t_min),
             "first_half_s": half, "second_half_s": float(t.mean() - half),
             "detour_s": float((length.mean() - t_min * v) / v), "slowness_s": float(t.mean() - length.mean() / v),
@@ -66,24 +65,29 @@ def split(path: str, episodes: int, seeds: str = "test") -> dict[str, float]:
 
 
 def main() -> None:
-    ap = checkpoint_parser("benchmarks/results/ablation/extra_time_split.md")
+    ap = checkpoint_parser(__file__)
     a = ap.parse_args()
     torch.set_num_threads(1)
     rows = []
     t0 = time.time()
     for label, path in parse_checkpoints(ap, a.runs):
         r = split(path, a.episodes, a.split)
-        rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | {r['detour_s']:.2f} | "
-                    f"{r['slowness_s']:.2f} | {r['first_half_s']:.2f} | {r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | {r['stop_frac']:.3f} | "
-                    f"{r['timeout']:.3f} | {r['timeout_end_dist_m']:.2f} | {r['timeout_end_speed']:.2f} |")
+        rows.append(f"| {label} | {r['success']:.3f} | {r['collision']:.3f} | {r['extra_time']:.2f} | "
+                    f"{r['detour_s']:.2f} | {r['slowness_s']:.2f} | {r['first_half_s']:.2f} | "
+                    f"{r['second_half_s']:.2f} | {r['path_m']:.2f} | {r['slow_step_frac']:.3f} | "
+                    f"{r['stop_frac']:.3f} | {r['timeout']:.3f} | {r['timeout_end_dist_m']:.2f} | "
+                    f"{r['timeout_end_speed']:.2f} |")
         print(rows[-1], flush=True)
-    write_report(a.out, f"Where the extra time goes ({a.episodes} {a.split} seeds, successful episodes; and where the timeouts end)",
-                 "benchmarks/results/training_scripts/extra_time_split.py", t0,
-                 "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, slowness = time - path length / v_pref "
-                 "(`extra_time_split.py` docstring). First / second half: time until the robot first passes the midpoint of the "
-                 "start-goal line, and after it (4 s each at least).",
-                 ["run", "success", "collision", "extra time (s)", "detour (s)", "slowness (s)", "first half (s)", "second half (s)",
-                  "path (m)", "steps < 0.5 v_pref", "stop actions", "timeout", "timeouts: end distance to goal (m)",
+    write_report(a.out, f"Where the extra time goes ({a.episodes} {a.split} seeds, successful episodes; "
+                 "and where the timeouts end)",
+                 __file__, t0,
+                 "extra time = detour + slowness (exactly): detour = (path length - 8 m) / v_pref, "
+                 "slowness = time - path length / v_pref "
+                 "(`extra_time_split.py` docstring). First / second half: time until the robot first passes "
+                 "the midpoint of the start-goal line, and after it (4 s each at least).",
+                 ["run", "success", "collision", "extra time (s)", "detour (s)", "slowness (s)", "first half (s)",
+                  "second half (s)", "path (m)", "steps < 0.5 v_pref", "stop actions", "timeout",
+                  "timeouts: end distance to goal (m)",
                   "timeouts: speed, last 10 s (m/s)"], rows)
 
 

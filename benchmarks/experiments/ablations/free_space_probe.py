@@ -1,7 +1,7 @@
 """How well does a trained value network drive where no human is in the way? Two probes.
 
-    python benchmarks/results/training_scripts/free_space_probe.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] \
-        [--episodes 100] [--clearance 3.0] [--out benchmarks/results/ablation/free_space_probe.md]
+    python benchmarks/experiments/ablations/free_space_probe.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] \
+        [--episodes 100] [--clearance 3.0] [--out benchmarks/experiments/ablations/free_space_probe.md]
 
 1. Empty world: the benchmark's episode with no humans at all (``human_num=0``; the start (0, -4),
    the goal (0, 4), so one deterministic episode). The best policy drives straight at v_pref: 8 m
@@ -29,14 +29,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, ".")
-sys.path.insert(0, str(Path(__file__).parent))
-from diagnostics import checkpoint_parser, parse_checkpoints, write_report
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from diagnostics import checkpoint_parser, greedy_episodes, parse_checkpoints, write_report  # noqa: E402
 
-from crowdnav_env import benchmark_seeds
-from crowdnav_env.metrics import minimum_time
-from rgl_agent.policies import load_policy
-from rgl_agent.training.rollout import evaluate
+from crowdnav_env import benchmark_seeds  # noqa: E402
+from crowdnav_env.metrics import minimum_time  # noqa: E402
+from rgl_agent.policies import load_policy  # noqa: E402
 
 HEADING_BIN_DEG = 22.5  # 16 headings of the 81-action set
 
@@ -44,7 +42,7 @@ HEADING_BIN_DEG = 22.5  # 16 headings of the 81-action set
 def empty_world(policy) -> dict[str, float]:
     """One episode without humans: extra time (s), path length (m), mean heading error (deg)."""
     cfg = dataclasses.replace(policy.config, human_num=0)
-    summary, eps = evaluate(policy, benchmark_seeds("test")[:1], cfg, num_envs=1)
+    summary, eps = greedy_episodes(policy, benchmark_seeds("test")[:1], cfg, num_envs=1)
     e = eps[0]
     p = np.stack([o["robot"][:2] for o in e.obs]).astype(np.float64)
     goal = e.obs[0]["robot"][5:7].astype(np.float64)
@@ -62,7 +60,7 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 def free_steps(policy, episodes: int, clearance: float, split: str) -> dict[str, float]:
     cfg = policy.config
-    summary, eps = evaluate(policy, benchmark_seeds(split)[:episodes], cfg)
+    summary, eps = greedy_episodes(policy, benchmark_seeds(split)[:episodes], cfg)
     speed, err, straight = {True: [], False: []}, {True: [], False: []}, 0
     for e in eps:
         for t in range(e.steps):
@@ -87,9 +85,10 @@ def free_steps(policy, episodes: int, clearance: float, split: str) -> dict[str,
 
 
 def main() -> None:
-    ap = checkpoint_parser("benchmarks/results/ablation/free_space_probe.md")
+    ap = checkpoint_parser(__file__)
     ap.set_defaults(episodes=100)
-    ap.add_argument("--clearance", type=float, default=3.0, help="free step: every human farther than this (m, surface to surface)")
+    ap.add_argument("--clearance", type=float, default=3.0,
+                    help="free step: every human farther than this (m, surface to surface)")
     a = ap.parse_args()
     if not a.clearance > 0:
         ap.error(f"--clearance must be > 0 m, got {a.clearance}")
@@ -102,21 +101,24 @@ def main() -> None:
             ap.error(f"{label}: the probe reads the action from the robot's velocity (holonomic robots only)")
         w = empty_world(policy)
         f = free_steps(policy, a.episodes, a.clearance, a.split)
-        rows.append(f"| {label} | {w['event']} | {w['extra_time']:.2f} | {w['path_m']:.2f} | {w['heading_err_deg']:.1f} | "
+        rows.append(f"| {label} | {w['event']} | {w['extra_time']:.2f} | {w['path_m']:.2f} | "
+                    f"{w['heading_err_deg']:.1f} | "
                     f"{f['success']:.3f} | {f['extra_time']:.2f} | {f['free_frac']:.3f} | {f['free_speed']:.3f} | "
                     f"{f['free_heading_err_deg']:.1f} | {f['free_not_straight']:.3f} | {f['near_speed']:.3f} | "
                     f"{f['near_heading_err_deg']:.1f} |")
         print(rows[-1], flush=True)
-    write_report(a.out, f"Driving where no human is in the way (empty world; free steps of {a.episodes} {a.split} episodes, "
-                 f"clearance {a.clearance:g} m)", "benchmarks/results/training_scripts/free_space_probe.py", t0,
-                 "Empty world: no humans, one deterministic episode; the straight run at v_pref has extra time -0.25 s and a "
-                 "7.75 m path. Free steps: steps at which every human is more than the clearance away (surface to surface); "
-                 "speed (m/s, v_pref = 1) and angle from the goal direction of the action taken, and the fraction of free steps "
-                 "that are not full speed within 22.5 degrees of the goal direction; near steps: the other steps "
+    write_report(a.out, f"Driving where no human is in the way (empty world; free steps of {a.episodes} {a.split} "
+                 f"episodes, clearance {a.clearance:g} m)", __file__, t0,
+                 "Empty world: no humans, one deterministic episode; the straight run at v_pref has extra time -0.25 s "
+                 "and a 7.75 m path. Free steps: steps at which every human is more than the clearance away (surface "
+                 "to surface); speed (m/s, v_pref = 1) and angle from the goal direction of the action taken, and the "
+                 "fraction of free steps that are not full speed within 22.5 degrees of the goal direction; near "
+                 "steps: the other steps "
                  "(`free_space_probe.py` docstring).",
                  ["run", "empty world: event", "empty world: extra time (s)", "empty world: path (m)",
                   "empty world: heading error (deg)", "test: success", "test: extra time (s)", "free steps (fraction)",
-                  "free steps: speed (m/s)", "free steps: angle from goal (deg)", "free steps: not straight at full speed",
+                  "free steps: speed (m/s)", "free steps: angle from goal (deg)",
+                  "free steps: not straight at full speed",
                   "near steps: speed (m/s)", "near steps: angle from goal (deg)"], rows)
 
 

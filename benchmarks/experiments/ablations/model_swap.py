@@ -4,8 +4,8 @@ trained and shipped) or (b) linear propagation p + v dt (RGL-Linear's model), ea
 actions) and d = 2, w = 2. Also the predictors' one-step error on the humans' real next positions
 along the learned-model d = 2 episodes.
 
-    python benchmarks/results/training_scripts/model_swap.py LABEL=CHECKPOINT [...] [--episodes 500] \
-        [--split test] [--out benchmarks/results/ablation/model_swap.md]
+    python benchmarks/experiments/ablations/model_swap.py LABEL=CHECKPOINT [...] [--episodes 500] \
+        [--split test] [--out benchmarks/experiments/ablations/model_swap.md]
 
 Greedy actions, one process, torch threads 1. Diagnostic only: nothing here is shipped or tuned.
 """
@@ -16,14 +16,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, ".")
-sys.path.insert(0, str(Path(__file__).parent))
-from diagnostics import checkpoint_parser, parse_checkpoints, write_report
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from diagnostics import checkpoint_parser, greedy_episodes, parse_checkpoints, write_report  # noqa: E402
 
-from crowdnav_env import benchmark_seeds
-from rgl_agent.models import LinearModel
-from rgl_agent.policies import load_policy
-from rgl_agent.training.rollout import evaluate
+from crowdnav_env import benchmark_seeds  # noqa: E402
+from rgl_agent.models import LinearModel  # noqa: E402
+from rgl_agent.policies import load_policy  # noqa: E402
 
 
 def prediction_error(policy, episodes) -> dict[str, float]:
@@ -45,7 +43,7 @@ def prediction_error(policy, episodes) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = checkpoint_parser("benchmarks/results/ablation/model_swap.md", "LABEL=CHECKPOINT (MP-RGL checkpoints)")
+    ap = checkpoint_parser(__file__, "LABEL=CHECKPOINT (MP-RGL checkpoints)")
     a = ap.parse_args()
     torch.set_num_threads(1)
     seeds = benchmark_seeds(a.split)[:a.episodes]
@@ -60,7 +58,7 @@ def main() -> None:
             policy.planner.model = model
             for d, w in ((1, None), (2, 2)):
                 policy.set_planning(d, w)
-                s, eps = evaluate(policy, seeds, policy.config)
+                s, eps = greedy_episodes(policy, seeds, policy.config)
                 if model_name == "learned" and d == 2:
                     policy.planner.model = learned
                     err = prediction_error(policy, eps)
@@ -71,12 +69,14 @@ def main() -> None:
         rows.append(f"| {label} | one-step human position error (m), learned / linear | | | "
                     f"{err['learned']:.4f} / {err['linear']:.4f} | | | | |")
         print(rows[-1], flush=True)
-    write_report(a.out, f"MP-RGL with its learned motion model or with linear propagation ({a.episodes} {a.split} seeds)",
-                 "benchmarks/results/training_scripts/model_swap.py", t0,
+    write_report(a.out, f"MP-RGL with its learned motion model or with linear propagation ({a.episodes} {a.split} "
+                 "seeds)",
+                 __file__, t0,
                  "Same value network f_V in every row of a checkpoint; only the humans' predicted next states and the "
-                 "planning budget change. Error rows: mean distance (m) between predicted and real next human position, "
-                 "over every step of the learned-model d = 2 episodes.",
-                 ["checkpoint", "human model", "d", "w", "success", "collision", "timeout", "extra time (s)", "avg return"], rows)
+                 "planning budget change. Error rows: mean distance (m) between predicted and real next human "
+                 "position, over every step of the learned-model d = 2 episodes.",
+                 ["checkpoint", "human model", "d", "w", "success", "collision", "timeout", "extra time (s)",
+                  "avg return"], rows)
 
 
 if __name__ == "__main__":

@@ -1,12 +1,20 @@
-#!/bin/bash
-# usage: finish_full.sh METHOD SEED [NOTE] -- after a full-schedule run in runs/full/METHOD-seedSEED has
-# finished: test-set evaluation (500 test seeds, best-validation checkpoint), curves, logs, shipping
-source /work/venv/bin/activate
-cd /work/main
-m=$1; k=$2; run=runs/full/$m-seed$k; R=benchmarks/results
-mkdir -p $R/training_logs/$m-seed$k
-python -m rgl_agent.training.report evaluate $run/best.safetensors --out $R/training_test_$m-seed$k.json
-python -m rgl_agent.training.report plot $run --out $R/training_curves_$m-seed$k.png
-cp $run/episodes.csv $run/il.csv $run/val.csv $run/config.json $run/timing.json $R/training_logs/$m-seed$k/
-python -m rgl_agent.training.report ship $run --test $R/training_test_$m-seed$k.json --note "$3"
-echo "$(date -u +%T) finished $m seed $k" >> runs/full/stream.log
+#!/usr/bin/env bash
+# usage: benchmarks/experiments/full_schedule/finish.sh METHOD SEED [NOTE]
+# After a full-schedule run in runs/full/METHOD-seedSEED (train.sh) has finished, into this folder:
+# the test set (500 test seeds, best-validation checkpoint) as test/METHOD-seedSEED.json, the learning
+# curves as curves/METHOD-seedSEED.png and the run's logs in logs/METHOD-seedSEED/; then ships the
+# best checkpoint with its record (NOTE kept in it) into rgl_agent/pretrained.
+# Run it inside the environment where crowdnav-rgl is installed, from any folder: it works in the
+# repository root of the checkout it belongs to. Every file is written atomically (the logs are copied
+# to a temporary name, then renamed).
+set -euo pipefail
+if [ $# -lt 2 ]; then echo "usage: $0 METHOD SEED [NOTE]" >&2; exit 2; fi
+cd "$(dirname "$0")/../../.."
+m=$1; k=$2; name=$m-seed$k; run=runs/full/$name; R=benchmarks/experiments/full_schedule
+python -m rgl_agent.training.report evaluate "$run/best.safetensors" --out "$R/test/$name.json"
+python -m rgl_agent.training.report plot "$run" --out "$R/curves/$name.png"
+mkdir -p "$R/logs/$name"
+for f in episodes.csv il.csv val.csv config.json timing.json; do
+  cp "$run/$f" "$R/logs/$name/.$f.$$.tmp" && mv -f "$R/logs/$name/.$f.$$.tmp" "$R/logs/$name/$f"
+done
+python -m rgl_agent.training.report ship "$run" --dest rgl_agent/pretrained --test "$R/test/$name.json" --note "${3:-}"

@@ -2,29 +2,33 @@
 SB3 pipeline (``make_vec_env``, ``MultiInputPolicy``, ``Monitor``), then evaluated by the same
 runner as the table. It also shows the env working in a real SB3 pipeline.
 
-    python -m benchmarks.sb3_baseline --algo ppo --timesteps 200000 --seed 0
+    python benchmarks/experiments/sb3_ppo/sb3_baseline.py --algo ppo --timesteps 200000 --seed 0
 
 Writes ``model.zip`` (SB3's own format: load it only from a source you trust, it unpickles),
-``sb3.md`` and ``sb3.json`` under ``--out``.
+``sb3.md`` and ``sb3.json`` under ``--out``, each atomically (default: this script's folder,
+``benchmarks/experiments/sb3_ppo``, for PPO; ``benchmarks/experiments/sb3_dqn`` beside it for DQN).
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import crowdnav_env
+from crowdnav_env.atomic import atomic_path, atomic_write
 from crowdnav_env.config import CrowdNavConfig
+from rgl_agent.cli_common import ArgumentParser, int_at_least, run, writable_dir
+from rgl_agent.evaluation import PolicySpec, evaluate_specs
+from rgl_agent.evaluation.provenance import git_rev, machine_line
+from rgl_agent.evaluation.table import aggregate
 
-from .common import git_rev, machine_line, write_atomic
-from .run import aggregate
-from .runner import MethodSpec, evaluate_many
-
+HERE = Path(__file__).resolve().parent
+PROG = "python benchmarks/experiments/sb3_ppo/sb3_baseline.py"
 ALGOS = ("ppo", "dqn")
 
 
@@ -52,51 +56,67 @@ def train(algo: str, timesteps: int, seed: int, out: Path, n_envs: int) -> Path:
         kwargs.update(learning_starts=5000, exploration_fraction=0.3, buffer_size=100_000)
     model = _algo_class(algo)("MultiInputPolicy", env, **kwargs)
     model.learn(total_timesteps=timesteps, progress_bar=False)
-    out.mkdir(parents=True, exist_ok=True)
     path = out / "model.zip"
-    tmp = out / "model.tmp.zip"
-    model.save(tmp)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        model.save(tmp)
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def _body(argv: list[str] | None) -> int:
+    ap = ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n\n")[0])
     ap.add_argument("--algo", choices=ALGOS, default="ppo")
-    ap.add_argument("--timesteps", type=int, default=200_000)
+    ap.add_argument("--timesteps", type=int_at_least(1), default=200_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--workers", type=int, default=None)
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sb3"))
+    ap.add_argument("--n-envs", type=int_at_least(1), default=8)
+    ap.add_argument("--episodes", type=int_at_least(1), default=500)
+    ap.add_argument("--workers", type=int_at_least(1), default=None)
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"output folder (default: {HERE.parent}/sb3_ALGO, i.e. this folder for ppo)")
     args = ap.parse_args(argv)
-    if args.timesteps < 1:
-        raise SystemExit(f"sb3_baseline: --timesteps must be >= 1, got {args.timesteps}")
+    out = writable_dir(args.out if args.out is not None else HERE.parent / f"sb3_{args.algo}")
     t0 = time.perf_counter()
-    path = train(args.algo, args.timesteps, args.seed, args.out, args.n_envs)
+    path = train(args.algo, args.timesteps, args.seed, out, args.n_envs)
     train_s = time.perf_counter() - t0
     seeds = crowdnav_env.benchmark_seeds("test")[: args.episodes]
     label = f"sb3-{args.algo} (extra baseline)"
-    spec = MethodSpec(label, label=label, train_seed=args.seed, factory=functools.partial(load_sb3, args.algo, str(path)))
-    records = evaluate_many([spec], {}, seeds, workers=args.workers)
+    spec = PolicySpec(label, label=label, train_seed=args.seed,
+                      factory=functools.partial(load_sb3, args.algo, str(path)))
+    records = evaluate_specs([spec], {}, seeds, workers=args.workers)[0].records
     summary = aggregate(records, CrowdNavConfig())[label]
     m = summary["mean"]
-    command = "python -m benchmarks.sb3_baseline " + " ".join(sys.argv[1:] if argv is None else argv)
+    command = f"{PROG} " + " ".join(sys.argv[1:] if argv is None else argv)
     text = "\n".join([
         f"# Extra baseline: SB3 {args.algo.upper()} on CrowdCircle-v0 (not in the paper)",
         "",
         f"Command: `{command}`  ",
-        f"Machine: {machine_line()}; commit {git_rev()}; training {train_s:.0f} s for {args.timesteps} env steps; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
-        f"Default SB3 `MultiInputPolicy`, discrete actions, gamma = gamma_step = {CrowdNavConfig().gamma_step:.6f}; evaluated on {len(seeds)} test seeds.",
+        f"Machine: {machine_line()}; commit {_script_rev()}; training {train_s:.0f} s for {args.timesteps} env steps; "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"Default SB3 `MultiInputPolicy`, discrete actions, gamma = gamma_step = {CrowdNavConfig().gamma_step:.6f}; "
+        f"evaluated on {len(seeds)} test seeds.",
         "",
         "| method | success | collision | timeout | extra time (s) | avg. return | max diff |",
         "|---|---|---|---|---|---|---|",
-        f"| {label} | {m['success']:.3f} | {m['collision']:.3f} | {m['timeout']:.3f} | {m['extra_time']:.2f} | {m['avg_return']:.3f} | {m['max_diff']:.3f} |",
+        f"| {label} | {m['success']:.3f} | {m['collision']:.3f} | {m['timeout']:.3f} | {m['extra_time']:.2f} | "
+        f"{m['avg_return']:.3f} | {m['max_diff']:.3f} |",
     ]) + "\n"
-    write_atomic(args.out / "sb3.json", json.dumps({"command": command, "train_s": train_s, "summary": summary}, indent=2))
-    write_atomic(args.out / "sb3.md", text)
+    atomic_write(out / "sb3.json", json.dumps({"command": command, "train_s": train_s, "summary": summary}, indent=2))
+    atomic_write(out / "sb3.md", text)
     print(text)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(PROG, _body, argv)
+
+
+def _script_rev() -> str:
+    """The commit of the checkout this script is in (not of the current folder)."""
+    cwd = os.getcwd()
+    os.chdir(HERE)
+    try:
+        return git_rev()
+    finally:
+        os.chdir(cwd)
 
 
 if __name__ == "__main__":
