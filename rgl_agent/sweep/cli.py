@@ -10,8 +10,9 @@ Examples::
 ``crowdnav-train`` setting or ``env.<setting>``. ``--grid`` reads a JSON (or, with pyyaml, YAML)
 grid; command-line options override its entries. Each trial is a ``crowdnav-train`` run folder
 under ``--out``; re-running the same command skips finished trials and resumes the others.
-With ``--address`` every node must see ``--out`` (a shared file system). Exit status: 0 when every
-trial finished (and was evaluated, with the eval stage), 1 otherwise, 2 for a bad grid.
+With ``--address`` every node must see ``--out`` (a shared file system) and import this package.
+Exit status: 0 when every trial finished (and was evaluated, with the eval stage), 1 when a trial
+failed, was stopped by the budget or (eval stage) was not trained, 2 for a bad grid or no Ray.
 """
 
 from __future__ import annotations
@@ -143,9 +144,11 @@ def _print_summary(report: dict[str, Any], out: Path) -> int:
           + f" of {len(report['trials'])} trial(s); report in {out / 'sweep.json'}")
     for f in report["failed"]:
         print(f"crowdnav-sweep: FAILED {f['trial']} ({f['attempts']} attempt(s)): {f['error']}")
+    if counts.get("stopped"):
+        print(f"crowdnav-sweep: {counts['stopped']} trial(s) stopped by --stop-after-minutes; re-run to continue them")
     if report["table"] is not None:
         print((out / "table.md").read_text())
-    return 1 if report["failed"] else 0
+    return 1 if report["failed"] or counts.get("stopped") else 0
 
 
 if __name__ == "__main__":

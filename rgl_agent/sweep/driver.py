@@ -42,7 +42,7 @@ def run_sweep(grid: SweepGrid, out: str | Path, stage: str = "both", *, cpus_per
     if stage not in STAGES:
         raise ValueError(f"stage must be one of {list(STAGES)}, got {stage!r}")
     t0 = time.perf_counter()
-    out = Path(out)
+    out = Path(out).resolve()  # the Ray workers (on a cluster: other machines) get absolute run folders
     trials = grid.trials()
     folders = {t.name: out / t.name for t in trials}
     entries: dict[str, dict[str, Any]] = {

@@ -63,6 +63,15 @@ def test_json_grid_file_gives_the_same_trials_as_the_command_line(tmp_path):
     assert parse("--grid", str(path), "--seeds", "4").seeds == (4,)  # options override the file
 
 
+def test_yaml_grid_file_gives_the_same_trials_as_its_json_twin(tmp_path):
+    pytest.importorskip("yaml")
+    grid = {"methods": ["rgl-linear"], "seeds": [0, 1], "settings": {"rl_episodes": [20, 40], "env.human_num": 7}}
+    (tmp_path / "grid.json").write_text(json.dumps(grid))
+    (tmp_path / "grid.yml").write_text("methods: [rgl-linear]\nseeds: [0, 1]\nsettings:\n  rl_episodes: [20, 40]\n"
+                                       "  env.human_num: 7\n")
+    assert parse("--grid", str(tmp_path / "grid.yml")) == parse("--grid", str(tmp_path / "grid.json"))
+
+
 def test_an_int_for_a_float_setting_names_the_same_trial_as_the_float():
     assert parse("--methods", "rgl-linear", "--seeds", "0", "--set", "rl_lr=1").trials()[0].name == \
         parse("--methods", "rgl-linear", "--seeds", "0", "--set", "rl_lr=1.0").trials()[0].name
@@ -118,6 +127,7 @@ def test_importing_rgl_agent_never_imports_ray_and_a_missing_ray_names_the_distr
 # ---------------------------------------------------------------------------------------------- on a real local Ray
 @pytest.fixture(scope="module")
 def ray_local():
+    pytest.importorskip("ray", reason='the sweep tests need Ray: pip install "crowdnav-rgl[distributed]"')
     from rgl_agent.sweep.ray_backend import init_ray, require_ray
 
     ray = require_ray()
@@ -236,6 +246,14 @@ def test_a_trial_that_always_fails_is_retried_n_times_reported_and_exits_1(ray_l
     assert [(f["trial"], f["attempts"]) for f in report["failed"]] == [(trial.name, 3)]
     assert "holds a run with other settings" in report["failed"][0]["error"]
     assert report["table"] is None
+
+
+def test_eval_stage_reports_untrained_trials_as_not_trained_and_writes_no_table(ray_local, tmp_path):
+    grid = tiny_grid(methods=("rgl-linear",), seeds=(3,))
+    report = run_sweep(grid, tmp_path, "eval")
+    assert [(f["trial"], f["attempts"]) for f in report["failed"]] == [(grid.trials()[0].name, 0)]
+    assert report["failed"][0]["error"].startswith("not trained")
+    assert report["table"] is None and not (tmp_path / "table.md").exists()
 
 
 def test_ray_evaluation_equals_local_evaluation_record_for_record(sweep_2x2):
