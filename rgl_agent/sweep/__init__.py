@@ -3,7 +3,7 @@ run as a Ray task, the finished trials benchmarked and gathered into one table.
 
 The command is ``crowdnav-sweep`` (:mod:`rgl_agent.sweep.cli`). Importing this package does not
 import Ray; everything Ray-specific is in :mod:`rgl_agent.sweep.ray_backend` (``init_ray``,
-``run_trials``, ``evaluate_many_ray``), which needs ``pip install "crowdnav-rgl[distributed]"``.
+``run_trials``, ``run_chunks_on_ray``), which needs ``pip install "crowdnav-rgl[distributed]"``.
 """
 
 from __future__ import annotations

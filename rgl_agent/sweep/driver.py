@@ -37,7 +37,8 @@ def run_sweep(grid: SweepGrid, out: str | Path, stage: str = "both", *, cpus_per
     per trial its method, seed, settings, row label, training outcome and whether it was
     evaluated; ``failed``: (trial, error's last line, attempts) of every trial that failed or,
     in the eval stage, was not trained."""
-    from .ray_backend import evaluate_many_ray, run_trials
+    from ..evaluation import evaluate_specs
+    from .ray_backend import run_trials
 
     if stage not in STAGES:
         raise ValueError(f"stage must be one of {list(STAGES)}, got {stage!r}")
@@ -70,7 +71,8 @@ def run_sweep(grid: SweepGrid, out: str | Path, stage: str = "both", *, cpus_per
             if on_event:
                 on_event("eval", f"evaluating {len(finished)} trial(s)")
             results = evaluate_trials(finished, folders, grid.eval,
-                                      lambda specs, env, seeds: evaluate_many_ray(specs, env, seeds))
+                                      lambda specs, env, seeds: [r for e in evaluate_specs(specs, env, seeds, backend="ray")
+                                                                 for r in e.records])
             meta = default_meta(command, time.perf_counter() - t0, _ray_cpus())
             report["table"] = write_table(out, results, grid.eval, meta)
             for t in finished:

@@ -1,16 +1,14 @@
 """The sweep's eval stage: each trained trial's checkpoint on the benchmark seeds, gathered into
 the benchmark's table (one row per method and settings point, mean +- std over training seeds).
 
-Everything the sweep takes from the benchmark (the runner's method specs, chunks and per-chunk
-episodes; the table's aggregation and markdown) comes through :func:`_benchmark_api` alone.
-Nothing here imports ray: the function that evaluates is passed in.
+The evaluation and the table are the benchmark's own (:mod:`rgl_agent.evaluation`). Nothing here
+imports ray: the function that evaluates is passed in.
 """
 
 from __future__ import annotations
 
 import json
 import time
-import types
 from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +18,9 @@ import crowdnav_env
 from crowdnav_env.atomic import atomic_write
 from crowdnav_env.config import CrowdNavConfig
 
+from ..evaluation import PolicySpec
+from ..evaluation.provenance import git_rev, machine_line
+from ..evaluation.table import aggregate, markdown_table
 from .grid import EvalSettings, Trial
 
 __all__ = ["TABLE_FILES", "EvaluateFn", "default_meta", "evaluate_trials", "trial_spec", "write_table"]
@@ -31,23 +32,11 @@ EvaluateFn = Callable[[list, dict, list], list]
 TABLE_FILES = ("table.md", "table.json", "episodes.json")
 
 
-def _benchmark_api() -> types.SimpleNamespace:
-    """The benchmark runner's and table's functions the sweep uses (the one place that names
-    their module)."""
-    from benchmarks import common, run, runner
-
-    return types.SimpleNamespace(
-        MethodSpec=runner.MethodSpec, evaluate_many=runner.evaluate_many, build_policy=runner.build_policy,
-        chunks=runner._chunks, run_chunk=runner._run_chunk, aggregate=run.aggregate, markdown_table=run.markdown_table,
-        git_rev=common.git_rev, machine_line=common.machine_line,
-    )
-
-
 def trial_spec(trial: Trial, folder: Path, checkpoint: str):
     """The benchmark row source of a trained trial: its ``checkpoint`` ("best" or "final") policy
     file, labelled with the trial's row, with the trial's seed as the training seed."""
     path = Path(folder) / f"{checkpoint}.safetensors"
-    return _benchmark_api().MethodSpec(trial.method, label=trial.label, checkpoint=str(path), train_seed=trial.seed)
+    return PolicySpec(trial.method, label=trial.label, checkpoint=str(path), train_seed=trial.seed)
 
 
 def _env_key(trial: Trial) -> str:
@@ -89,15 +78,14 @@ def write_table(out: Path, results: list[tuple[dict[str, Any], list[dict[str, An
     """Write ``table.md`` (the benchmark's table, one section per env), ``table.json`` (per env:
     meta and rows) and ``episodes.json`` (every record) under ``out``, each atomically;
     returns the table.json content. ``meta`` holds command, wall_s, workers, machine, git, date."""
-    api = _benchmark_api()
     sections, tables, records_all = [], [], []
     for env_kwargs, records in results:
         config = CrowdNavConfig.from_kwargs(**env_kwargs)
-        summary = api.aggregate(records, config)
+        summary = aggregate(records, config)
         m = {**meta, "env_id": _env_id(config), "human_num": config.human_num, "robot_visible": config.robot_visible,
              "env_kwargs": env_kwargs, "split": settings.split, "checkpoint": settings.checkpoint,
              "episodes": len({r["seed"] for r in records})}
-        sections.append(api.markdown_table(summary, m))
+        sections.append(markdown_table(summary, m))
         tables.append({"meta": m, "rows": summary})
         records_all.extend(records)
     doc = {"tables": tables}
@@ -110,6 +98,5 @@ def write_table(out: Path, results: list[tuple[dict[str, Any], list[dict[str, An
 
 def default_meta(command: str, wall_s: float, workers: int) -> dict[str, Any]:
     """The table header's run facts (what :func:`write_table` needs besides the env)."""
-    api = _benchmark_api()
-    return {"command": command, "wall_s": wall_s, "workers": workers, "machine": api.machine_line(), "git": api.git_rev(),
-            "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    return {"command": command, "wall_s": wall_s, "workers": workers, "machine": machine_line(), "git": git_rev(),
+            "date": time.strftime("%Y-%m-%d")}

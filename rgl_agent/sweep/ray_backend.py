@@ -15,7 +15,7 @@ from typing import Any
 from .grid import Trial
 from .trial import TrainFn, error_line, is_finished, run_attempt, train_run_folder
 
-__all__ = ["RAY_MISSING", "TrialOutcome", "evaluate_many_ray", "init_ray", "require_ray", "run_trials"]
+__all__ = ["RAY_MISSING", "TrialOutcome", "run_chunks_on_ray", "init_ray", "require_ray", "run_trials"]
 
 RAY_MISSING = 'crowdnav-sweep needs Ray: pip install "crowdnav-rgl[distributed]"'
 
@@ -112,24 +112,16 @@ def run_trials(trials: list[Trial], folders: dict[str, Path], *, train_fn: Train
     return {t.name: outcomes[t.name] for t in trials}
 
 
-def evaluate_many_ray(specs: Iterable[Any], env_kwargs: dict[str, Any], seeds: list[int], cpus_per_task: float = 1.0,
-                      progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """The benchmark runner's ``evaluate_many`` with its chunks as Ray tasks: the same chunks of
-    the same seeds, run by the same chunk function, so the records equal the local pool's record
-    for record (except ``decision_ms_batched``, a wall-clock time), in (spec, seed) order.
-    Starts a local Ray instance if none is running. ``progress(n)``: n more episodes finished."""
-    from crowdnav_env.gym_env import CrowdNavEnv
-
-    from .evaluation import _benchmark_api
-
+def run_chunks_on_ray(run_chunk: Callable[..., list[dict[str, Any]]], tasks: list[tuple], *,
+                      progress: Callable[[int], None] | None = None, address: str | None = None,
+                      cpus_per_task: float = 1.0) -> list[list[dict[str, Any]]]:
+    """``run_chunk(*task)`` for every task as a Ray task, results in task order: the evaluation
+    backend of :func:`rgl_agent.evaluation.evaluate_specs` (same chunks, same chunk function as
+    the local pool, so the same records). Joins ``address`` or starts a local Ray instance if none
+    is running. ``progress(n)``: n more episodes finished (a task's third item is its seeds)."""
     ray = require_ray()
-    api = _benchmark_api()
-    specs = list(specs)
-    for spec in specs:  # fail fast, here, on a bad method or missing checkpoint (as evaluate_many does)
-        api.build_policy(spec, CrowdNavEnv(**{**env_kwargs, **spec.env_overrides}))
-    init_ray()
-    tasks = [(spec, env_kwargs, chunk) for spec in specs for chunk in api.chunks(list(seeds))]
-    remote = ray.remote(api.run_chunk).options(num_cpus=cpus_per_task)
+    init_ray(address)
+    remote = ray.remote(run_chunk).options(num_cpus=cpus_per_task)
     refs = [remote.remote(*t) for t in tasks]
     index = {ref: k for k, ref in enumerate(refs)}
     results: list[list[dict[str, Any]] | None] = [None] * len(refs)
@@ -140,4 +132,4 @@ def evaluate_many_ray(specs: Iterable[Any], env_kwargs: dict[str, Any], seeds: l
         results[k] = ray.get(done[0])
         if progress:
             progress(len(tasks[k][2]))
-    return [rec for chunk in results for rec in chunk]
+    return results  # type: ignore[return-value]

@@ -169,23 +169,24 @@ def test_tiny_2x2_sweep_trains_every_trial_and_writes_the_table(sweep_2x2):
 
 def test_gathered_table_equals_the_table_of_the_same_trials_trained_and_evaluated_by_hand(sweep_2x2, tmp_path):
     import crowdnav_env
-    from rgl_agent.sweep.evaluation import _benchmark_api
+    from rgl_agent.evaluation import PolicySpec, evaluate_specs
+    from rgl_agent.evaluation.table import aggregate, markdown_table
 
     grid, out, report, _ = sweep_2x2
-    api = _benchmark_api()
     specs = []
     for t in grid.trials():
         Trainer(t.config, tmp_path / t.name, progress=False).learn()
         assert (tmp_path / t.name / "final.safetensors").read_bytes() == (out / t.name / "final.safetensors").read_bytes()
-        specs.append(api.MethodSpec(t.method, label=t.label, checkpoint=str(tmp_path / t.name / "best.safetensors"),
-                                    train_seed=t.seed))
+        specs.append(PolicySpec(t.method, label=t.label, checkpoint=str(tmp_path / t.name / "best.safetensors"),
+                                train_seed=t.seed))
     env_kwargs = report["table"]["tables"][0]["meta"]["env_kwargs"]
-    records = api.evaluate_many(specs, env_kwargs, crowdnav_env.benchmark_seeds("val")[:3], workers=1)
-    by_hand = api.aggregate(records, crowdnav_env.CrowdNavConfig.from_kwargs(**env_kwargs))
+    evaluations = evaluate_specs(specs, env_kwargs, crowdnav_env.benchmark_seeds("val")[:3], workers=1)
+    records = [r for e in evaluations for r in e.records]
+    by_hand = aggregate(records, crowdnav_env.CrowdNavConfig.from_kwargs(**env_kwargs))
     assert json.dumps(by_hand, sort_keys=True) == json.dumps(report["table"]["tables"][0]["rows"], sort_keys=True)
     table_rows = [ln for ln in (out / "table.md").read_text().splitlines() if ln.startswith("| ")]
     meta = {**report["table"]["tables"][0]["meta"]}
-    assert [ln for ln in api.markdown_table(by_hand, meta).splitlines() if ln.startswith("| ")] == table_rows
+    assert [ln for ln in markdown_table(by_hand, meta).splitlines() if ln.startswith("| ")] == table_rows
 
 
 def test_rerun_skips_finished_trials_untouched_and_resumes_an_unfinished_one(sweep_2x2):
@@ -258,19 +259,17 @@ def test_eval_stage_reports_untrained_trials_as_not_trained_and_writes_no_table(
 
 def test_ray_evaluation_equals_local_evaluation_record_for_record(sweep_2x2):
     import crowdnav_env
-    from rgl_agent.sweep.evaluation import _benchmark_api
-    from rgl_agent.sweep.ray_backend import evaluate_many_ray
+    from rgl_agent.evaluation import PolicySpec, evaluate_specs
 
     grid, out, _, _ = sweep_2x2
-    api = _benchmark_api()
     trial = grid.trials()[0]
-    specs = [api.MethodSpec("orca", policy_kwargs={"safety_margin": 0.1}, env_overrides={"action_type": "continuous"}),
-             api.MethodSpec(trial.method, checkpoint=str(out / trial.name / "final.safetensors"), train_seed=trial.seed)]
+    specs = [PolicySpec("orca", policy_kwargs={"safety_margin": 0.1}, env_overrides={"action_type": "continuous"}),
+             PolicySpec(trial.method, checkpoint=str(out / trial.name / "final.safetensors"), train_seed=trial.seed)]
     env_kwargs = {"human_num": 5, "time_limit": 8.0}
     seeds = crowdnav_env.benchmark_seeds("val")[:30]  # two chunks of the runner (25 + 5)
     done = []
-    on_ray = evaluate_many_ray(specs, env_kwargs, seeds, progress=done.append)
-    local = api.evaluate_many(specs, env_kwargs, seeds, workers=1)
+    on_ray = [r for e in evaluate_specs(specs, env_kwargs, seeds, backend="ray", progress=done.append) for r in e.records]
+    local = [r for e in evaluate_specs(specs, env_kwargs, seeds, workers=1) for r in e.records]
     assert sorted(done) == [5, 5, 25, 25]
     strip = [{k: v for k, v in r.items() if k != "decision_ms_batched"} for r in on_ray]
     assert strip == [{k: v for k, v in r.items() if k != "decision_ms_batched"} for r in local]

@@ -1,7 +1,7 @@
 """Overhead of crowdnav-sweep: N tiny trials on a local Ray instance against the same trials run
 back to back by hand (``Trainer(config, folder).learn()`` in this process).
 
-    python -m benchmarks.experiments.sweep.overhead --trials 4 --cpus 2
+    python benchmarks/experiments/sweep/overhead.py --trials 4 --cpus 2
 
 Reports the ratio sweep wall time / (sum of hand times / cores used), with cores used =
 min(trials, Ray CPUs): 1.0 would be perfect scaling; above 1 is Ray's cost (start-up, worker
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         "ratio": (t2 - t1) / ideal, "ratio_with_init": (t2 - t0) / ideal,
         "trial_wall_s_in_ray": [report["trials"][t.name]["train"]["wall_s"] for t in trials],
         "loadavg_before": load0, "loadavg_after": os.getloadavg(), "cpu_count": os.cpu_count(),
-        "command": "python -m benchmarks.experiments.sweep.overhead " + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": "python benchmarks/experiments/sweep/overhead.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     md = "\n".join([
