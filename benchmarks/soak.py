@@ -43,7 +43,8 @@ from crowdnav_env.parallel_env import CrowdNavParallelEnv
 #: (label, kind, settings, share of the random-action steps)
 SETTINGS: list[tuple[str, str, dict[str, Any], float]] = [
     ("circle, 5 humans, discrete holonomic (benchmark)", "gym", {}, 0.30),
-    ("circle, 10 humans, continuous unicycle", "gym", {"human_num": 10, "action_type": "continuous", "kinematics": "unicycle"}, 0.15),
+    ("circle, 10 humans, continuous unicycle", "gym",
+     {"human_num": 10, "action_type": "continuous", "kinematics": "unicycle"}, 0.15),
     ("square, 8 humans, continuous holonomic, robot visible", "gym",
      {"scenario": "square_crossing", "human_num": 8, "action_type": "continuous", "robot_visible": True}, 0.15),
     ("circle, 6 nonstop randomised humans, decentralised ORCA, R = 6 m", "gym",
@@ -186,7 +187,8 @@ def policy_eval(name: str, decisions: int, tally: Tally, check_every: int) -> di
         if v - before.get(k, 0):
             counts[k] = v - before.get(k, 0)
     return {"policy": name, "decisions": done, "episodes": tally.episodes - episodes0, "events": counts,
-            "non_finite_actions": bad_actions, "wall_s": round(wall, 2), "ms_per_decision": round(1000 * wall / max(done, 1), 3)}
+            "non_finite_actions": bad_actions, "wall_s": round(wall, 2),
+            "ms_per_decision": round(1000 * wall / max(done, 1), 3)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -196,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-growth-mb", type=float, default=50.0)
     p.add_argument("--check-space-every", type=int, default=97, help="observation_space.contains every this many steps")
     p.add_argument("--torch-threads", type=int, default=1,
-                   help="torch intra-op threads (default 1: on a shared CPU 2 threads made one MP-RGL decision 60x slower)")
+                   help="torch intra-op threads (default 1: on a shared CPU 2 threads made one MP-RGL decision "
+                        "60x slower)")
     p.add_argument("--out", type=Path, default=RESULTS, help="folder of soak.md and soak.json (default: %(default)s)")
     args = p.parse_args(argv)
     command = "python benchmarks/soak.py " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
@@ -236,18 +239,22 @@ def main(argv: list[str] | None = None) -> int:
             run(env, seed, tally, label, args.check_space_every)
             seed += 1
             if tally.steps >= next_sample:
-                samples.append({"steps": tally.steps, "rss_mb": round(rss_mb(), 1), "t_s": round(time.perf_counter() - t_start, 1)})
+                samples.append({"steps": tally.steps, "rss_mb": round(rss_mb(), 1),
+                                "t_s": round(time.perf_counter() - t_start, 1)})
                 next_sample += 100_000
         wall = time.perf_counter() - t0
         per_setting.append({"setting": label, "kind": kind, "settings": kwargs_of(env), "steps": tally.steps - s0,
                             "episodes": tally.episodes - e0, "wall_s": round(wall, 2),
                             "steps_per_s": round((tally.steps - s0) / wall, 1)})
-        print(f"{label}: {tally.steps - s0} steps, {tally.episodes - e0} episodes, {(tally.steps - s0) / wall:.0f} steps/s, "
+        print(f"{label}: {tally.steps - s0} steps, {tally.episodes - e0} episodes, "
+              f"{(tally.steps - s0) / wall:.0f} steps/s, "
               f"RSS {rss_mb():.1f} MB", flush=True)
     random_steps = tally.steps
-    policies = [policy_eval(name, args.decisions, tally, args.check_space_every) for name in ("orca", "mp-rgl-multistep")]
+    policies = [policy_eval(name, args.decisions, tally, args.check_space_every)
+                for name in ("orca", "mp-rgl-multistep")]
     for r in policies:
-        print(f"policy {r['policy']}: {r['decisions']} decisions, {r['episodes']} episodes, {r['ms_per_decision']} ms/decision", flush=True)
+        print(f"policy {r['policy']}: {r['decisions']} decisions, {r['episodes']} episodes, "
+              f"{r['ms_per_decision']} ms/decision", flush=True)
     gc.collect()
     rss_end = rss_mb()
     samples.append({"steps": tally.steps, "rss_mb": round(rss_end, 1), "t_s": round(time.perf_counter() - t_start, 1)})
@@ -275,14 +282,17 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": round(duration, 1), "cpu_s": round(time.process_time() - cpu0, 1),
         "random_action_steps": random_steps, "total_env_steps": tally.steps, "episodes": tally.episodes,
         "events": tally.events, "failures": tally.failures, "failure_examples": tally.examples,
-        "memory_mb": {"start": round(rss_start, 1), "after_imports": round(rss_imported, 1), "after_warmup": round(rss_warm, 1), "end": round(rss_end, 1),
-                      "growth_after_warmup": round(growth, 1), "max_growth_allowed": args.max_growth_mb, "samples": samples},
+        "memory_mb": {"start": round(rss_start, 1), "after_imports": round(rss_imported, 1),
+                      "after_warmup": round(rss_warm, 1), "end": round(rss_end, 1),
+                      "growth_after_warmup": round(growth, 1), "max_growth_allowed": args.max_growth_mb,
+                      "samples": samples},
         "settings": per_setting, "policies": policies, "checks": checks, "passed": all(checks.values()),
     }
     atomic_write(args.out / "soak.json", json.dumps(result, indent=2) + "\n")
     atomic_write(args.out / "soak.md", markdown(result))
     print(f"{'PASSED' if result['passed'] else 'FAILED'}: {tally.steps} steps in {duration:.0f} s, "
-          f"RSS {rss_start:.1f} -> {rss_warm:.1f} (warm) -> {rss_end:.1f} MB; written to {args.out}/soak.md", flush=True)
+          f"RSS {rss_start:.1f} -> {rss_warm:.1f} (warm) -> {rss_end:.1f} MB; written to {args.out}/soak.md",
+          flush=True)
     return 0 if result["passed"] else 1
 
 
@@ -335,14 +345,18 @@ def markdown(r: dict[str, Any]) -> str:
         "|---:|---:|---:|",
     ]
     lines += [f"| {s['steps']:,} | {s['rss_mb']} | {s['t_s']} |" for s in mem["samples"]]
-    lines += ["", "## Random actions, per setting", "", "| setting | steps | episodes | steps/s |", "|---|---:|---:|---:|"]
-    lines += [f"| {s['setting']} | {s['steps']:,} | {s['episodes']:,} | {s['steps_per_s']:,.0f} |" for s in r["settings"]]
+    lines += ["", "## Random actions, per setting", "", "| setting | steps | episodes | steps/s |",
+              "|---|---:|---:|---:|"]
+    lines += [f"| {s['setting']} | {s['steps']:,} | {s['episodes']:,} | {s['steps_per_s']:,.0f} |"
+              for s in r["settings"]]
     lines += ["", "## Policy-driven evaluation (CrowdCircle-v0)", "",
               "| policy | decisions | episodes | outcomes | ms/decision |", "|---|---:|---:|---|---:|"]
     lines += [f"| {p['policy']} | {p['decisions']:,} | {p['episodes']} | "
-              f"{', '.join(f'{k} {v}' for k, v in sorted(p['events'].items()))} | {p['ms_per_decision']} |" for p in r["policies"]]
+              f"{', '.join(f'{k} {v}' for k, v in sorted(p['events'].items()))} | {p['ms_per_decision']} |"
+              for p in r["policies"]]
     lines += ["", "MP-RGL-Multistep is untrained (random weights): the point is stability, not success.", "",
-              "## Episode outcomes (all parts)", "", ", ".join(f"{k}: {v:,}" for k, v in sorted(r["events"].items())), ""]
+              "## Episode outcomes (all parts)", "", ", ".join(f"{k}: {v:,}" for k, v in sorted(r["events"].items())),
+              ""]
     fails = {k: v for k, v in r["failures"].items() if v}
     lines += ["## Failures", "", (", ".join(f"{k}: {v}" for k, v in fails.items()) if fails else "none"), ""]
     lines += [f"- {e}" for e in r["failure_examples"]]
