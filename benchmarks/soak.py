@@ -300,12 +300,7 @@ def _script_rev() -> str:
     """The commit of the checkout this script is in (not of the current folder)."""
     from rgl_agent.evaluation.provenance import git_rev
 
-    cwd = os.getcwd()
-    os.chdir(RESULTS.parent)
-    try:
-        return git_rev()
-    finally:
-        os.chdir(cwd)
+    return git_rev(RESULTS.parent)
 
 
 def kwargs_of(env) -> dict[str, Any]:

@@ -32,14 +32,15 @@ def machine_line() -> str:
     return f"{cpu_model()}, {os.cpu_count()} cores"
 
 
-def git_rev() -> str:
-    """Short hash of HEAD of the current folder's checkout, with "+dirty" when it has uncommitted
-    changes; "unknown" outside a git checkout."""
+def git_rev(path: str | os.PathLike | None = None) -> str:
+    """Short hash of HEAD of the checkout holding ``path`` (default: the current folder), with
+    "+dirty" when it has uncommitted changes; "unknown" outside a git checkout."""
+    folder = None if path is None else (Path(path) if Path(path).is_dir() else Path(path).parent)
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             check=True).stdout.strip()
+                             check=True, cwd=folder).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, check=True).stdout
+                               text=True, check=True, cwd=folder).stdout
         return rev + ("+dirty" if dirty.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

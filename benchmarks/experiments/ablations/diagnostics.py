@@ -5,7 +5,6 @@ Not a script: the scripts beside it import it by putting their own folder on ``s
 reports go beside them (this folder) unless ``--out`` says otherwise.
 """
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -70,14 +69,9 @@ def write_report(out: str | Path, title: str, script: str, t0: float, notes: str
     caller's ``__file__``, and this process's arguments), the machine, commit, time and seconds since
     ``t0``, ``notes``, and the table with ``columns`` and ``rows`` (each a finished ``| ... |`` line)."""
     cmd = f"python {relative(script)} " + " ".join(sys.argv[1:])
-    cwd = os.getcwd()
-    os.chdir(HERE)  # the commit of this checkout, wherever the script was started from
-    try:
-        rev = git_rev()
-    finally:
-        os.chdir(cwd)
+    rev = git_rev(HERE)  # the commit of this checkout, wherever the script was started from
     text = (f"# {title}\n\nCommand: `{cmd}`  \nMachine: {machine_line()}; commit {rev}; "
-            f"{time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC; {time.time() - t0:.0f} s.\n\n{notes}\n\n"
+            f"{time.strftime('%Y-%m-%d')}; {time.time() - t0:.0f} s.\n\n{notes}\n\n"
             "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n" + "\n".join(rows) + "\n")
     atomic_write(Path(out), text)
     print(out)

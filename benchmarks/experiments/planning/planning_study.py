@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -145,12 +144,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _script_rev() -> str:
     """The commit of the checkout this script is in (not of the current folder)."""
-    cwd = os.getcwd()
-    os.chdir(HERE)
-    try:
-        return git_rev()
-    finally:
-        os.chdir(cwd)
+    return git_rev(HERE)
 
 
 def _plot(rows: list[dict[str, Any]]) -> bytes:
