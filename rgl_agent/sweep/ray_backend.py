@@ -12,21 +12,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from crowdnav_env.optional import require
+
 from .grid import Trial
 from .trial import TrainFn, error_line, is_finished, run_attempt, train_run_folder
 
-__all__ = ["RAY_MISSING", "TrialOutcome", "run_chunks_on_ray", "init_ray", "require_ray", "run_trials"]
-
-RAY_MISSING = 'crowdnav-sweep needs Ray: pip install "crowdnav-rgl[distributed]"'
-
+__all__ = ["TrialOutcome", "run_chunks_on_ray", "init_ray", "require_ray", "run_trials"]
 
 def require_ray():
     """The ``ray`` module; ImportError naming the extra to install when it is missing."""
-    try:
-        import ray
-    except ImportError as e:
-        raise ImportError(f"{RAY_MISSING} ({e})") from None
-    return ray
+    return require("ray", "crowdnav-sweep (and crowdnav-bench --backend ray)", "distributed")
 
 
 def init_ray(address: str | None = None, num_cpus: int | None = None) -> bool:

@@ -13,6 +13,7 @@ from typing import Iterable
 
 import numpy as np
 from crowdnav_env.atomic import atomic_path
+from crowdnav_env.optional import require
 
 __all__ = ["save_video", "require_imageio", "require_ffmpeg", "has_mp4_encoder", "VIDEO_SUFFIXES"]
 
@@ -22,11 +23,7 @@ RENDER_EXTRA = "pip install 'crowdnav-rgl[render]'"
 
 
 def require_imageio():
-    try:
-        import imageio.v2 as imageio
-    except ImportError as exc:
-        raise ImportError(f"writing videos needs imageio: {RENDER_EXTRA} (or {VIDEO_EXTRA} for MP4)") from exc
-    return imageio
+    return require("imageio.v2", "writing videos", "render")
 
 
 def require_ffmpeg() -> str:

@@ -121,7 +121,7 @@ def test_importing_rgl_agent_never_imports_ray_and_a_missing_ray_names_the_distr
     )
     r = subprocess.run([sys.executable, "-c", code], check=False, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr
-    assert 'pip install "crowdnav-rgl[distributed]"' in r.stderr
+    assert "pip install 'crowdnav-rgl[distributed]'" in r.stderr
 
 
 # ---------------------------------------------------------------------------------------------- on a real local Ray

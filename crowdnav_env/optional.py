@@ -1,0 +1,18 @@
+"""Optional dependencies, imported when first needed: a missing one raises an ImportError that says
+what needs it and which extra of the package to install."""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+__all__ = ["require"]
+
+
+def require(module: str, needed_for: str, extra: str) -> ModuleType:
+    """``importlib.import_module(module)``, or ImportError: ``"<needed_for> needs <module>: pip
+    install 'crowdnav-rgl[<extra>]'"`` (with the original error)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ImportError(f"{needed_for} needs {module.split('.')[0]}: pip install 'crowdnav-rgl[{extra}]' ({exc})") from None
