@@ -29,7 +29,8 @@ from crowdnav_env.geometry import min_boundary_distance
 from crowdnav_env.reward import RewardFunction
 from torch import nn
 
-from .models import TransitionModel
+from .lean import lean_motion, lean_value, node_padding
+from .models import LearnedModel, TransitionModel
 
 __all__ = ["Planner", "PlanResult", "Expansion", "MAX_TREE_STATES"]
 
@@ -92,6 +93,10 @@ class Planner:
     chunk_graphs: the value network sees at most this many successor states per forward call
     (larger levels are split by node; measured ~1.6x faster than one huge call on CPU because
     the intermediates stay in cache). ``forward_calls`` counts the calls actually made.
+    reference: search with the modules' own ``forward`` under ``torch.no_grad`` (the original,
+    unoptimised path; the tests and the speed benchmark compare against it) instead of the lean
+    kernels of :mod:`rgl_agent.lean` under ``torch.inference_mode``. Both give the same actions;
+    values agree to float32 rounding. Can be overridden per call of :meth:`plan`.
     """
 
     def __init__(
@@ -105,6 +110,7 @@ class Planner:
         width: int | None = None,
         mask_terminal: bool = False,
         chunk_graphs: int = 2048,
+        reference: bool = False,
     ) -> None:
         self.value_net = value_net
         self.model = model
@@ -119,7 +125,12 @@ class Planner:
             raise ValueError(f"mask_terminal must be True or False, got {mask_terminal!r}")
         self.mask_terminal = mask_terminal
         self.chunk_graphs = int(chunk_graphs)
+        if not isinstance(reference, bool):
+            raise ValueError(f"reference must be True or False, got {reference!r}")
+        self.reference = reference
         self._calls = 0
+        self._lean_for: tuple[object, object] | None = None  # the modules the lean evaluators were built for
+        self._lean = (None, None)
 
     @property
     def n_actions(self) -> int:
@@ -172,7 +183,8 @@ class Planner:
         return self.reward_fn(min_dist, reached), (min_dist < 0.0) | reached
 
     def expand(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
-        """One-step look-ahead of M nodes: robot (M, 9), humans (M, N, 5), mask (M, N)."""
+        """One-step look-ahead of M nodes: robot (M, 9), humans (M, N, 5), mask (M, N), through
+        the modules' own ``forward`` (the reference path; autograd follows the caller's mode)."""
         next_humans = self.model.predict_humans(robot, humans, mask)
         next_robot, vel = self.model.step_robot(robot, self.actions)
         reward, done = self.rewards(robot, humans, mask, next_humans, vel)
@@ -181,17 +193,74 @@ class Planner:
         score = reward + self.gamma_step * self._bootstrap(values, done)
         return Expansion(reward, done, values, score, next_robot, next_humans)
 
-    def _values(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """V of successors robot (M, K, 9), humans (M, N, 5), mask (M, N) -> (M, K), chunked."""
+    def _lean_evaluators(self):
+        """(lean value, lean motion) evaluators for the current modules (either None where
+        :mod:`rgl_agent.lean` has none), rebuilt when ``value_net`` or the model changes."""
+        motion_net = self.model.network if isinstance(self.model, LearnedModel) else None
+        key = (self.value_net, motion_net)
+        if self._lean_for is None or self._lean_for[0] is not key[0] or self._lean_for[1] is not key[1]:
+            self._lean = (lean_value(self.value_net), lean_motion(motion_net))
+            self._lean_for = key
+        return self._lean
+
+    def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
+        """:meth:`expand` through the lean kernels; call under ``torch.inference_mode()``."""
+        value, motion = self._lean_evaluators()
+        pad = node_padding(mask) if value is not None or motion is not None else None
+        if motion is not None:
+            next_humans = motion(robot, humans, mask, pad)
+        else:
+            next_humans = self.model.predict_humans(robot, humans, mask)
+        next_robot, vel = self.model.step_robot(robot, self.actions)
+        if robot.device.type == "cpu":
+            reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None)
+        else:
+            reward, done = self.rewards(robot, humans, mask, next_humans, vel)
+        if value is not None:
+            values = self._values(next_robot, next_humans, pad, value)
+        else:
+            values = self._values(next_robot, next_humans, mask)
+        self._calls += self.model.network_calls
+        score = reward + self.gamma_step * self._bootstrap(values, done)
+        return Expansion(reward, done, values, score, next_robot, next_humans)
+
+    def _rewards_numpy(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor,
+                       vel: torch.Tensor, all_real: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`rewards` on the tensors' NumPy views (CPU only): the same geometry and reward
+        function, with NumPy's lower per-op cost on these (M, K, N) arrays. float32 throughout
+        (Python scalars do not widen NumPy arrays); the reward is exactly a float32 number (one
+        term is nonzero at a time), so the result equals the torch path's bit for bit."""
+        r, h, nh, v = robot.numpy(), humans.numpy(), next_humans.numpy(), vel.numpy()
+        dt = self.time_step
+        d = min_boundary_distance(
+            r[:, None, None, 0:2], v[:, :, None, :], r[:, None, None, 4],
+            h[:, None, :, 0:2], nh[:, None, :, 2:4], h[:, None, :, 4],
+            dt,
+        )  # (M, K, N)
+        if not all_real:
+            d = np.where((mask.numpy() > 0.5)[:, None, :], d, np.float32(np.inf))
+        min_dist = d.min(axis=-1) if d.shape[-1] else np.full(v.shape[:2], np.inf, dtype=np.float32)
+        gap = r[:, None, 0:2] + v * dt - r[:, None, 5:7]
+        reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < r[:, None, 4]
+        reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
+        return torch.from_numpy(reward), torch.from_numpy((min_dist < 0.0) | reached)
+
+    def _values(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor | None,
+                net=None) -> torch.Tensor:
+        """V of successors robot (M, K, 9), humans (M, N, 5) -> (M, K), chunked by node. ``mask``
+        (M, N) goes to ``net`` (default: the value module); a lean evaluator takes the node
+        padding of :func:`~rgl_agent.lean.node_padding` (M, 1, N + 1) or None instead."""
+        net = self.value_net if net is None else net
         m, k = robot.shape[:2]
         step = max(1, self.chunk_graphs // max(k, 1))
         if m <= step:
             self._calls += 1
-            return self.value_net(robot, humans, mask)
+            return net(robot, humans, mask)
         parts = []
         for i in range(0, m, step):
             self._calls += 1
-            parts.append(self.value_net(robot[i : i + step], humans[i : i + step], mask[i : i + step]))
+            part_mask = None if mask is None else mask[i : i + step]
+            parts.append(net(robot[i : i + step], humans[i : i + step], part_mask))
         return torch.cat(parts, dim=0)
 
     def _bootstrap(self, values: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
@@ -208,21 +277,24 @@ class Planner:
         return robot, humans, sel_mask, e.values.gather(1, top).reshape(-1)
 
     def _value_d(
-        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, v1: torch.Tensor, d: int, width: int
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, v1: torch.Tensor, d: int, width: int,
+        expand=None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """V^d of M nodes given their V^1 (M,). Returns (V^d (M,), the predicted humans (M, d-1,
-        N, 5) and actions (M, d-1) along each node's best continuation)."""
+        N, 5) and actions (M, d-1) along each node's best continuation). ``expand``: the
+        one-step look-ahead to use (default :meth:`expand`)."""
+        expand = self.expand if expand is None else expand
         m, n = humans.shape[:2]
         if d == 1:
             return v1, humans.new_zeros((m, 0, n, humans.shape[-1])), torch.zeros((m, 0), dtype=torch.long)
-        e = self.expand(robot, humans, mask)
+        e = expand(robot, humans, mask)
         if d == 2:  # the max over the top-w one-step scores is the max over all of them
             best, idx = e.score.max(dim=1)
             path_h, path_a = e.next_humans[:, None], idx[:, None]
         else:
             _, top = e.score.topk(width, dim=1)  # (M, w)
             c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
-            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d - 1, width)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d - 1, width, expand)
             vd = vd.view(m, width)
             q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
             best, j = q.max(dim=1)
@@ -239,15 +311,27 @@ class Planner:
         mask: torch.Tensor,
         depth: int | None = None,
         width: int | None = None,
+        reference: bool | None = None,
     ) -> PlanResult:
         """Choose an action for each of B states: robot (B, 9), humans (B, N, 5), mask (B, N).
 
-        ``depth`` / ``width`` override the planner's settings for this call."""
+        ``depth`` / ``width`` / ``reference`` override the planner's settings for this call.
+        The lean path (``reference`` False) runs under ``torch.inference_mode``: its tensors
+        cannot enter autograd (the planner never needs gradients)."""
         d, w = self._check(self.depth if depth is None else depth, self.width if width is None else width)
+        reference = self.reference if reference is None else reference
+        if not isinstance(reference, bool):
+            raise ValueError(f"reference must be True or False, got {reference!r}")
+        if reference:
+            return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
+        with torch.inference_mode():
+            return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean)
+
+    def _search(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, d: int, w: int,
+                expand) -> PlanResult:
         self._calls = 0
-        robot, humans, mask = robot.float(), humans.float(), mask.float()
         b = robot.shape[0]
-        e = self.expand(robot, humans, mask)
+        e = expand(robot, humans, mask)
         if d == 1:
             action = e.score.argmax(dim=1)
             planned = e.score
@@ -255,7 +339,7 @@ class Planner:
         else:
             _, top = e.score.topk(w, dim=1)  # (B, w)
             c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
-            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d, w)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d, w, expand)
             vd = vd.view(b, w)
             q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
             j = q.argmax(dim=1)
