@@ -1,20 +1,35 @@
-"""Env speed: single-env steps per second under random actions, against a pyrvo-only floor.
+"""Env speed: steps per second of one env under random actions, against a bare pyrvo floor.
 
-The floor is the least work any faithful simulator of these humans does per step (REFERENCE
-section 2): for every human write position, velocity and preferred velocity into RVO2, run
-``do_step``, read the new velocity back, and integrate p += v dt. It runs in the same process,
-interleaved with the env runs, so the ratio is robust to a noisy machine.
+The floor is the least work any simulator of these ORCA humans does per step: one
+``pyrvo.RVOSimulator`` with the same N humans (the env's ORCA parameters), and per step: set every
+human's preferred velocity (towards its goal), ``do_step``, read every velocity back, integrate
+p += v dt in NumPy. "With resets" the floor also starts a new episode (a new simulator with the
+humans at their spawn positions; no sampling) at the env's own episode cadence, i.e. after the
+mean episode length the env run had with the same N and action type.
 
-Usage: python -m benchmarks.bench_env [--steps 20000] [--repeats 5] [--out benchmarks/results]
+Measured, in one process, for N = 5, 10, 20 humans, for discrete (``Discrete(81)``) and
+continuous (``Box(2,)``) random actions, through ``gym.make("CrowdCircle-v0")`` (its default
+wrappers) and the bare ``CrowdNavEnv``:
+
+- step only: mean time of ``env.step`` (resets excluded), and its ratio to the floor's step;
+- with resets: steps per second including ``env.reset``, and the ratio of time per step to the
+  floor-with-resets' time per step.
+
+Every configuration runs ``--repeats`` times, interleaved (floor, envs, floor, ...), and the best
+run is kept: on a shared machine the ratios are the headline, not the absolute numbers.
+
+    python -m benchmarks.bench_env [--steps 2000] [--repeats 3] [--humans 5 10 20]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -22,47 +37,64 @@ import pyrvo
 
 import crowdnav_env  # noqa: F401  (registers the ids)
 from crowdnav_env import CrowdNavConfig
+from crowdnav_env.atomic import atomic_write
+from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.scenarios import spawn
 
-from .common import git_rev, machine, write_atomic
+from .common import git_rev, machine
+
+ACTION_TYPES = ("discrete", "continuous")
+FRONTS = ("gym.make", "CrowdNavEnv")
 
 
-def floor_steps_per_second(human_num: int, steps: int, seed: int = 0) -> float:
-    """Bare pyrvo loop over the same humans (one RVO2 simulation, ORCA parameters of the env)."""
+def _floor_sim(cfg: CrowdNavConfig, positions: np.ndarray, radius: float, max_speed: float) -> pyrvo.RVOSimulator:
+    o = cfg.orca
+    params = (o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst)
+    sim = pyrvo.RVOSimulator(cfg.time_step, *params, radius, max_speed)
+    for p in positions.tolist():
+        sim.add_agent(tuple(p), *params, radius, max_speed)
+    return sim
+
+
+def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int = 0) -> float:
+    """Seconds per step of the bare pyrvo loop; ``episode_steps``: start a new episode (new
+    simulator, humans back at their spawn) every that many steps on average (None: never)."""
     cfg = CrowdNavConfig(human_num=human_num)
     _, humans = spawn(cfg, np.random.default_rng(seed))
-    o = cfg.orca
-    sim = pyrvo.RVOSimulator(cfg.time_step, o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst, 0.31, 1.0)
-    for p in humans.position.tolist():
-        sim.add_agent(p, o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst, 0.31, 1.0)
-    pos, vel, goal = humans.position.copy(), humans.velocity.copy(), humans.goal.copy()
-    start0 = pos.copy()
+    radius = float(humans.radius[0]) + cfg.orca.radius_margin
+    max_speed = float(humans.v_pref[0])
+    start, goal, dt = humans.position.copy(), humans.goal.copy(), cfg.time_step
+    # reset points at the env's cadence: step indices k * episode_steps, rounded
+    resets = set() if episode_steps is None else {round(k * episode_steps) for k in range(1, int(steps / episode_steps) + 1)}
+    clock = time.perf_counter
+    t0 = clock()
+    sim = _floor_sim(cfg, start, radius, max_speed)
+    pos = start.copy()
     n = human_num
-    t0 = time.perf_counter()
     for step in range(steps):
+        if step in resets:
+            sim = _floor_sim(cfg, start, radius, max_speed)
+            pos = start.copy()
         d = goal - pos
         dist = np.hypot(d[:, 0], d[:, 1])
-        pref = d * np.where(dist > 1.0, 1.0 / np.maximum(dist, 1.0), 1.0)[:, None]
-        for i, (p, v, w) in enumerate(zip(pos.tolist(), vel.tolist(), pref.tolist())):
-            sim.set_agent_position(i, p)
-            sim.set_agent_velocity(i, v)
-            sim.set_agent_pref_velocity(i, w)
+        pref = d * (np.minimum(dist, 1.0) / np.maximum(dist, 1e-9))[:, None] * max_speed
+        for i, w in enumerate(pref.tolist()):
+            sim.set_agent_pref_velocity(i, tuple(w))
         sim.do_step()
         vel = np.array([sim.get_agent_velocity(i).to_tuple() for i in range(n)])
-        pos = pos + vel * cfg.time_step
-        if step % 120 == 119:  # a new "episode" every 120 steps, as the env does
-            pos, vel = start0.copy(), np.zeros_like(vel)
-    return steps / (time.perf_counter() - t0)
+        pos = pos + vel * dt
+    return (clock() - t0) / steps
 
 
-def env_speed(human_num: int, steps: int, unwrapped: bool, seed: int = 0) -> dict[str, float]:
-    """gym.make('CrowdCircle-v0') (with its default wrappers) or the bare env under random
-    discrete actions: steps per second with resets included, and mean step and reset times (s)."""
-    env = gym.make("CrowdCircle-v0", human_num=human_num)
-    if unwrapped:
-        env = env.unwrapped
-    rng = np.random.default_rng(seed)
-    actions = rng.integers(0, 81, size=steps).tolist()
+def env_run(human_num: int, action_type: str, front: str, steps: int, seed: int = 0) -> dict[str, float]:
+    """One env under seeded random actions: mean step time (s, resets excluded), time per step
+    with resets included (s), mean reset time (s), number of episodes ended."""
+    if front == "gym.make":
+        env = gym.make("CrowdCircle-v0", human_num=human_num, action_type=action_type)
+    else:
+        env = CrowdNavEnv(human_num=human_num, action_type=action_type)
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
     clock = time.perf_counter
     env.reset(seed=seed)
     episode, step_time, reset_time, resets = seed, 0.0, 0.0, 0
@@ -78,68 +110,93 @@ def env_speed(human_num: int, steps: int, unwrapped: bool, seed: int = 0) -> dic
             reset_time += clock() - t1
             resets += 1
     total = clock() - t_start
-    return {"steps_per_s": steps / total, "step_s": step_time / steps, "reset_s": reset_time / max(resets, 1), "resets": resets}
+    env.close()
+    return {"step_s": step_time / steps, "total_per_step_s": total / steps, "reset_s": reset_time / max(resets, 1),
+            "episodes": resets}
+
+
+def measure(human_num: int, steps: int, repeats: int) -> list[dict[str, Any]]:
+    best_env: dict[tuple[str, str], dict[str, float]] = {}
+    floor_plain: list[float] = []
+    floor_reset: dict[str, list[float]] = {a: [] for a in ACTION_TYPES}
+    for _ in range(repeats):  # interleaved; the best of the repeats is kept
+        floor_plain.append(floor_run(human_num, steps, None))
+        for action_type in ACTION_TYPES:
+            runs = {front: env_run(human_num, action_type, front, steps) for front in FRONTS}
+            for front, r in runs.items():
+                key = (action_type, front)
+                if key not in best_env or r["step_s"] < best_env[key]["step_s"]:
+                    best_env[key] = {**r, "total_per_step_s": min(r["total_per_step_s"],
+                                                                  best_env.get(key, r)["total_per_step_s"])}
+            cadence = steps / max(runs["CrowdNavEnv"]["episodes"], 1)
+            floor_reset[action_type].append(floor_run(human_num, steps, cadence))
+    rows = []
+    floor_step = min(floor_plain)
+    for (action_type, front), r in best_env.items():
+        floor_total = min(floor_reset[action_type])
+        rows.append({
+            "humans": human_num, "action_type": action_type, "front": front,
+            "floor_step_us": floor_step * 1e6, "floor_with_resets_step_us": floor_total * 1e6,
+            "env_step_us": r["step_s"] * 1e6, "env_with_resets_step_us": r["total_per_step_s"] * 1e6,
+            "steps_per_s": 1.0 / r["step_s"], "steps_per_s_with_resets": 1.0 / r["total_per_step_s"],
+            "reset_us": r["reset_s"] * 1e6, "mean_episode_steps": steps / max(r["episodes"], 1),
+            "step_over_floor": r["step_s"] / floor_step,
+            "with_resets_over_floor_with_resets": r["total_per_step_s"] / floor_total,
+        })
+    return rows
+
+
+def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
+    atomic_write(out / "env_speed.json", json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    m = meta["machine"]
+    lines = [
+        "# Env speed: steps per second of one env (random actions) against a bare pyrvo floor",
+        "",
+        f"Command: `{meta['command']}`  ",
+        (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start), "
+        f"Python {m['python']}  "),
+        f"Commit: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved runs of {meta['steps']} steps.",
+        "",
+        ("Floor: one pyrvo `RVOSimulator` with the same humans; per step set preferred velocities, `do_step`, read "
+        "velocities, integrate. Floor with resets: the same, plus a new simulator at the env's mean episode length "
+        "(column *episode*). *step / floor*: env step time (resets excluded) over the floor's step time. "
+        "*with resets / floor*: time per step including resets over the floor-with-resets' time per step."),
+        "",
+        ("| humans | actions | front | env us/step | floor us/step | step / floor | steps/s | episode (steps) "
+        "| reset us | with resets: steps/s | floor with resets us/step | with resets / floor |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['humans']} | {r['action_type']} | {r['front']} | {r['env_step_us']:.1f} | {r['floor_step_us']:.1f} "
+            f"| {r['step_over_floor']:.2f} | {r['steps_per_s']:,.0f} | {r['mean_episode_steps']:.1f} "
+            f"| {r['reset_us']:.0f} | {r['steps_per_s_with_resets']:,.0f} | {r['floor_with_resets_step_us']:.1f} "
+            f"| {r['with_resets_over_floor_with_resets']:.2f} |"
+        )
+    atomic_write(out / "env_speed.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=2000, help="steps per run")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved runs per configuration (best kept)")
     ap.add_argument("--humans", type=int, nargs="+", default=[5, 10, 20])
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     args = ap.parse_args(argv)
+    if args.steps < 1 or args.repeats < 1:
+        raise ValueError(f"--steps and --repeats must be >= 1, got {args.steps} and {args.repeats}")
+    meta = {
+        "command": ("python -m benchmarks.bench_env " + " ".join(argv if argv is not None else sys.argv[1:])).strip(),
+        "machine": machine(), "steps": args.steps, "repeats": args.repeats,
+        "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(),
+    }
     rows = []
     for n in args.humans:
-        floor, bare, made = [], [], []
-        for _ in range(args.repeats):  # interleaved; the best of the repeats is kept
-            floor.append(floor_steps_per_second(n, args.steps))
-            bare.append(env_speed(n, args.steps, unwrapped=True))
-            made.append(env_speed(n, args.steps, unwrapped=False))
-        floor_step = 1.0 / max(floor)
-        bare_best = min(bare, key=lambda r: r["step_s"])
-        made_best = min(made, key=lambda r: r["step_s"])
-        rows.append(
-            {
-                "humans": n,
-                "floor_step_us": floor_step * 1e6,
-                "env_step_us": bare_best["step_s"] * 1e6,
-                "gym_make_step_us": made_best["step_s"] * 1e6,
-                "reset_us": bare_best["reset_s"] * 1e6,
-                "env_steps_per_s_with_resets": max(r["steps_per_s"] for r in bare),
-                "gym_make_steps_per_s_with_resets": max(r["steps_per_s"] for r in made),
-                "env_step_over_floor": bare_best["step_s"] / floor_step,
-                "gym_make_step_over_floor": made_best["step_s"] / floor_step,
-            }
-        )
-        print(rows[-1], flush=True)
-    command = "python -m benchmarks.bench_env " + " ".join(argv if argv is not None else sys.argv[1:])
-    meta = {"command": command.strip(), "machine": machine(), "steps": args.steps, "repeats": args.repeats,
-            "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev()}
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_atomic(args.out / "env_speed.json", json.dumps({"meta": meta, "rows": rows}, indent=2))
-    lines = [
-        "# Env speed: steps per second (single env, random discrete actions, one process)",
-        "",
-        f"Command: `{meta['command']}`  ",
-        f"Machine: {meta['machine']['cpu']}, {meta['machine']['nproc']} cores, Python {meta['machine']['python']}  ",
-        f"Commit: {meta['git']}, {meta['date']}; best of {args.repeats} interleaved runs of {args.steps} steps.",
-        "",
-        "The floor is a bare pyrvo loop driving the same humans (write state, do_step, read velocities, integrate).",
-        "",
-        "Step times exclude resets; steps/s include them (random actions end episodes early, so",
-        "resets are frequent: with 20 humans most episodes end in a collision within a few steps).",
-        "",
-        "| humans | floor us/step | env us/step | gym.make us/step | env / floor | gym.make / floor | reset us | env steps/s (with resets) | gym.make steps/s (with resets) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['humans']} | {r['floor_step_us']:.1f} | {r['env_step_us']:.1f} | {r['gym_make_step_us']:.1f} "
-            f"| {r['env_step_over_floor']:.2f} | {r['gym_make_step_over_floor']:.2f} | {r['reset_us']:.0f} "
-            f"| {r['env_steps_per_s_with_resets']:,.0f} | {r['gym_make_steps_per_s_with_resets']:,.0f} |"
-        )
-    write_atomic(args.out / "env_speed.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
+        rows += measure(n, args.steps, args.repeats)
+        print(f"N={n} done", flush=True)
+    write(rows, meta, args.out)
     return 0
 
 

@@ -28,7 +28,7 @@ from torch import nn
 
 from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
 
-__all__ = ["mlp_layers", "LeanMLP", "node_padding", "LeanGraph", "LeanMPRGLValue", "LeanMotion", "lean_value", "lean_motion"]
+__all__ = ["LeanGraph", "LeanMLP", "LeanMPRGLValue", "LeanMotion", "lean_motion", "lean_value", "mlp_layers", "node_padding"]
 
 
 def mlp_layers(seq: nn.Sequential) -> list[tuple[nn.Linear, bool]]:
@@ -89,7 +89,7 @@ def _softmax_rows_(logits: torch.Tensor, pad: torch.Tensor | None) -> torch.Tens
 class LeanGraph:
     """A :class:`~rgl_agent.nets.RelationalGraph` with two layers, evaluated leanly."""
 
-    __slots__ = ("graph", "f_r", "f_h")
+    __slots__ = ("f_h", "f_r", "graph")
 
     def __init__(self, graph: RelationalGraph) -> None:
         if graph.num_layers != 2:
@@ -109,7 +109,7 @@ class LeanGraph:
 class LeanMPRGLValue:
     """MP-RGL's f_V (:class:`~rgl_agent.nets.MPRGLValueNetwork`) on K robot states per node."""
 
-    __slots__ = ("net", "graph", "head")
+    __slots__ = ("graph", "head", "net")
 
     def __init__(self, net: MPRGLValueNetwork) -> None:
         self.net = net
@@ -151,7 +151,7 @@ class LeanMPRGLValue:
 class LeanMotion:
     """MP-RGL's f_P (:class:`~rgl_agent.nets.MotionNetwork`): the humans' next states."""
 
-    __slots__ = ("net", "graph", "head")
+    __slots__ = ("graph", "head", "net")
 
     def __init__(self, net: MotionNetwork) -> None:
         self.net = net

@@ -25,14 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch import nn
+
 from crowdnav_env.geometry import min_boundary_distance
 from crowdnav_env.reward import RewardFunction
-from torch import nn
 
 from .lean import lean_motion, lean_value, node_padding
 from .models import LearnedModel, TransitionModel
 
-__all__ = ["Planner", "PlanResult", "Expansion", "MAX_TREE_STATES"]
+__all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
 
 
 #: Largest search tree accepted: successor states evaluated per observation and decision,
@@ -122,11 +123,11 @@ class Planner:
         self.time_step = model.time_step
         self.depth, self.width = self._check(depth, width)
         if not isinstance(mask_terminal, bool):
-            raise ValueError(f"mask_terminal must be True or False, got {mask_terminal!r}")
+            raise TypeError(f"mask_terminal must be True or False, got {mask_terminal!r}")
         self.mask_terminal = mask_terminal
         self.chunk_graphs = int(chunk_graphs)
         if not isinstance(reference, bool):
-            raise ValueError(f"reference must be True or False, got {reference!r}")
+            raise TypeError(f"reference must be True or False, got {reference!r}")
         self.reference = reference
         self._calls = 0
         self._lean_for: tuple[object, object] | None = None  # the modules the lean evaluators were built for
@@ -321,7 +322,7 @@ class Planner:
         d, w = self._check(self.depth if depth is None else depth, self.width if width is None else width)
         reference = self.reference if reference is None else reference
         if not isinstance(reference, bool):
-            raise ValueError(f"reference must be True or False, got {reference!r}")
+            raise TypeError(f"reference must be True or False, got {reference!r}")
         if reference:
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
         with torch.inference_mode():

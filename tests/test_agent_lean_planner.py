@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-import crowdnav_env  # noqa: F401  (registers the ids)
+import crowdnav_env
 import rgl_agent
 from rgl_agent.lean import LeanMLP, mlp_layers, node_padding
 from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, mlp
@@ -135,5 +135,5 @@ def test_lean_mlp_reads_the_current_weights_and_rejects_other_layers():
 
 def test_reference_flag_is_validated(policies):
     planner = policies["rgl-linear"].planner
-    with pytest.raises(ValueError, match="reference must be True or False"):
+    with pytest.raises(TypeError, match="reference must be True or False"):
         planner.plan(torch.zeros(1, 9), torch.zeros(1, 5, 5), torch.ones(1, 5), reference="yes")
