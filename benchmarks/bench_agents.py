@@ -20,8 +20,8 @@ space of the bigger env), with torch on one thread, in one process:
 Observations come from real ``CrowdCircle-v0`` episodes (a few steps into each).
 Writes ``benchmarks/results/agents_speed.{md,json}``.
 
-    python -m benchmarks.bench_agents            # full run
-    python -m benchmarks.bench_agents --quick    # fewer calls, for a smoke check
+    python benchmarks/bench_agents.py            # full run
+    python benchmarks/bench_agents.py --quick    # fewer calls, for a smoke check
 """
 
 from __future__ import annotations
@@ -44,9 +44,8 @@ import rgl_agent
 from crowdnav_env.atomic import atomic_write
 from crowdnav_env.observation import observation_slots
 from crowdnav_env.observation import observation_space as make_observation_space
+from rgl_agent.evaluation.provenance import git_rev, machine
 from rgl_agent.pretrained import PRETRAINED_NAMES
-
-from .common import git_rev, machine
 
 RESULTS = Path(__file__).resolve().parent / "results"
 HUMANS = (5, 10, 20)
@@ -216,10 +215,10 @@ def main(argv: list[str] | None = None) -> int:
     import os
 
     meta = {
-        "command": "python -m benchmarks.bench_agents " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": "python benchmarks/bench_agents.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "machine": machine(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(),
+        "date": time.strftime("%Y-%m-%d"), "git": git_rev(RESULTS),
     }
     meta["command"] = meta["command"].strip()
     rows = []

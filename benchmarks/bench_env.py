@@ -18,7 +18,7 @@ wrappers) and the bare ``CrowdNavEnv``:
 Every configuration runs ``--repeats`` times, interleaved (floor, envs, floor, ...), and the best
 run is kept: on a shared machine the ratios are the headline, not the absolute numbers.
 
-    python -m benchmarks.bench_env [--steps 2000] [--repeats 3] [--humans 5 10 20]
+    python benchmarks/bench_env.py [--steps 2000] [--repeats 3] [--humans 5 10 20]
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ from crowdnav_env import CrowdNavConfig
 from crowdnav_env.atomic import atomic_write
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.scenarios import spawn
+from rgl_agent.evaluation.provenance import git_rev, machine
 
-from .common import git_rev, machine
+RESULTS = Path(__file__).resolve().parent / "results"
 
 ACTION_TYPES = ("discrete", "continuous")
 FRONTS = ("gym.make", "CrowdNavEnv")
@@ -182,15 +183,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="steps per run")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved runs per configuration (best kept)")
     ap.add_argument("--humans", type=int, nargs="+", default=[5, 10, 20])
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    ap.add_argument("--out", type=Path, default=RESULTS, help="output folder (default: benchmarks/results)")
     args = ap.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         raise ValueError(f"--steps and --repeats must be >= 1, got {args.steps} and {args.repeats}")
     meta = {
-        "command": ("python -m benchmarks.bench_env " + " ".join(argv if argv is not None else sys.argv[1:])).strip(),
+        "command": ("python benchmarks/bench_env.py " + " ".join(argv if argv is not None else sys.argv[1:])).strip(),
         "machine": machine(), "steps": args.steps, "repeats": args.repeats,
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"), "git": git_rev(),
+        "date": time.strftime("%Y-%m-%d"), "git": git_rev(RESULTS),
     }
     rows = []
     for n in args.humans:
