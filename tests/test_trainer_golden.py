@@ -1,0 +1,59 @@
+"""The trainer's output is bit-identical to golden values recorded from it before it was split into
+phase modules: every update's losses, the final weights' sha256, the checkpoint counters and the
+CSV logs (without wall-clock columns) of tiny seeded runs of three methods, uninterrupted and
+resumed from the run folder. ``tests/data/make_training_golden.py`` makes (and rechecks) them."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+_SCRIPT = Path(__file__).parent / "data" / "make_training_golden.py"
+_spec = importlib.util.spec_from_file_location("make_training_golden", _SCRIPT)
+golden = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(golden)
+
+WANT = json.loads(golden.GOLDEN.read_text())
+
+
+def _run(method: str, out: Path, resume: str | None = None) -> dict:
+    return json.loads(json.dumps(golden.run(method, out, resume)))  # as the golden file holds it
+
+
+def _assert_equal(got: dict, want: dict) -> None:
+    for key, value in want.items():  # one key at a time, so that a failure names what changed
+        assert got[key] == value, f"{key} differs from the golden run"
+
+
+def test_golden_schedule_is_the_recorded_one():
+    assert WANT["schedule"] == json.loads(json.dumps(golden.SCHEDULE)) and WANT["split_at"] == golden.SPLIT_AT
+
+
+@pytest.mark.parametrize("method", golden.METHODS)
+def test_uninterrupted_tiny_run_equals_the_golden_values(tmp_path, method):
+    got = _run(method, tmp_path / "run")
+    # IL: 3 epochs over the 85 kept demonstration steps (5 minibatches of 16 and one of 5); RL: 16 episodes x 3
+    assert len(got["losses"]) == 3 * 6 + 16 * 3
+    _assert_equal(got, WANT["methods"][method])
+
+
+def test_run_extended_after_its_last_rl_episode_equals_the_golden_values(tmp_path):
+    """lm-sarl-linear (the eager update path): a finished run of SPLIT_AT RL episodes, loaded
+    with the full rl_episodes, ends exactly where the uninterrupted run ends."""
+    _assert_equal(_run("lm-sarl-linear", tmp_path / "run", "extend"), WANT["methods"]["lm-sarl-linear"])
+
+
+def test_run_stopped_mid_rl_and_resumed_equals_the_golden_values(tmp_path):
+    """mp-rgl-multistep (fused update, async collection with a round in flight at the stop):
+    ``learn(stop_after_s=0)`` stops after the first RL round with a checkpoint; the resumed run
+    equals the uninterrupted one, except that the stop added one validation (logged at that RL
+    episode; validation does not touch the weights, the RNG streams or later episodes)."""
+    method = "mp-rgl-multistep"
+    got = _run(method, tmp_path / "run", "stop")
+    stop_at = str(golden.SCHEDULE["num_envs"])
+    assert [r["rl_episode"] for r in got["val"]].count(stop_at) == 1
+    got["val"] = [r for r in got["val"] if r["rl_episode"] != stop_at]
+    _assert_equal(got, WANT["methods"][method])
