@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -57,3 +58,20 @@ def test_run_stopped_mid_rl_and_resumed_equals_the_golden_values(tmp_path):
     assert [r["rl_episode"] for r in got["val"]].count(stop_at) == 1
     got["val"] = [r for r in got["val"] if r["rl_episode"] != stop_at]
     _assert_equal(got, WANT["methods"][method])
+
+
+def test_checkpoint_written_by_the_unsplit_trainer_resumes_to_the_golden_values(tmp_path):
+    """``tests/data/run_stopped_mid_rl`` is the run folder the Trainer of 5855aec left after
+    ``learn(stop_after_s=0)`` on rgl-linear's golden schedule (stage "rl" after the first round,
+    with the weights of the round in flight): the current code resumes it to the end of the
+    uninterrupted run (its one extra validation at the stop aside)."""
+    out = tmp_path / "run"
+    shutil.copytree(Path(__file__).parent / "data" / "run_stopped_mid_rl", out)
+    got = json.loads(json.dumps(golden.resume(out)))
+    want = WANT["methods"]["rgl-linear"]
+    done_before = 3 * 6 + golden.SCHEDULE["num_envs"] * golden.SCHEDULE["train_batches"]  # IL, then one RL round
+    assert got["losses"] == want["losses"][done_before:]
+    got["losses"] = want["losses"]
+    stop_at = str(golden.SCHEDULE["num_envs"])
+    got["val"] = [r for r in got["val"] if r["rl_episode"] != stop_at]
+    _assert_equal(got, want)

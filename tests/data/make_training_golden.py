@@ -97,13 +97,26 @@ def run(method: str, out: Path, resume: str | None = None) -> dict[str, Any]:
         tr = _learn(Trainer.load(out, progress=False), losses)
     else:
         raise ValueError(f"resume must be None, 'extend' or 'stop', got {resume!r}")
+    return values(tr, out, losses)
+
+
+def resume(out: Path) -> dict[str, Any]:
+    """The golden values of the run in ``out`` resumed to its end (``losses``: the resumed part's)."""
+    from rgl_agent.training import Trainer
+
+    losses: list[list[float]] = []
+    return values(_learn(Trainer.load(out, progress=False), losses), out, losses)
+
+
+def values(trainer, out: Path, losses: list[list[float]]) -> dict[str, Any]:
+    """What the golden file holds of a finished ``trainer`` with run folder ``out``."""
     from rgl_agent.training.checkpoint import load_checkpoint
 
     return {
-        "config": cfg.to_dict(),
+        "config": trainer.config.to_dict(),
         "losses": losses,
-        "policy_sha256": _sha256(tr.policy.state_dict()),
-        "target_sha256": _sha256(tr.target_net.state_dict()),
+        "policy_sha256": _sha256(trainer.policy.state_dict()),
+        "target_sha256": _sha256(trainer.target_net.state_dict()),
         "state": load_checkpoint(out / "last.pt")["state"],
         "episodes": _rows(out / "episodes.csv"),
         "il": _rows(out / "il.csv"),
