@@ -6,8 +6,48 @@ line ``crowdnav-train --method mp-rgl-multistep --seed 0 --out runs/x``.
 
 from .config import METHODS, TrainConfig, TrainConfigError
 from .memory import ReplayMemory, td_targets
-from .rollout import evaluate, summarize, UPPER_BOUND_RETURN
-from .trainer import RunFolderError, Trainer, derive_seed, episode_seed
+from .records import Timing, TrainState
+from .rollout import UPPER_BOUND_RETURN, evaluate, summarize
+from .trainer import (
+    EPISODE_FIELDS,
+    IL_FIELDS,
+    PHASE_BATCH,
+    PHASE_EXPLORE,
+    PHASE_IL,
+    PHASE_INIT,
+    PHASE_RL,
+    PHASE_SHUFFLE,
+    VAL_FIELDS,
+    RunFolderError,
+    Trainer,
+    derive_seed,
+    episode_seed,
+    flush_denormals,
+)
 
-__all__ = ["TrainConfig", "TrainConfigError", "METHODS", "Trainer", "RunFolderError", "ReplayMemory", "td_targets",
-           "evaluate", "summarize", "episode_seed", "derive_seed", "UPPER_BOUND_RETURN"]
+__all__ = [
+    "EPISODE_FIELDS",
+    "IL_FIELDS",
+    "METHODS",
+    "PHASE_BATCH",
+    "PHASE_EXPLORE",
+    "PHASE_IL",
+    "PHASE_INIT",
+    "PHASE_RL",
+    "PHASE_SHUFFLE",
+    "UPPER_BOUND_RETURN",
+    "VAL_FIELDS",
+    "ReplayMemory",
+    "RunFolderError",
+    "Timing",
+    "TrainConfig",
+    "TrainConfigError",
+    "TrainState",
+    "Trainer",
+    "derive_seed",
+    "episode_seed",
+    "evaluate",
+    "flush_denormals",
+    "summarize",
+    "td_targets",
+]

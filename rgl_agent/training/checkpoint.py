@@ -1,4 +1,5 @@
-"""Atomic file writes (temp file in the same folder + ``os.replace``) and checkpoint I/O.
+"""Checkpoint I/O and the run folder's text files, written atomically (:mod:`crowdnav_env.atomic`:
+a temporary file beside the target, fsynced, then renamed over it).
 
 Checkpoints are ``torch.save`` dicts of tensors and plain values, always read back with
 ``torch.load(weights_only=True)`` (no arbitrary code is unpickled).
@@ -6,39 +7,24 @@ Checkpoints are ``torch.save`` dicts of tensors and plain values, always read ba
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import Any
 
 import torch
 
-__all__ = ["atomic_write_text", "save_checkpoint", "load_checkpoint"]
+from crowdnav_env.atomic import atomic_write
 
-
-def _tmp(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
-
-
-def _atomic_write(path: Path, mode: str, write: Callable[[IO], None]) -> None:
-    """Run ``write(f)`` on a temporary file beside ``path``, fsync it, then rename it over ``path``."""
-    tmp = _tmp(path)
-    try:
-        with open(tmp, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+__all__ = ["atomic_write_text", "load_checkpoint", "save_checkpoint"]
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    _atomic_write(path, "w", lambda f: f.write(text))
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write(path, text)
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    _atomic_write(path, "wb", lambda f: torch.save(state, f))
+    """``torch.save`` of ``state`` to ``path``, atomically."""
+    atomic_write(path, lambda f: torch.save(state, f))
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

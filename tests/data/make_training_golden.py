@@ -51,14 +51,15 @@ def config(method: str, **changes: Any):
 
 def _record_losses(trainer, losses: list[list[float]]) -> None:
     """Append every update's (value loss, motion loss) of ``trainer`` to ``losses``."""
-    step = trainer._step
+    updater = trainer.updater
+    step = updater.step
 
     def recording(*args, **kwargs):
         lv, lm = step(*args, **kwargs)
         losses.append([float(lv), float(lm)])
         return lv, lm
 
-    trainer._step = recording
+    updater.step = recording
 
 
 def _sha256(state: dict[str, torch.Tensor]) -> dict[str, str]:

@@ -1,0 +1,151 @@
+"""The networks' updates: the optimiser, the target network, minibatch steps on the replay memory.
+
+One Adam optimiser covers the value network f_V and (MP-RGL) the motion network f_P; a step
+minimises the value loss (MSE to the targets) plus ``motion_loss_weight`` times the motion loss
+(masked MSE of the predicted next human states). With ``fused_update`` (MP-RGL, RGL-Linear) the
+losses and gradients come from :class:`~rgl_agent.training.fused.FusedGraphs` (no autograd
+graph); otherwise from autograd on the eager networks. The target network V_target is a frozen
+copy of f_V; the replay memory caches V_target(s') per transition (see
+:meth:`Updater.sync_target`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+from collections.abc import Callable
+
+import torch
+
+from ..nets import MPRGLValueNetwork
+from ..policies import PlanningPolicy
+from .config import TrainConfig
+from .fused import FusedGraphs, can_fuse
+from .memory import ReplayMemory, td_targets
+
+__all__ = ["Updater", "flush_denormals"]
+
+Losses = tuple[list[torch.Tensor], list[torch.Tensor]]
+
+
+@contextlib.contextmanager
+def flush_denormals():
+    """Flush denormal floats to zero inside (torch's process-wide setting; off again after).
+
+    Adam's moment estimates of parameters whose gradient stays 0 (e.g. the weights of a ReLU
+    unit that never fires) decay geometrically into the denormal range, where x86 arithmetic is
+    tens of times slower: in a full MP-RGL run a third of Adam's state was denormal and an
+    update took 7.8 ms instead of 2.5 ms. Values below 1.2e-38 change nothing in training."""
+    supported = torch.set_flush_denormal(True)
+    try:
+        yield supported
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel where this torch has it (one kernel for all parameters:
+    ~1 ms less per update than the per-parameter loop at these sizes)."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
+
+
+class Updater:
+    """Updates of ``policy``'s networks on minibatches of ``memory`` rows (see the module docstring).
+
+    The optimiser starts with ``config.il_lr``; :meth:`set_lr` switches it for RL."""
+
+    def __init__(self, policy: PlanningPolicy, memory: ReplayMemory, config: TrainConfig) -> None:
+        self.value_net, self.motion_net = policy.value_net, policy.motion_net
+        self.memory = memory
+        self.gamma = config.env.gamma_step
+        self.motion_loss_weight = config.motion_loss_weight
+        self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
+        fuse = config.fused_update and can_fuse(self.value_net, self.motion_net)
+        self.fused = FusedGraphs(self.value_net, self.motion_net) if fuse else None
+        if self.fused is not None:
+            params = self.fused.optimizer_params()
+        else:
+            params = list(self.value_net.parameters())
+            if self.motion_net is not None:
+                params += list(self.motion_net.parameters())
+        self.optimizer = _adam(params, config.il_lr)
+        self._zero = torch.zeros(())
+
+    def set_lr(self, lr: float) -> None:
+        for g in self.optimizer.param_groups:
+            g["lr"] = lr
+
+    # ------------------------------------------------------------------ values and targets
+    @staticmethod
+    def value(net: torch.nn.Module, robot, humans, mask) -> torch.Tensor:
+        """V of plain states robot (B, 9), humans (B, N, 5), mask (B, N) -> (B,)."""
+        if isinstance(net, MPRGLValueNetwork):
+            # one robot state per graph: the plain relational graph (robot row only) is the same
+            # function as the planner's shared-human path and cheaper to differentiate
+            return net.head(net.graph(robot, humans, mask, robot_row_only=True)[0][..., 0, :])[..., 0]
+        return net(robot[:, None], humans, mask)[:, 0]
+
+    def _target_value(self, robot, humans, mask) -> torch.Tensor:
+        return self.value(self.target_net, robot, humans, mask)
+
+    def refresh_next_values(self, indices: torch.Tensor | None = None) -> None:
+        """Recompute the memory's cached V_target(s') of ``indices`` (all rows by default)."""
+        self.memory.refresh_next_values(self._target_value, indices)
+
+    def sync_target(self) -> None:
+        """Copy f_V into the target network and refresh every cached V_target(s')."""
+        self.target_net.load_state_dict(self.value_net.state_dict())
+        self.refresh_next_values()
+
+    def td_targets(self, idx: torch.Tensor) -> torch.Tensor:
+        """r + gamma V_target(s') of memory rows ``idx`` (any shape), the bootstrap masked at terminals."""
+        m = self.memory
+        return td_targets(m.reward[idx], m.next_value[idx], m.done[idx], self.gamma)
+
+    # ------------------------------------------------------------------ steps
+    def step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
+        """One Adam step on the value loss plus (MP-RGL) the motion loss; returns both losses
+        (detached). Both networks' parameters are disjoint, so one optimiser over the sum
+        equals two separate updates."""
+        if self.fused is not None:  # MP-RGL, RGL-Linear: the losses and their gradients by hand
+            loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.motion_loss_weight)
+            self.optimizer.step()
+            return loss_v, loss_m
+        v = self.value(self.value_net, robot, humans, mask)
+        pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
+        loss_v = torch.nn.functional.mse_loss(v, target)
+        loss = loss_v
+        if pred is not None:
+            w = mask[..., None]
+            loss_m = (((pred - next_humans) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
+            loss = loss + self.motion_loss_weight * loss_m
+        else:
+            loss_m = self._zero
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return loss_v.detach(), loss_m.detach()
+
+    def train_on(self, idx: torch.Tensor, target_fn: Callable[[torch.Tensor], torch.Tensor]) -> Losses:
+        """Updates on the minibatches idx (U, B) of memory rows: every tensor of all U minibatches
+        is gathered in one indexing op per field (no per-sample Python work), ``target_fn(idx)``
+        gives their value targets (U, B) at once (the target network is fixed meanwhile)."""
+        m = self.memory
+        robot, humans, mask = m.robot[idx], m.humans[idx], m.mask[idx]
+        nxt = m.next_humans[idx] if self.motion_net is not None else [None] * len(idx)
+        target = target_fn(idx)
+        lv, lm = [], []
+        for u in range(len(idx)):
+            a, b = self.step(robot[u], humans[u], mask[u], target[u], nxt[u])
+            lv.append(a)
+            lm.append(b)
+        return lv, lm
+
+    def update(self, idx: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One update on memory rows ``idx`` (B,) towards ``target`` (B,)."""
+        m = self.memory
+        return self.step(m.robot[idx], m.humans[idx], m.mask[idx], target,
+                         m.next_humans[idx] if self.motion_net is not None else None)
