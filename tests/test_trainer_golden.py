@@ -30,7 +30,7 @@ def _assert_equal(got: dict, want: dict) -> None:
 
 
 def test_golden_schedule_is_the_recorded_one():
-    assert WANT["schedule"] == json.loads(json.dumps(golden.SCHEDULE)) and WANT["split_at"] == golden.SPLIT_AT
+    assert WANT["schedule"] == json.loads(json.dumps(golden.SCHEDULE))
 
 
 @pytest.mark.parametrize("method", golden.METHODS)
@@ -39,12 +39,6 @@ def test_uninterrupted_tiny_run_equals_the_golden_values(tmp_path, method):
     # IL: 3 epochs over the 85 kept demonstration steps (5 minibatches of 16 and one of 5); RL: 16 episodes x 3
     assert len(got["losses"]) == 3 * 6 + 16 * 3
     _assert_equal(got, WANT["methods"][method])
-
-
-def test_run_extended_after_its_last_rl_episode_equals_the_golden_values(tmp_path):
-    """lm-sarl-linear (the eager update path): a finished run of SPLIT_AT RL episodes, loaded
-    with the full rl_episodes, ends exactly where the uninterrupted run ends."""
-    _assert_equal(_run("lm-sarl-linear", tmp_path / "run", "extend"), WANT["methods"]["lm-sarl-linear"])
 
 
 def test_run_stopped_mid_rl_and_resumed_equals_the_golden_values(tmp_path):

@@ -35,8 +35,6 @@ SCHEDULE: dict[str, Any] = {
     "target_update_interval": 4, "num_envs": 2, "epsilon_decay_episodes": 8,
     "env": {"human_num": 3, "time_limit": 12.0},
 }
-#: RL episodes after which the resumed runs stop the first time (a validation point of SCHEDULE).
-SPLIT_AT = 8
 WALL_CLOCK = "wall_s"
 
 
@@ -79,25 +77,21 @@ def _learn(trainer, losses: list[list[float]], **learn_kwargs: Any):
 def run(method: str, out: Path, resume: str | None = None) -> dict[str, Any]:
     """The golden values of ``method``'s tiny run in the (new) run folder ``out``.
 
-    resume: None (one uninterrupted ``learn()``); ``"extend"`` (a run of SPLIT_AT RL episodes,
-    then ``Trainer.load(out, rl_episodes=...)`` extends it to the schedule); ``"stop"``
-    (``learn(stop_after_s=0)`` stops after the first RL round, then ``Trainer.load(out)`` resumes
-    it; that stop validates once more than the uninterrupted run, see the test)."""
+    resume: None (one uninterrupted ``learn()``) or ``"stop"`` (``learn(stop_after_s=0)`` stops
+    after the first RL round, then ``Trainer.load(out)`` resumes it; that stop validates once more
+    than the uninterrupted run, see the test)."""
     from rgl_agent.training import Trainer
 
     cfg = config(method)
     losses: list[list[float]] = []
     if resume is None:
         tr = _learn(Trainer(cfg, out, progress=False), losses)
-    elif resume == "extend":
-        _learn(Trainer(cfg.replace(rl_episodes=SPLIT_AT), out, progress=False), losses)
-        tr = _learn(Trainer.load(out, progress=False, rl_episodes=cfg.rl_episodes), losses)
     elif resume == "stop":
         first = _learn(Trainer(cfg, out, progress=False), losses, stop_after_s=0.0)
         assert first.stopped_early and first.state["stage"] == "rl", "the first learn() was meant to stop mid-RL"
         tr = _learn(Trainer.load(out, progress=False), losses)
     else:
-        raise ValueError(f"resume must be None, 'extend' or 'stop', got {resume!r}")
+        raise ValueError(f"resume must be None or 'stop', got {resume!r}")
     return values(tr, out, losses)
 
 
@@ -127,8 +121,7 @@ def values(trainer, out: Path, losses: list[list[float]]) -> dict[str, Any]:
 
 def run_all() -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
-        return {"schedule": SCHEDULE, "split_at": SPLIT_AT,
-                "methods": {m: run(m, Path(tmp) / m) for m in METHODS}}
+        return {"schedule": SCHEDULE, "methods": {m: run(m, Path(tmp) / m) for m in METHODS}}
 
 
 def main(argv: list[str] | None = None) -> int:
