@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(e))
 
     trainer.learn()
-    print(f"run folder {out}: best validation average return {trainer.state['best_val']:.3f} "
-          f"at RL episode {trainer.state['best_episode']}")
+    print(f"run folder {out}: best validation average return {trainer.state.best_val:.3f} "
+          f"at RL episode {trainer.state.best_episode}")
 
     trained = rgl_agent.load_policy(out / "best.safetensors")
     print(f"first {a.test_episodes} test seeds:")

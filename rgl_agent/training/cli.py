@@ -88,8 +88,8 @@ def _body(argv: list[str] | None) -> int:
     trainer.learn(stop_after_s=None if args.stop_after_minutes is None else 60 * args.stop_after_minutes)
     report = trainer.timing_report()
     print(json.dumps({"out": args.out, "stopped_early": trainer.stopped_early,
-                      "rl_episodes_done": trainer.state["rl_episodes"], "best_val_avg_return": trainer.state["best_val"],
-                      "best_episode": trainer.state["best_episode"], "timing": report}, indent=2))
+                      "rl_episodes_done": trainer.state.rl_episodes, "best_val_avg_return": trainer.state.best_val,
+                      "best_episode": trainer.state.best_episode, "timing": report}, indent=2))
     return 0
 
 
