@@ -100,7 +100,7 @@ class EpisodeRecorder:
             event=self.info.get("event", "none"),
             steps=len(self.rewards),
             nav_time=float(self.info.get("time", 0.0)),
-            avg_return=float(np.mean(returns)) if returns else 0.0,
+            avg_return=float(np.mean(returns[::-1])) if returns else 0.0,  # in step order: one summation order
             discounted_return=returns[-1] if returns else 0.0,
             discomfort_steps=self.discomfort_steps,
             discomfort_min_dist_sum=self.discomfort_min_dist_sum,
