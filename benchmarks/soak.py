@@ -1,4 +1,4 @@
-"""Soak run (issue 8): a million env steps and a long policy-driven evaluation, unattended.
+"""Soak run: a million env steps and a long policy-driven evaluation, unattended.
 
 Part 1: at least ``--steps`` env steps (default 1,000,000) of random actions, over several
 settings in turn (single env: circle / square crossing, discrete / continuous, holonomic /
@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": command, "git": _script_rev(), "machine": machine(),
         "load_average_at_end": [round(x, 2) for x in load], "torch_threads": args.torch_threads,
         "niceness": os.nice(0),
-        "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(time.time() - duration)),
+        "date": time.strftime("%Y-%m-%d", time.gmtime(time.time() - duration)),
         "duration_s": round(duration, 1), "cpu_s": round(time.process_time() - cpu0, 1),
         "random_action_steps": random_steps, "total_env_steps": tally.steps, "episodes": tally.episodes,
         "events": tally.events, "failures": tally.failures, "failure_examples": tally.examples,
@@ -314,9 +314,9 @@ def kwargs_of(env) -> dict[str, Any]:
 def markdown(r: dict[str, Any]) -> str:
     m, mem = r["machine"], r["memory_mb"]
     lines = [
-        "# Soak run (issue 8)",
+        "# Soak run",
         "",
-        f"Command: `{r['command']}` (niceness {r['niceness']}), git `{r['git']}`, started {r['started_utc']} UTC.",
+        f"Command: `{r['command']}` (niceness {r['niceness']}), git `{r['git']}`, {r['date']}.",
         f"Machine: {m['cpu']}, `nproc` = {m['nproc']}, Python {m['python']}; shared with other work "
         f"(load average at the end {', '.join(str(x) for x in r['load_average_at_end'])}), so speeds are lower bounds.",
         "",
