@@ -229,7 +229,7 @@ def _check_config(out: Path, config: SB3TrainConfig) -> bool:
     return True
 
 
-def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[str, Any]):
+def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[str, Any], stop_at_step: int | None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RunCallback(BaseCallback):
@@ -237,6 +237,7 @@ def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[
         writes a progress row every ``log_every`` env steps."""
 
         def _on_training_start(self) -> None:
+            self.stop = False
             self.t0, self.steps0 = time.perf_counter(), self.num_timesteps
             self.next_log = (self.num_timesteps // config.log_every + 1) * config.log_every
             self.next_ckpt = (self.num_timesteps // config.checkpoint_every + 1) * config.checkpoint_every
@@ -248,8 +249,11 @@ def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[
                 state["learn_steps"] += self.num_timesteps - self.steps0
                 self.t0, self.steps0 = time.perf_counter(), self.num_timesteps
                 save_checkpoint(self.model, out, state)
+                self.stop = stop_at_step is not None and self.num_timesteps >= stop_at_step
 
         def _on_step(self) -> bool:
+            if self.stop:
+                return False
             state["episodes"] += int(np.sum(self.locals["dones"]))
             if self.num_timesteps >= self.next_log:
                 self.next_log += config.log_every
@@ -310,8 +314,12 @@ def _logger(out: Path, segment: int):
     return configure(str(out / "sb3_log" / f"segment-{segment:02d}"), formats)
 
 
-def train(config: SB3TrainConfig, out: str | Path) -> dict[str, Any]:
-    """Run (or resume, or finish) the run of ``config`` in ``out``; returns eval.json's content."""
+def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = None) -> dict[str, Any] | None:
+    """Run (or resume, or finish) the run of ``config`` in ``out``; returns eval.json's content.
+
+    stop_at_step: leave after the first checkpoint at or past this many env steps, as a killed
+    run would (returns None; the same call without it resumes). Raises ConfigMismatchError when
+    ``out`` holds another configuration's run."""
     import torch
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
@@ -341,12 +349,14 @@ def train(config: SB3TrainConfig, out: str | Path) -> dict[str, Any]:
                 model.load_replay_buffer(str(ck / state["files"][1]))
         log = _ProgressLog(out / "progress.csv", None if state["step"] == 0 and segment == 0 else state["step"])
         model.set_logger(_logger(out, segment))
-        callback = _callback(config, out, log, state)
+        callback = _callback(config, out, log, state, stop_at_step)
         remaining = config.total_steps - int(model.num_timesteps)
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=False, progress_bar=False)
             callback.finish()
         env.close()
+        if model.num_timesteps < config.total_steps:
+            return None
         state["step"] = int(model.num_timesteps)
         atomic_write(out / "timing.json", json.dumps({
             "learn_s": state["learn_s"], "learn_steps": state["learn_steps"],
