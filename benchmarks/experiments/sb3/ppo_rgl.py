@@ -1,0 +1,137 @@
+"""PPO with the relational-graph features extractor on CrowdCircle-v0: the main run and the BC
+and progress-shaping ablations, then curves.png and results.md beside this script.
+
+    python benchmarks/experiments/sb3/ppo_rgl.py                # train (resumes), then report
+    python benchmarks/experiments/sb3/ppo_rgl.py --report-only  # redraw from the run folders
+
+Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``runs/``), discrete actions,
+2 SubprocVecEnv workers, seed 0, evaluated deterministically on the first 100 validation seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[2]
+if str(ROOT) not in sys.path:  # run from any checkout without installing it
+    sys.path.insert(0, str(ROOT))
+
+from crowdnav_env.atomic import atomic_write
+from rgl_agent.sb3.train import SB3TrainConfig, train
+
+BC_EPISODES, BC_EPOCHS, PROGRESS = 500, 50, 1.0
+LONG, SHORT = 250_000, 100_000
+
+#: name -> (settings, what it shows)
+RUNS = {
+    "bc+progress-250k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS}, "main run"),
+    "bc+progress-100k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS},
+                         "main settings, short budget"),
+    "progress-only-100k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
+    "bc-only-100k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
+}
+
+
+def config_of(settings: dict) -> SB3TrainConfig:
+    return SB3TrainConfig(algo="ppo", extractor="rgl", seed=0, n_envs=2, vec_env="subproc", bc_epochs=BC_EPOCHS,
+                          checkpoint_every=25_000, log_every=4_096, **settings)
+
+
+def _rows(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="") as f:
+        return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def report(runs_dir: Path, command: str) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    lines = [
+        "# PPO + RelationalGraphExtractor on CrowdCircle-v0 (SB3-native, not the paper's method)",
+        "",
+        f"Command: `{command}`  ",
+        (f"Machine: {platform.machine()}, {platform.python_version()}, {_cpus()} CPUs shared with other jobs; "
+        f"commit {_rev()}; {time.strftime('%Y-%m-%d %H:%M')}.  "),
+        ("PPO (SB3 defaults except n_steps 512 per env, batch 256, ent_coef 0.01; gamma = gamma_step 0.974004), "
+        "discrete 81 actions, RGL extractor (features_dim 64), 2 SubprocVecEnv workers, seed 0. "
+        f"BC: {BC_EPISODES} ORCA (margin 0.15 m) episodes, successes kept, {BC_EPOCHS} epochs. "
+        f"Progress: potential-based, scale {PROGRESS} per metre. Evaluation: deterministic, first 100 val seeds, "
+        "the env's own reward."),
+        "",
+        ("| run | what | env steps | train steps/s | BC kept / transitions | val success | collision | timeout "
+        "| extra time (s) | avg. return |"),
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, (_, what) in RUNS.items():
+        d = runs_dir / name
+        if not (d / "eval.json").exists():
+            lines.append(f"| {name} | {what} | not run | | | | | | | |")
+            continue
+        ev, timing = json.loads((d / "eval.json").read_text()), json.loads((d / "timing.json").read_text())
+        s, bc = ev["summary"], timing.get("bc")
+        bc_text = f"{bc['kept']} / {bc['transitions']}" if bc else "-"
+        lines.append(f"| {name} | {what} | {ev['num_timesteps']} | {timing['steps_per_s']:.0f} | {bc_text} "
+                     f"| {s['success']:.2f} | {s['collision']:.2f} | {s['timeout']:.2f} | {s['extra_time']:.2f} "
+                     f"| {s['avg_return']:.3f} |")
+        rows = _rows(d / "progress.csv")
+        x = [r["timesteps"] for r in rows]
+        ax1.plot(x, [r["success_rate"] for r in rows], label=name)
+        ax2.plot(x, [r["ep_rew_mean"] for r in rows], label=name)
+    ax1.set(xlabel="env steps", ylabel="success rate (last 100 training episodes)", ylim=(0, 1))
+    ax2.set(xlabel="env steps", ylabel="episode return, env reward (last 100)")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(HERE / "curves.png", dpi=110)
+    lines += ["", "![learning curves](curves.png)", "",
+              ("Training curves are the stochastic policy on training episodes (SB3 Monitor, unshaped reward); "
+              "the table is the deterministic final model on validation seeds."), ""]
+    return "\n".join(lines)
+
+
+def _rev() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _cpus() -> int:
+    import os
+
+    return os.cpu_count() or 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs-dir", type=Path, default=HERE / "runs")
+    ap.add_argument("--only", nargs="*", choices=list(RUNS), default=None, help="train only these rows")
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.report_only:
+        for name in args.only or list(RUNS):
+            t0 = time.perf_counter()
+            s = train(config_of(RUNS[name][0]), args.runs_dir / name)["summary"]
+            print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
+    command = "python benchmarks/experiments/sb3/ppo_rgl.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
+    atomic_write(HERE / "results.md", report(args.runs_dir, command))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
