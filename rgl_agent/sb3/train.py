@@ -347,6 +347,9 @@ def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = No
             model = cls.load(str(ck / state["files"][0]), env=env, device="cpu")
             if isinstance(model, OffPolicyAlgorithm):
                 model.load_replay_buffer(str(ck / state["files"][1]))
+        if stop_at_step is not None and model.num_timesteps >= stop_at_step:
+            env.close()
+            return None
         log = _ProgressLog(out / "progress.csv", None if state["step"] == 0 and segment == 0 else state["step"])
         model.set_logger(_logger(out, segment))
         callback = _callback(config, out, log, state, stop_at_step)

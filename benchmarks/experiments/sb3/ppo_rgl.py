@@ -25,25 +25,45 @@ ROOT = HERE.parents[2]
 if str(ROOT) not in sys.path:  # run from any checkout without installing it
     sys.path.insert(0, str(ROOT))
 
+import crowdnav_env
 from crowdnav_env.atomic import atomic_write
 from rgl_agent.sb3.train import SB3TrainConfig, train
 
-BC_EPISODES, BC_EPOCHS, PROGRESS = 500, 50, 1.0
-LONG, SHORT = 250_000, 100_000
+BC_EPISODES, BC_EPOCHS, PROGRESS = 500, 20, 1.0
+LONG, SHORT = 80_000, 40_000
+MAIN = "bc+progress-80k"
 
-#: name -> (settings, what it shows)
+#: name -> (settings, what it shows). The main run is also evaluated at 0 steps and at SHORT steps.
 RUNS = {
-    "bc+progress-250k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS}, "main run"),
-    "bc+progress-100k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS},
-                         "main settings, short budget"),
-    "progress-only-100k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
-    "bc-only-100k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
+    MAIN: ({"total_steps": LONG, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS}, "main run"),
+    "progress-only-40k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
+    "bc-only-40k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
 }
 
 
 def config_of(settings: dict) -> SB3TrainConfig:
     return SB3TrainConfig(algo="ppo", extractor="rgl", seed=0, n_envs=2, vec_env="subproc", bc_epochs=BC_EPOCHS,
-                          checkpoint_every=25_000, log_every=4_096, **settings)
+                          checkpoint_every=20_000, log_every=4_096, **settings)
+
+
+def run_main(runs_dir: Path) -> dict:
+    """The main run, stopped after its checkpoints at 0 steps (BC alone) and at SHORT steps (the
+    ablations' budget) to evaluate them as ``eval-<step>.json``, then resumed to LONG."""
+    from stable_baselines3 import PPO
+
+    from rgl_agent.sb3.train import evaluate_model
+
+    config, out = config_of(RUNS[MAIN][0]), runs_dir / MAIN
+    for stop in (0, SHORT):
+        if (out / "model.zip").exists() or list(out.glob(f"eval-{stop}-*.json")):
+            continue
+        train(config, out, stop_at_step=stop)
+        state = json.loads((out / "checkpoint" / "state.json").read_text())
+        model = PPO.load(str(out / "checkpoint" / state["files"][0]), device="cpu")
+        result = evaluate_model(model, config, crowdnav_env.benchmark_seeds("val")[: config.eval_episodes])
+        result["num_timesteps"] = int(model.num_timesteps)
+        atomic_write(out / f"eval-{stop}-{model.num_timesteps}.json", json.dumps(result, indent=2))
+    return train(config, out)
 
 
 def _rows(path: Path) -> list[dict[str, float]]:
@@ -79,12 +99,19 @@ def report(runs_dir: Path, command: str) -> str:
         if not (d / "eval.json").exists():
             lines.append(f"| {name} | {what} | not run | | | | | | | |")
             continue
-        ev, timing = json.loads((d / "eval.json").read_text()), json.loads((d / "timing.json").read_text())
-        s, bc = ev["summary"], timing.get("bc")
+        timing = json.loads((d / "timing.json").read_text())
+        bc = timing.get("bc")
         bc_text = f"{bc['kept']} / {bc['transitions']}" if bc else "-"
-        lines.append(f"| {name} | {what} | {ev['num_timesteps']} | {timing['steps_per_s']:.0f} | {bc_text} "
-                     f"| {s['success']:.2f} | {s['collision']:.2f} | {s['timeout']:.2f} | {s['extra_time']:.2f} "
-                     f"| {s['avg_return']:.3f} |")
+        evals = [(name, what, json.loads((d / "eval.json").read_text()))]
+        for p in sorted(d.glob("eval-*-*.json"), key=lambda p: -int(p.stem.split("-")[1])):
+            ev = json.loads(p.read_text())
+            text = "BC warm start alone" if ev["num_timesteps"] == 0 else "main run at the ablations' budget"
+            evals.insert(0, (f"{name} @ {ev['num_timesteps']}", text, ev))
+        for label, text, ev in evals:
+            s = ev["summary"]
+            lines.append(f"| {label} | {text} | {ev['num_timesteps']} | {timing['steps_per_s']:.0f} | {bc_text} "
+                         f"| {s['success']:.2f} | {s['collision']:.2f} | {s['timeout']:.2f} | {s['extra_time']:.2f} "
+                         f"| {s['avg_return']:.3f} |")
         rows = _rows(d / "progress.csv")
         x = [r["timesteps"] for r in rows]
         ax1.plot(x, [r["success_rate"] for r in rows], label=name)
@@ -125,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.report_only:
         for name in args.only or list(RUNS):
             t0 = time.perf_counter()
-            s = train(config_of(RUNS[name][0]), args.runs_dir / name)["summary"]
+            result = run_main(args.runs_dir) if name == MAIN else train(config_of(RUNS[name][0]), args.runs_dir / name)
+            s = result["summary"]
             print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} ({time.perf_counter() - t0:.0f} s)",
                   flush=True)
     command = "python benchmarks/experiments/sb3/ppo_rgl.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
