@@ -38,6 +38,7 @@ RUNS = {
     MAIN: ({"total_steps": LONG, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS}, "main run"),
     "progress-only-40k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
     "bc-only-40k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
+    "bc-only-80k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES}, "no progress shaping, main run's budget"),
 }
 
 
