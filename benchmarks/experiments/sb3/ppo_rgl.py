@@ -4,7 +4,7 @@ and progress-shaping ablations, then curves.png and results.md beside this scrip
     python benchmarks/experiments/sb3/ppo_rgl.py                # train (resumes), then report
     python benchmarks/experiments/sb3/ppo_rgl.py --report-only  # redraw from the run folders
 
-Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``runs/``), discrete actions,
+Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``run_folders/``), discrete actions,
 2 SubprocVecEnv workers, seed 0, evaluated deterministically on the first 100 validation seeds.
 """
 
@@ -146,7 +146,7 @@ def _cpus() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs-dir", type=Path, default=HERE / "runs")
+    ap.add_argument("--runs-dir", type=Path, default=HERE / "run_folders")
     ap.add_argument("--only", nargs="*", choices=list(RUNS), default=None, help="train only these rows")
     ap.add_argument("--report-only", action="store_true")
     args = ap.parse_args(argv)
@@ -157,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
             s = result["summary"]
             print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} ({time.perf_counter() - t0:.0f} s)",
                   flush=True)
-    command = "python benchmarks/experiments/sb3/ppo_rgl.py" + "".join(f" {a}" for a in (argv or sys.argv[1:]))
+    # the rows come from one command (each row resumes or is skipped when done), however often it was called
+    command = "python benchmarks/experiments/sb3/ppo_rgl.py"
     atomic_write(HERE / "results.md", report(args.runs_dir, command))
     return 0
 
