@@ -136,7 +136,7 @@ def test_tiny_bc_and_progress_ppo_beats_a_random_policy_on_20_val_seeds(tmp_path
 @pytest.mark.parametrize(("algo", "extractor"), [("sac", "attention"), ("dqn", "mlp")])
 def test_off_policy_algorithms_run_with_bc_and_shaping_to_an_evaluation(tmp_path, algo, extractor):
     config = _tiny(algo=algo, extractor=extractor, total_steps=128, n_envs=1, bc_episodes=2, bc_epochs=1,
-                   progress_reward=0.5, algo_kwargs={"buffer_size": 500, "learning_starts": 32})
+                   progress_reward=0.5, algo_kwargs={"buffer_size": 500, "learning_starts": 32, "batch_size": 32})
     result = train(config, tmp_path)
     assert json.loads((tmp_path / "config.json").read_text())["resolved"]["action_type"] == (
         "continuous" if algo == "sac" else "discrete")
