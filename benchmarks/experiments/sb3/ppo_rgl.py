@@ -5,7 +5,8 @@ and progress-shaping ablations, then curves.png and results.md beside this scrip
     python benchmarks/experiments/sb3/ppo_rgl.py --report-only  # redraw from the run folders
 
 Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``run_folders/``), discrete actions,
-2 SubprocVecEnv workers, seed 0, evaluated deterministically on the first 100 validation seeds.
+2 SubprocVecEnv workers, seed 0, evaluated deterministically on the first 100 validation seeds
+(``--test``: the main run's final model also on the 500 test seeds).
 """
 
 from __future__ import annotations
@@ -104,6 +105,9 @@ def report(runs_dir: Path, command: str) -> str:
         bc = timing.get("bc")
         bc_text = f"{bc['kept']} / {bc['transitions']}" if bc else "-"
         evals = [(name, what, json.loads((d / "eval.json").read_text()))]
+        if (d / "test.json").exists():
+            evals.append((f"{name}, test", "main run's final model on the 500 test seeds",
+                          {**json.loads((d / "test.json").read_text()), "num_timesteps": evals[0][2]["num_timesteps"]}))
         for p in sorted(d.glob("eval-*-*.json"), key=lambda p: -int(p.stem.split("-")[1])):
             ev = json.loads(p.read_text())
             text = "BC warm start alone" if ev["num_timesteps"] == 0 else "main run at the ablations' budget"
@@ -149,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs-dir", type=Path, default=HERE / "run_folders")
     ap.add_argument("--only", nargs="*", choices=list(RUNS), default=None, help="train only these rows")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--test", action="store_true", help="also evaluate the main run's model on the 500 test seeds")
     args = ap.parse_args(argv)
     if not args.report_only:
         for name in args.only or list(RUNS):
@@ -157,8 +162,17 @@ def main(argv: list[str] | None = None) -> int:
             s = result["summary"]
             print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} ({time.perf_counter() - t0:.0f} s)",
                   flush=True)
+    if args.test:
+        from rgl_agent.sb3 import load_sb3_policy
+        from rgl_agent.sb3.train import evaluate_model
+
+        out = args.runs_dir / MAIN
+        result = evaluate_model(load_sb3_policy(out / "model.zip"), config_of(RUNS[MAIN][0]),
+                                crowdnav_env.benchmark_seeds("test"))
+        result["split"] = "test"
+        atomic_write(out / "test.json", json.dumps(result, indent=2))
     # the rows come from one command (each row resumes or is skipped when done), however often it was called
-    command = "python benchmarks/experiments/sb3/ppo_rgl.py"
+    command = "python benchmarks/experiments/sb3/ppo_rgl.py --test"
     atomic_write(HERE / "results.md", report(args.runs_dir, command))
     return 0
 
