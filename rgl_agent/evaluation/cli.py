@@ -35,7 +35,7 @@ from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
 __all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "LEARNED", "ALL_METHODS", "DEFAULT_OUT"]
 
-LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "ppo-rgl")
 ALL_METHODS = ("orca",) + LEARNED
 ORCA_ENV = {"action_type": "continuous"}  # ORCA is a velocity controller
 DEFAULT_OUT = Path("crowdnav-results") / "table1"

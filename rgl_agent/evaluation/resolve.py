@@ -76,8 +76,10 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
 
     settings = dict(settings)
     planning = {k: settings.pop(k) for k in PLANNING_SETTINGS if k in settings}
+    from ..pretrained import PRETRAINED_NAMES, SB3_NAMES
+
     source_str = os.fspath(source)
-    is_path = isinstance(source, os.PathLike) or source_str not in rgl_agent.POLICY_NAMES
+    is_path = isinstance(source, os.PathLike) or source_str not in PRETRAINED_NAMES
     if is_path:
         if source_str.endswith(".safetensors") or os.sep in source_str or Path(source_str).exists():
             if seed is not None:
@@ -91,7 +93,9 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
             if expect_method is not None and policy.method != expect_method:
                 raise ValueError(f"{source_str} holds a {policy.method!r} policy, not {expect_method!r}")
         else:
-            raise ValueError(f"unknown method {source_str!r}; valid are {list(rgl_agent.POLICY_NAMES)} or a policy file path")
+            raise ValueError(f"unknown method {source_str!r}; valid are {list(PRETRAINED_NAMES)} or a policy file path")
+    elif source_str in SB3_NAMES and untrained:
+        raise ValueError(f"untrained applies to this package's methods, not to the SB3-trained {source_str!r}")
     elif source_str == "orca" or untrained:
         if source_str == "orca" and seed is not None:
             raise ValueError(f"orca has no training seeds (it has no weights), got seed {seed!r}")

@@ -24,6 +24,7 @@ LABELS = {
     "rgl-linear": "RGL-Linear",
     "mp-rgl-onestep": "MP-RGL-Onestep",
     "mp-rgl-multistep": "MP-RGL-Multistep (d=2, w=2)",
+    "ppo-rgl": "PPO + relational-graph extractor (SB3)",
 }
 
 

@@ -14,9 +14,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["load_pretrained", "available", "PRETRAINED_NAMES", "pretrained_dir", "metadata"]
+__all__ = ["load_pretrained", "available", "PRETRAINED_NAMES", "SB3_NAMES", "pretrained_dir", "metadata"]
 
-PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "ppo-rgl")
+#: Shipped names trained with Stable-Baselines3 (``crowdnav-train --algo``), loaded as SB3 policies.
+SB3_NAMES = ("ppo-rgl",)
 _FILE = re.compile(r"^(?P<name>[a-z\-]+)-seed(?P<seed>\d+)\.safetensors$")
 
 
@@ -85,6 +87,10 @@ def load_pretrained(name: str, seed: int | None = None, device: str = "cpu", obs
         cfg = CrowdNavConfig(action_type="continuous")
         space = observation_space or make_observation_space(cfg, observation_slots(cfg.human_num, 1))
         return ORCAPolicy(space, make_action_space(cfg), config=cfg, safety_margin=0.0).to(device)
+    if name in SB3_NAMES:
+        from ..sb3.policy import load_sb3_weights
+
+        return load_sb3_weights(_resolve(name, seed), method=name, device=device, observation_space=observation_space)
     from ..policies import load_policy
 
     return load_policy(_resolve(name, seed), device=device, observation_space=observation_space)

@@ -5,6 +5,7 @@ SB3's zip format unpickles parts of the model: load only files from a source you
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import zipfile
@@ -13,7 +14,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ALGOS", "SB3Policy", "algo_class", "infer_algo", "load_sb3_policy"]
+__all__ = ["ALGOS", "SB3Policy", "algo_class", "infer_algo", "load_sb3_policy", "save_sb3_weights", "load_sb3_weights"]
+
+#: The safetensors metadata key holding the run's SB3TrainConfig (as JSON).
+_CONFIG_KEY = "rgl_agent.sb3.config"
+#: ... and the names of tensors stored once under another name (shared modules).
+_ALIAS_KEY = "rgl_agent.sb3.aliases"
 
 ALGOS = ("ppo", "a2c", "sac", "td3", "dqn")
 
@@ -51,9 +57,13 @@ class SB3Policy:
     (actions, state) exactly as the model's own ``predict``; ``deterministic`` defaults to True
     (evaluation). ``observation_space`` / ``action_space`` are the model's."""
 
-    def __init__(self, model: Any, algo: str) -> None:
+    def __init__(self, model: Any, algo: str, method: str | None = None) -> None:
         self.model, self.algo = model, algo
+        self.method = method or f"{algo}-sb3"
         self.observation_space, self.action_space = model.observation_space, model.action_space
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.model.policy.set_training_mode(mode)
 
     def predict(
         self,
@@ -80,3 +90,57 @@ def load_sb3_policy(path: str | os.PathLike, algo: str | None = None, device: st
         raise FileNotFoundError(f"{path}: no such SB3 model file")
     algo = infer_algo(path) if algo is None else algo
     return SB3Policy(algo_class(algo).load(str(path), device=device), algo)
+
+
+def save_sb3_weights(model: Any, config: Any, path: str | os.PathLike) -> None:
+    """The model's policy weights as safetensors with its ``SB3TrainConfig`` in the metadata: a
+    file that loads without unpickling anything (:func:`load_sb3_weights`)."""
+    from crowdnav_env.atomic import atomic_write
+    from safetensors.torch import save
+
+    tensors: dict[str, Any] = {}
+    aliases: dict[str, str] = {}  # SB3 shares one features extractor between actor and critic
+    first_of: dict[int, str] = {}
+    for k, v in model.policy.state_dict().items():
+        ptr = v.data_ptr()
+        if ptr in first_of:
+            aliases[k] = first_of[ptr]
+        else:
+            first_of[ptr] = k
+            tensors[k] = v.detach().cpu().contiguous()
+    meta = {_CONFIG_KEY: json.dumps(dataclasses.asdict(config), sort_keys=True), _ALIAS_KEY: json.dumps(aliases)}
+    atomic_write(path, save(tensors, metadata=meta))
+
+
+def load_sb3_weights(path: str | os.PathLike, method: str | None = None, device: str = "cpu",
+                     observation_space: Any = None) -> SB3Policy:
+    """An :class:`SB3Policy` rebuilt from a :func:`save_sb3_weights` file: the model is constructed
+    from the saved configuration (the same extractor, spaces and SB3 keywords as in training) and
+    the weights are loaded into it; nothing is unpickled. ``observation_space``: the Dict space of
+    the env it will act in, when its crowd size differs (the graph extractor takes any number of
+    humans)."""
+    import gymnasium as gym
+    from safetensors import SafetensorError, safe_open
+
+    from .train import SB3TrainConfig, algo_kwargs, policy_kwargs
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such SB3 weights file")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
+    if _CONFIG_KEY not in meta:
+        raise ValueError(f"{path}: not an SB3 weights file of rgl_agent (no {_CONFIG_KEY!r} metadata)")
+    config = SB3TrainConfig(**json.loads(meta[_CONFIG_KEY]))
+    changes = {} if observation_space is None else {"human_num": int(observation_space["humans"].shape[0])}
+    env = gym.make(config.env_id, **config.env_kwargs, **changes)
+    model = algo_class(config.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs(config),
+                                    device=device, **algo_kwargs(config))
+    aliases = json.loads(meta.get(_ALIAS_KEY, "{}"))
+    model.policy.load_state_dict({**tensors, **{k: tensors[v] for k, v in aliases.items()}})
+    env.close()
+    return SB3Policy(model, config.algo, method=method)

@@ -1,6 +1,6 @@
 """Train an SB3 algorithm on a crowd-navigation env with this package's features extractors.
 
-    python -m rgl_agent.sb3.train --algo ppo --extractor rgl --seed 0 --out runs/ppo-rgl-0 \\
+    crowdnav-train --algo ppo --extractor rgl --seed 0 --out runs/ppo-rgl-0 \\
         --total-steps 200000 --progress-reward 1.0 --bc-episodes 200 --n-envs 2
 
 The run folder holds ``config.json`` (every setting and every hyperparameter given to SB3),
@@ -33,6 +33,7 @@ import numpy as np
 import crowdnav_env
 from crowdnav_env.atomic import atomic_open, atomic_write
 
+from ..cli_common import ArgumentParser, int_at_least, run, writable_dir
 from .policy import algo_class
 
 __all__ = ["ALGOS", "EXTRACTORS", "ConfigMismatchError", "SB3TrainConfig", "evaluate_model", "main", "train"]
@@ -423,40 +424,64 @@ def evaluate_model(model: Any, config: SB3TrainConfig, seeds: list[int]) -> dict
             "events": [r.event for r in records]}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m rgl_agent.sb3.train", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--algo", choices=ALGOS, default="ppo")
-    ap.add_argument("--extractor", choices=EXTRACTORS, default="rgl")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--total-steps", type=int, default=SB3TrainConfig.total_steps)
-    ap.add_argument("--progress-reward", type=float, default=0.0, help="shaping scale (reward per metre); 0 = off")
-    ap.add_argument("--bc-episodes", type=int, default=0, help="ORCA demonstration episodes; 0 = no warm start")
-    ap.add_argument("--bc-epochs", type=int, default=SB3TrainConfig.bc_epochs)
-    ap.add_argument("--n-envs", type=int, default=SB3TrainConfig.n_envs)
-    ap.add_argument("--vec-env", choices=VEC_ENVS, default=SB3TrainConfig.vec_env)
-    ap.add_argument("--env-id", choices=tuple(crowdnav_env.ENV_IDS), default=SB3TrainConfig.env_id)
-    ap.add_argument("--action-type", choices=ACTION_TYPES, default=None)
-    ap.add_argument("--checkpoint-every", type=int, default=SB3TrainConfig.checkpoint_every)
-    ap.add_argument("--log-every", type=int, default=SB3TrainConfig.log_every)
-    ap.add_argument("--eval-episodes", type=int, default=SB3TrainConfig.eval_episodes)
-    ap.add_argument("--algo-kwargs", type=json.loads, default={}, help='JSON dict of SB3 keywords, e.g. \'{"n_steps": 256}\'')
-    args = ap.parse_args(argv)
+def _json_object(text: str) -> dict[str, Any]:
     try:
-        config = SB3TrainConfig(
-            algo=args.algo, extractor=args.extractor, seed=args.seed, total_steps=args.total_steps,
-            progress_reward=args.progress_reward, bc_episodes=args.bc_episodes, bc_epochs=args.bc_epochs,
-            n_envs=args.n_envs, vec_env=args.vec_env, env_id=args.env_id, action_type=args.action_type,
-            checkpoint_every=args.checkpoint_every, log_every=args.log_every, eval_episodes=args.eval_episodes,
-            algo_kwargs=args.algo_kwargs,
-        )
-        result = train(config, args.out)
-    except (TypeError, ValueError) as e:
-        ap.exit(2, f"rgl_agent.sb3.train: error: {e}\n")
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({e}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object of SB3 keywords, got {text!r}")
+    return value
+
+
+def build_parser() -> ArgumentParser:
+    d = SB3TrainConfig
+    ap = ArgumentParser(prog="crowdnav-train", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--algo", choices=ALGOS, required=True, help="the Stable-Baselines3 algorithm")
+    ap.add_argument("--extractor", choices=EXTRACTORS, default="rgl",
+                    help="features extractor: relational graph, SARL-style attention, or SB3's default MLP")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="run seed (SB3, envs, demonstrations)")
+    ap.add_argument("--out", type=Path, required=True, help="run folder (created; resumed if it holds the same run)")
+    ap.add_argument("--total-steps", type=int_at_least(1), default=d.total_steps, help="env steps to train for")
+    ap.add_argument("--progress-reward", type=float, default=0.0,
+                    help="potential-based progress shaping, reward per metre of progress; 0 = off (the paper's reward)")
+    ap.add_argument("--bc-episodes", type=int_at_least(0), default=0,
+                    help="ORCA demonstration episodes for a behaviour-cloning warm start; 0 = none")
+    ap.add_argument("--bc-epochs", type=int_at_least(1), default=d.bc_epochs, help="behaviour-cloning epochs")
+    ap.add_argument("--n-envs", type=int_at_least(1), default=d.n_envs, help="parallel envs")
+    ap.add_argument("--vec-env", choices=VEC_ENVS, default=d.vec_env, help="SB3 vector env class")
+    ap.add_argument("--env-id", choices=tuple(crowdnav_env.ENV_IDS), default=d.env_id, help="registered env id")
+    ap.add_argument("--action-type", choices=ACTION_TYPES, default=None,
+                    help="env action type (default: discrete for DQN and PPO/A2C, continuous for SAC/TD3)")
+    ap.add_argument("--checkpoint-every", type=int_at_least(1), default=d.checkpoint_every,
+                    help="env steps between resumable checkpoints")
+    ap.add_argument("--log-every", type=int_at_least(1), default=d.log_every, help="env steps between progress rows")
+    ap.add_argument("--eval-episodes", type=int_at_least(1), default=d.eval_episodes,
+                    help="validation seeds the final model is evaluated on")
+    ap.add_argument("--algo-kwargs", type=_json_object, default={},
+                    help='JSON object of SB3 keywords, e.g. \'{"n_steps": 256}\'')
+    return ap
+
+
+def _body(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    config = SB3TrainConfig(
+        algo=args.algo, extractor=args.extractor, seed=args.seed, total_steps=args.total_steps,
+        progress_reward=args.progress_reward, bc_episodes=args.bc_episodes, bc_epochs=args.bc_epochs,
+        n_envs=args.n_envs, vec_env=args.vec_env, env_id=args.env_id, action_type=args.action_type,
+        checkpoint_every=args.checkpoint_every, log_every=args.log_every, eval_episodes=args.eval_episodes,
+        algo_kwargs=args.algo_kwargs,
+    )
+    result = train(config, writable_dir(args.out))
     s = result["summary"]
     print(f"{args.out}: val success {s['success']:.3f} collision {s['collision']:.3f} timeout {s['timeout']:.3f} "
           f"extra time {s['extra_time']:.2f} s avg return {s['avg_return']:.3f} over {s['episodes']} episodes")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``crowdnav-train --algo ...`` (also ``python -m rgl_agent.sb3.train``)."""
+    return run("crowdnav-train", _body, argv)
 
 
 if __name__ == "__main__":

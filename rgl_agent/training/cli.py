@@ -1,6 +1,8 @@
 """``crowdnav-train``: train one method with Algorithm 1 (no prompts; resumes a run folder).
 
 Example: ``crowdnav-train --method mp-rgl-multistep --seed 0 --out runs/mp-rgl-multistep-0``.
+``crowdnav-train --algo ppo|sac|dqn|... --extractor rgl ...`` trains a Stable-Baselines3 algorithm
+instead (``crowdnav-train --algo ppo --help``).
 Every TrainConfig field is an option (``--il-episodes 2000 --rl-episodes 10000 ...``); ``--env``
 takes JSON settings of the env (``'{"human_num": 5}'``). Re-running the same command after an
 interruption resumes from the last checkpoint; ``--overwrite`` starts afresh.
@@ -94,7 +96,14 @@ def _body(argv: list[str] | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run("crowdnav-train", _body, argv)
+    """``crowdnav-train --method ...`` trains with Algorithm 1; ``crowdnav-train --algo ...`` trains a
+    Stable-Baselines3 algorithm with this package's features extractors (:mod:`rgl_agent.sb3.train`)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if any(a == "--algo" or a.startswith("--algo=") for a in args):
+        from ..sb3.train import main as sb3_main
+
+        return sb3_main(args)
+    return run("crowdnav-train", _body, args)
 
 
 if __name__ == "__main__":
