@@ -2,7 +2,7 @@
 weights and run configuration; loads without unpickling) and ``.json`` (its validation and test
 results).
 
-    python benchmarks/experiments/sb3/export_pretrained.py benchmarks/experiments/sb3/run_folders/bc+progress-80k
+    python benchmarks/experiments/sb3/export_pretrained.py RUN_FOLDER   (its model.zip: our own file, SB3 unpickles it)
 """
 
 from __future__ import annotations
