@@ -1,22 +1,38 @@
 """crowdnav_env: Gymnasium and PettingZoo crowd-navigation environments over one simulator core.
 
-``import crowdnav_env`` registers ``CrowdCircle-v0`` (the MP-RGL paper's benchmark) and
-``CrowdSquare-v0``; ``gym.make("crowdnav_env:CrowdCircle-v0")`` works without the import.
+``import crowdnav_env`` registers ``CrowdCircle-v0`` (the MP-RGL paper's benchmark),
+``CrowdSquare-v0`` and the worlds with static obstacles ``CrowdCorridor-v0``, ``CrowdDoorway-v0``
+and ``CrowdObstacles-v0`` (docs/worlds.md); ``gym.make("crowdnav_env:CrowdCircle-v0")`` works
+without the import.
 """
 
 from __future__ import annotations
 
-from .config import ConfigError, CrowdNavConfig, ORCAParams, RewardConfig
+from .config import ConfigError, CrowdNavConfig, LegacySettings, ORCAParams, RewardConfig
+from .generators import GENERATORS, CircleCrossing, Corridor, Doorway, ObstacleField, ScenarioGenerator, SquareCrossing
 from .kinematics import N_ACTIONS, action_table
 from .parallel_env import env, parallel_env
 from .reward import EVENTS, RewardFunction
+from .scenario import HumanSpec, RobotSpec, Scenario, ScenarioError
 from .seeds import TRAIN_SEED_RANGE, benchmark_seeds
 
 __all__ = [
     "ConfigError",
     "CrowdNavConfig",
     "ORCAParams",
+    "LegacySettings",
     "RewardConfig",
+    "Scenario",
+    "RobotSpec",
+    "HumanSpec",
+    "ScenarioError",
+    "ScenarioGenerator",
+    "CircleCrossing",
+    "SquareCrossing",
+    "Corridor",
+    "Doorway",
+    "ObstacleField",
+    "GENERATORS",
     "RewardFunction",
     "EVENTS",
     "N_ACTIONS",
@@ -35,6 +51,10 @@ __version__ = "0.1.0"
 ENV_IDS = {
     "CrowdCircle-v0": {"scenario": "circle_crossing"},
     "CrowdSquare-v0": {"scenario": "square_crossing"},
+    # the robot walks the corridor end to end, from (0, -5) to (0, 5): circle_radius is that half distance
+    "CrowdCorridor-v0": {"scenario": "corridor", "circle_radius": 5.0},
+    "CrowdDoorway-v0": {"scenario": "doorway"},
+    "CrowdObstacles-v0": {"scenario": "obstacle_field"},
 }
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "ConfigError",
     "CrowdNavConfig",
     "ORCAParams",
+    "LegacySettings",
     "RewardConfig",
     "SCENARIOS",
     "KINEMATICS",
@@ -24,7 +25,7 @@ __all__ = [
     "ACTION_TYPES",
 ]
 
-SCENARIOS = ("circle_crossing", "square_crossing")
+SCENARIOS = ("circle_crossing", "square_crossing", "corridor", "doorway", "obstacle_field")
 KINEMATICS = ("holonomic", "unicycle")
 HUMAN_POLICIES = ("orca", "orca_decentralized")
 ACTION_TYPES = ("discrete", "continuous")
@@ -139,12 +140,43 @@ class ORCAParams:
 
 
 @dataclass(frozen=True)
+class LegacySettings:
+    """Switches that reproduce the original CrowdNav / RGL code's deviations (all off by default).
+
+    previous_velocity_collision: test a robot-human collision with the human's velocity of the
+        previous step instead of the one it moves with during this step.
+    early_time_limit: end the episode once the clock reaches ``time_limit - 1`` s (29 s, 117 steps
+        in the benchmark), checking the timeout before collision and success on that step.
+    uncapped_human_speed: keep the speeds RVO2 returns slightly above v_pref (single-precision
+        rounding) instead of scaling them back.
+    float64_observations: observations (and their spaces) in float64 instead of float32.
+
+    ``legacy=True`` in ``from_kwargs`` turns all four on. See docs/worlds.md.
+    """
+
+    previous_velocity_collision: bool = False
+    early_time_limit: bool = False
+    uncapped_human_speed: bool = False
+    float64_observations: bool = False
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _check_bool(f"legacy.{f.name}", getattr(self, f.name))
+
+    @classmethod
+    def all_on(cls) -> "LegacySettings":
+        return cls(True, True, True, True)
+
+
+@dataclass(frozen=True)
 class CrowdNavConfig:
     """Every setting of a crowd-navigation environment. Defaults are the paper's benchmark.
 
     Units: metres, seconds, metres per second, radians.
 
-    scenario: ``"circle_crossing"`` or ``"square_crossing"``.
+    scenario: the scenario generator: a name, ``"circle_crossing"``, ``"square_crossing"``,
+        ``"corridor"``, ``"doorway"`` or ``"obstacle_field"``, or a generator object with
+        ``generate(rng, config)`` (see :mod:`crowdnav_env.generators` and docs/worlds.md).
     human_num: number of humans (0 is a valid empty crowd).
     robot_num: number of robots (1 for the Gymnasium env; the PettingZoo env sets K here).
     time_step: simulation step dt.
@@ -161,6 +193,7 @@ class CrowdNavConfig:
     gamma: discount per second; the per-step discount is gamma ** (time_step * robot_v_pref).
     spawn_max_attempts: candidate positions tried per agent before the scene is drawn again (at
         most 20 times, then a ConfigError).
+    legacy: :class:`LegacySettings`, the original code's deviations (off by default).
     """
 
     scenario: str = "circle_crossing"
@@ -187,9 +220,13 @@ class CrowdNavConfig:
     discomfort_penalty_factor: float = 0.5
     spawn_max_attempts: int = 1000
     orca: ORCAParams = field(default_factory=ORCAParams)
+    legacy: LegacySettings = field(default_factory=LegacySettings)
 
     def __post_init__(self) -> None:
-        _check_choice("scenario", self.scenario, SCENARIOS)
+        if isinstance(self.scenario, str) or not callable(getattr(self.scenario, "generate", None)):
+            _check_choice("scenario", self.scenario, SCENARIOS)
+        if not isinstance(self.legacy, LegacySettings):
+            raise ConfigError(f"legacy must be a LegacySettings (or True/False/a mapping in from_kwargs), got {self.legacy!r}")
         _check_int("human_num", self.human_num, 0)
         _check_int("robot_num", self.robot_num, 1)
         _check_positive("time_step", self.time_step)
@@ -237,7 +274,11 @@ class CrowdNavConfig:
 
     @property
     def max_steps(self) -> int:
-        """Number of steps after which the episode is truncated (120 in the benchmark)."""
+        """Number of steps after which the episode is truncated (120 in the benchmark). With
+        ``legacy.early_time_limit`` the originals' rule: the first step that starts with the clock
+        at or past time_limit - 1 (117 in the benchmark, the step from 29 s to 29.25 s)."""
+        if self.legacy.early_time_limit:
+            return max(1, math.ceil((self.time_limit - 1.0) / self.time_step - 1e-9) + 1)
         return max(1, math.ceil(self.time_limit / self.time_step - 1e-9))
 
     @property
@@ -268,6 +309,15 @@ class CrowdNavConfig:
             if bad:
                 raise ConfigError(f"unknown orca setting(s) {bad}; valid are {orca_valid}")
             kwargs = {**kwargs, "orca": ORCAParams(**orca)}
+        legacy = kwargs.get("legacy")
+        if isinstance(legacy, bool):
+            kwargs = {**kwargs, "legacy": LegacySettings.all_on() if legacy else LegacySettings()}
+        elif isinstance(legacy, Mapping):
+            legacy_valid = [f.name for f in fields(LegacySettings)]
+            bad = sorted(set(legacy) - set(legacy_valid))
+            if bad:
+                raise ConfigError(f"unknown legacy setting(s) {bad}; valid are {legacy_valid}")
+            kwargs = {**kwargs, "legacy": LegacySettings(**legacy)}
         return cls(**kwargs)
 
     def replace(self, **changes: Any) -> "CrowdNavConfig":
@@ -275,5 +325,9 @@ class CrowdNavConfig:
         return self.from_kwargs(**{**self.to_dict(), **changes})
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict of every setting (``orca`` as a nested dict), JSON-serialisable."""
-        return dataclasses.asdict(self)
+        """Plain dict of every setting (``orca`` and ``legacy`` as nested dicts); JSON-serialisable
+        when ``scenario`` is a name (a generator object is kept as it is)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["orca"] = dataclasses.asdict(self.orca)
+        out["legacy"] = dataclasses.asdict(self.legacy)
+        return out

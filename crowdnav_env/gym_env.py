@@ -10,11 +10,32 @@ from gymnasium import spaces
 
 from .config import CrowdNavConfig
 from .kinematics import N_ACTIONS, action_table, normalized_to_action
-from .observation import observation_slots, observation_space, observe
+from .observation import observation_dtype, observation_slots, observation_space, observe, obstacle_arrays
 from .render import SimRendering
+from .scenario import Scenario
 from .sim import CrowdSim
 
-__all__ = ["CrowdNavEnv", "validate_action", "make_action_space"]
+__all__ = ["CrowdNavEnv", "validate_action", "make_action_space", "reset_options", "RESET_OPTIONS"]
+
+#: The keys ``reset(options=...)`` accepts, with what each holds.
+RESET_OPTIONS = {"scenario": "a crowdnav_env.Scenario to run instead of drawing one"}
+
+
+def reset_options(options: Any) -> Scenario | None:
+    """The scenario of ``reset(options=...)`` (None: draw one), or a ValueError naming a bad key."""
+    if options is None:
+        return None
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict (or None), got {type(options).__name__}; valid keys are {sorted(RESET_OPTIONS)}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid keys are {sorted(RESET_OPTIONS)}")
+    scenario = options.get("scenario")
+    if scenario is not None and not isinstance(scenario, Scenario):
+        raise ValueError(
+            f"options['scenario'] must be a crowdnav_env.Scenario (Scenario.from_json reads one), got {type(scenario).__name__}"
+        )
+    return scenario
 
 
 def make_action_space(config: CrowdNavConfig) -> spaces.Space:
@@ -154,14 +175,19 @@ class CrowdNavEnv(SimRendering, gym.Env):
         self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
         self.action_space = make_action_space(cfg)
         self._slots = observation_slots(cfg.human_num, 1)
-        self.observation_space = observation_space(cfg, self._slots)
+        self._dtype = observation_dtype(cfg)
+        self.observation_space = observation_space(cfg, self._slots, self.sim.obstacle_slots)
+        self._obstacle_obs: dict[str, np.ndarray] = {}
         self._renderer = None
         self._done = True
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        scenario = reset_options(options)
         super().reset(seed=seed)
-        self.sim.reset(self.np_random)
+        self.sim.reset(self.np_random, scenario)
+        if self.sim.obstacle_slots:
+            self._obstacle_obs = obstacle_arrays(self.sim.obstacle_edges, self.sim.obstacle_slots, self._dtype)
         self._done = False
         info = {"time": 0.0, "step": 0}
         if self.render_mode == "human":
@@ -182,7 +208,10 @@ class CrowdNavEnv(SimRendering, gym.Env):
         return self._obs(), r.reward[0], terminated, truncated, info
 
     def _obs(self) -> dict[str, np.ndarray]:
-        return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, 0, self._slots)
+        obs = observe(self.sim.robots, self.sim.humans, self.sim.robot_active, 0, self._slots, self._dtype)
+        for key, value in self._obstacle_obs.items():
+            obs[key] = value.copy()
+        return obs
 
     @property
     def gamma_step(self) -> float:

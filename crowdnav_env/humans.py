@@ -57,6 +57,17 @@ class _ORCABase:
     def __init__(self, config: CrowdNavConfig) -> None:
         self.config = config
         self.orca = config.orca
+        self._obstacles: list[list[tuple[float, float]]] = []
+        self._cap = not config.legacy.uncapped_human_speed
+
+    def set_obstacles(self, polygons, segments) -> None:
+        """Static obstacles of the coming episodes' RVO2 simulations (taken at the next reset):
+        convex polygons with counter-clockwise vertices and segments (two-vertex obstacles,
+        which RVO2 treats as walls passable from neither side), in m."""
+        self._obstacles = [[tuple(v) for v in poly] for poly in polygons] + [[tuple(a), tuple(b)] for a, b in segments]
+
+    def _speed_limit(self, velocity: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
+        return cap_speed(velocity, v_pref) if self._cap else velocity
 
     def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
         """New simulations for this episode's agents (radii and speeds are never stale)."""
@@ -83,6 +94,10 @@ class _ORCABase:
                 (0.0, 0.0), o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst,
                 r + o.radius_margin, s,
             )
+        if self._obstacles:
+            for vertices in self._obstacles:
+                sim.add_obstacle(vertices)
+            sim.process_obstacles()
         return sim
 
 
@@ -115,7 +130,7 @@ class CentralizedORCA(_ORCABase):
             sim.set_agent_pref_velocity(i, w)
         sim.do_step()
         get = sim.get_agent_velocity
-        return cap_speed(np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64), humans.v_pref)
+        return self._speed_limit(np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64), humans.v_pref)
 
 
 class DecentralizedORCA(_ORCABase):
@@ -145,7 +160,7 @@ class DecentralizedORCA(_ORCABase):
             sim.set_agent_pref_velocity(0, tuple(pref[i].tolist()))
             sim.do_step()
             out[i] = sim.get_agent_velocity(0).to_tuple()
-        return cap_speed(out, humans.v_pref)
+        return self._speed_limit(out, humans.v_pref)
 
 
 def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:

@@ -9,6 +9,14 @@ An observation of robot i is a dict of fixed-shape float32 arrays (world frame):
 - ``mask`` (slots,): 1.0 for a real agent, 0.0 for padding or a robot that has left.
 
 ``slots`` is at least 1, so an empty crowd keeps fixed, non-empty shapes (all masked out).
+
+Worlds with static obstacles (``obstacle_slots > 0``) add two keys, absent elsewhere:
+
+- ``obstacles`` (obstacle_slots, 4): every obstacle edge as a segment x1, y1, x2, y2 (m, world
+  frame): polygon edges first, then walls, then zero padding.
+- ``obstacle_mask`` (obstacle_slots,): 1.0 for a real edge, 0.0 for padding.
+
+With ``legacy.float64_observations`` every array is float64 instead of float32.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ import math
 from .config import CrowdNavConfig
 from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 
-__all__ = ["observation_space", "observation_slots", "observe", "state_bounds"]
+__all__ = ["observation_space", "observation_slots", "observe", "obstacle_arrays", "observation_dtype", "state_bounds"]
 
 
 def observation_slots(human_num: int, robot_num: int) -> int:
@@ -38,33 +46,52 @@ def state_bounds(config: CrowdNavConfig) -> tuple[float, float, float]:
     # humans may exceed v_pref by float32 rounding (crowdnav_env.humans.SPEED_TOLERANCE)
     v_max = max(config.robot_v_pref, config.human_v_pref, 1.5 if config.randomize_attributes else 0.0) * (1.0 + 1e-5)
     r_max = max(config.robot_radius, config.human_radius, 0.5 if config.randomize_attributes else 0.0)
-    if config.scenario == "circle_crossing":
-        extent = config.circle_radius + v_max
-    else:
-        extent = max(config.square_width, config.circle_radius)
+    from .generators import resolve_generator  # generators import the spawn code, which imports config only
+
+    extent = resolve_generator(config).extent(config, v_max)
     return extent + v_max * config.time_limit + 1.0, v_max, r_max
 
 
-def observation_space(config: CrowdNavConfig, slots: int) -> spaces.Dict:
+def observation_dtype(config: CrowdNavConfig) -> type:
+    """float32, or float64 with ``legacy.float64_observations``."""
+    return np.float64 if config.legacy.float64_observations else np.float32
+
+
+def observation_space(config: CrowdNavConfig, slots: int, obstacle_slots: int = 0) -> spaces.Dict:
     """The Dict space of :func:`observe` with finite bounds from :func:`state_bounds`."""
     p, v, r = state_bounds(config)
-    robot_low = np.float32([-p, -p, -v, -v, 0.0, -p, -p, 0.0, -math.pi])
-    robot_high = np.float32([p, p, v, v, r, p, p, v, 2.0 * math.pi])
-    human_low = np.broadcast_to(np.float32([-p, -p, -v, -v, 0.0]), (slots, HUMAN_STATE_DIM))
-    human_high = np.broadcast_to(np.float32([p, p, v, v, r]), (slots, HUMAN_STATE_DIM))
-    return spaces.Dict(
-        {
-            "robot": spaces.Box(robot_low, robot_high, dtype=np.float32),
-            "humans": spaces.Box(human_low.copy(), human_high.copy(), dtype=np.float32),
-            "mask": spaces.Box(0.0, 1.0, (slots,), np.float32),
-        }
-    )
+    dt = observation_dtype(config)
+    robot_low = np.array([-p, -p, -v, -v, 0.0, -p, -p, 0.0, -math.pi], dtype=dt)
+    robot_high = np.array([p, p, v, v, r, p, p, v, 2.0 * math.pi], dtype=dt)
+    human_low = np.broadcast_to(np.array([-p, -p, -v, -v, 0.0], dtype=dt), (slots, HUMAN_STATE_DIM))
+    human_high = np.broadcast_to(np.array([p, p, v, v, r], dtype=dt), (slots, HUMAN_STATE_DIM))
+    keys = {
+        "robot": spaces.Box(robot_low, robot_high, dtype=dt),
+        "humans": spaces.Box(human_low.copy(), human_high.copy(), dtype=dt),
+        "mask": spaces.Box(0.0, 1.0, (slots,), dt),
+    }
+    if obstacle_slots:
+        keys["obstacles"] = spaces.Box(-p, p, (obstacle_slots, 4), dt)
+        keys["obstacle_mask"] = spaces.Box(0.0, 1.0, (obstacle_slots,), dt)
+    return spaces.Dict(keys)
 
 
-def observe(robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, index: int, slots: int) -> dict[str, np.ndarray]:
+def obstacle_arrays(edges: np.ndarray, obstacle_slots: int, dtype: type = np.float32) -> dict[str, np.ndarray]:
+    """The padded ``obstacles`` (obstacle_slots, 4) and ``obstacle_mask`` (obstacle_slots,) arrays of
+    edges (M, 4), M <= obstacle_slots (fixed for an episode: build once per reset, copy per step)."""
+    out = np.zeros((obstacle_slots, 4), dtype=dtype)
+    mask = np.zeros(obstacle_slots, dtype=dtype)
+    out[: edges.shape[0]] = edges
+    mask[: edges.shape[0]] = 1.0
+    return {"obstacles": out, "obstacle_mask": mask}
+
+
+def observe(
+    robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, index: int, slots: int, dtype: type = np.float32
+) -> dict[str, np.ndarray]:
     """Observation of robot ``index``: itself, then humans, then the other robots (masked if gone)."""
-    others = np.zeros((slots, HUMAN_STATE_DIM), dtype=np.float32)
-    mask = np.zeros(slots, dtype=np.float32)
+    others = np.zeros((slots, HUMAN_STATE_DIM), dtype=dtype)
+    mask = np.zeros(slots, dtype=dtype)
     n, k = len(humans), len(robots)
     if n:
         others[:n, 0:2] = humans.position
@@ -78,7 +105,7 @@ def observe(robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, 
         others[rows, 2:4] = robots.velocity[other]
         others[rows, 4] = robots.radius[other]
         mask[rows] = 1.0
-    robot = np.empty(ROBOT_STATE_DIM, dtype=np.float32)
+    robot = np.empty(ROBOT_STATE_DIM, dtype=dtype)
     robot[0:2] = robots.position[index]
     robot[2:4] = robots.velocity[index]
     robot[4] = robots.radius[index]

@@ -15,9 +15,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .config import CrowdNavConfig
-from .gym_env import make_action_space, validate_action
+from .gym_env import make_action_space, reset_options, validate_action
 from .kinematics import action_table
-from .observation import observation_slots, observation_space, observe
+from .observation import observation_dtype, observation_slots, observation_space, observe, obstacle_arrays
 from .render import SimRendering
 from .sim import CrowdSim
 
@@ -102,7 +102,9 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._slots = observation_slots(cfg.human_num, cfg.robot_num)
         # One space object per agent, made once: observation_space(a) is observation_space(a).
-        self._observation_spaces = {a: observation_space(cfg, self._slots) for a in self.possible_agents}
+        self._dtype = observation_dtype(cfg)
+        self._observation_spaces = {a: observation_space(cfg, self._slots, self.sim.obstacle_slots) for a in self.possible_agents}
+        self._obstacle_obs: dict[str, np.ndarray] = {}
         # One space object per agent, so that seeding one robot's space leaves the others alone.
         self._action_spaces = {a: make_action_space(cfg) for a in self.possible_agents}
         self._final_event: dict[str, str] = {}
@@ -138,9 +140,12 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        scenario = reset_options(options)
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
-        self.sim.reset(self.np_random)
+        self.sim.reset(self.np_random, scenario)
+        if self.sim.obstacle_slots:
+            self._obstacle_obs = obstacle_arrays(self.sim.obstacle_edges, self.sim.obstacle_slots, self._dtype)
         self.agents = self.possible_agents[:]
         self._final_event = {}
         obs = {a: self._observe(a) for a in self.agents}
@@ -196,7 +201,10 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         return out
 
     def _observe(self, agent: str) -> dict[str, np.ndarray]:
-        return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots)
+        obs = observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots, self._dtype)
+        for key, value in self._obstacle_obs.items():
+            obs[key] = value.copy()
+        return obs
 
     @property
     def gamma_step(self) -> float:

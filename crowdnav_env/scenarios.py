@@ -18,31 +18,75 @@ to change.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from .config import ConfigError, CrowdNavConfig
+from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["spawn", "respawn_human", "check_capacity"]
+__all__ = ["spawn", "respawn_human", "check_capacity", "SpawnRules", "crossing_rules", "circle_candidates", "square_candidates"]
+
+#: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
+DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SpawnRules:
+    """How a world places its agents by rejection sampling.
+
+    draw: candidate (start, goal) pairs for one agent. pairwise_all: True to test a candidate's
+    start and goal against every placed start and goal (circle crossing's rule); False to test
+    starts against starts and goals against goals (square crossing's). robot_start, robot_goal:
+    robot 0's fixed start and goal (m). edges (M, 4) and polygons (CCW vertex arrays): static
+    obstacles that every start and goal keeps ``radius + discomfort_dist`` away from.
+    size_setting: the config setting to name in a placement error.
+    """
+
+    draw: DrawFn
+    pairwise_all: bool
+    robot_start: tuple[float, float]
+    robot_goal: tuple[float, float]
+    size_setting: str
+    edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    polygons: tuple[np.ndarray, ...] = ()
+
+
+def crossing_rules(config: CrowdNavConfig) -> SpawnRules:
+    """The circle- or square-crossing rules of ``config.scenario`` (no obstacles)."""
+    r = config.circle_radius
+    circle = config.scenario == "circle_crossing"
+    return SpawnRules(_draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width")
 
 _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
 
 
 def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """n candidate (start, goal) pairs for one agent, each (n, 2)."""
+    """n candidate (start, goal) pairs for one agent of ``config.scenario``'s crossing, each (n, 2)."""
     if config.scenario == "circle_crossing":
-        u = rng.random((n, 3))
-        angle = u[:, 0] * (2.0 * math.pi)
-        start = np.stack(
-            [
-                config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
-                config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
-            ],
-            axis=1,
-        )
-        return start, -start
+        return circle_candidates(config, rng, v_pref, n)
+    return square_candidates(config, rng, v_pref, n)
+
+
+def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
+    u = rng.random((n, 3))
+    angle = u[:, 0] * (2.0 * math.pi)
+    start = np.stack(
+        [
+            config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
+            config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
+        ],
+        axis=1,
+    )
+    return start, -start
+
+
+def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Square crossing: n (start, goal) pairs across the ``square_width`` square, each (n, 2)."""
     u = rng.random((n, 5))
     sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
     w = config.square_width
@@ -70,10 +114,13 @@ def _place(
     radii: np.ndarray,
     what: str,
     index: int = 0,
+    rules: SpawnRules | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw a start and goal for one agent that keep clearance from the placed ones."""
+    rules = crossing_rules(config) if rules is None else rules
     clearance = radius + radii + config.human_separation
-    if config.scenario == "circle_crossing":
+    obstacle_clear = radius + config.human_separation
+    if rules.pairwise_all:
         refs = np.concatenate([starts, goals])
         ref_clear = np.concatenate([clearance, clearance])
     tried, batch = 0, _FIRST_BATCH
@@ -83,15 +130,18 @@ def _place(
         n = min(batch, config.spawn_max_attempts - tried)
         tried += n
         batch = min(2 * batch, max_batch)
-        start, goal = _draw_candidates(config, rng, v_pref, n)
-        if config.scenario == "circle_crossing":
+        start, goal = rules.draw(config, rng, v_pref, n)
+        if rules.pairwise_all:
             bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
         else:
             bad = _too_close(start, starts, clearance) | _too_close(goal, goals, clearance)
+        if rules.edges.shape[0]:
+            bad |= points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
+            bad |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
         ok = np.flatnonzero(~bad)
         if ok.size:
             return start[ok[0]], goal[ok[0]]
-    size = "circle_radius" if config.scenario == "circle_crossing" else "square_width"
+    size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
         f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, "
@@ -156,22 +206,27 @@ def check_capacity(config: CrowdNavConfig) -> None:
         )
 
 
-def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
+def spawn(
+    config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules | None = None
+) -> tuple[AgentArrays, AgentArrays]:
     """Starts, goals and attributes of all robots and humans for a new episode.
 
-    Returns (robots, humans) with zero velocities. Robot 0 always has the benchmark start
-    (0, -R) and goal (0, R), so a one-robot episode does not depend on ``robot_num``'s code path.
-    A crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
+    Returns (robots, humans) with zero velocities. Robot 0 always has the world's fixed start and
+    goal (circle and square crossing: (0, -R) and (0, R)), so a one-robot episode does not depend
+    on ``robot_num``'s code path. ``rules`` default to ``config.scenario``'s crossing rules. A
+    crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
     cannot be placed after ``spawn_max_attempts`` candidates late in the placement (past 75% of
     the agents), the whole scene is drawn again, at most 20 times and at most 2000 agents
     re-placed in all; an earlier failure, or the last try's, raises :class:`ConfigError`.
     """
-    check_capacity(config)
+    rules = crossing_rules(config) if rules is None else rules
+    if rules.edges.shape[0] == 0:
+        check_capacity(config)
     total = config.robot_num + config.human_num
     tries = max(1, min(_SCENE_RESTARTS, _RESTART_BUDGET // max(total, 1)))
     for restart in range(tries):
         try:
-            return _spawn_once(config, rng)
+            return _spawn_once(config, rng, rules)
         except _PlacementError as error:
             if error.index < _LATE_FAILURE * total:
                 raise ConfigError(f"{error} (an early failure: the crowd is too dense to place)") from None
@@ -179,17 +234,17 @@ def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays
     raise ConfigError(f"{last} (the whole scene was drawn {tries} times)")
 
 
-def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
+def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules) -> tuple[AgentArrays, AgentArrays]:
     k, n = config.robot_num, config.human_num
     robots, humans = AgentArrays.empty(k), AgentArrays.empty(n)
-    r = config.circle_radius
     starts = np.zeros((k + n, 2))
     goals = np.zeros((k + n, 2))
     radii = np.zeros(k + n)
-    starts[0], goals[0], radii[0] = (0.0, -r), (0.0, r), config.robot_radius
+    starts[0], goals[0], radii[0] = rules.robot_start, rules.robot_goal, config.robot_radius
     for i in range(1, k):
         starts[i], goals[i] = _place(
-            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i
+            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i,
+            rules,
         )
         radii[i] = config.robot_radius
     robots.radius[:] = config.robot_radius
@@ -197,7 +252,9 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
     for j in range(n):
         i = k + j
         radius, v_pref = _human_attributes(config, rng)
-        starts[i], goals[i] = _place(config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i)
+        starts[i], goals[i] = _place(
+            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules
+        )
         radii[i] = radius
         humans.radius[j], humans.v_pref[j] = radius, v_pref
     robots.position[:], robots.goal[:] = starts[:k], goals[:k]
@@ -210,7 +267,8 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
 
 
 def respawn_human(
-    config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays
+    config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays,
+    rules: SpawnRules | None = None,
 ) -> bool:
     """Give human ``index`` a new start and goal (nonstop humans), in place; True if it moved.
 
@@ -226,7 +284,8 @@ def respawn_human(
     radii = np.concatenate([robots.radius, humans.radius[others]])
     try:
         start, new_goal = _place(
-            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)"
+            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)",
+            rules=rules,
         )
     except _PlacementError:
         return False

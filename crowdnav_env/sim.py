@@ -24,13 +24,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import CrowdNavConfig
+from .generators import resolve_generator
+from .geometry import min_boundary_distance
 from .humans import make_human_policy
 from .kinematics import action_to_velocity
+from .obstacle_geometry import path_clearance
+from .observation import state_bounds
 from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
-from .scenarios import respawn_human, spawn
+from .scenario import Scenario
+from .scenarios import respawn_human
 from .state import AgentArrays
 from .world import World
-from .geometry import min_boundary_distance
 
 __all__ = ["CrowdSim", "StepResult"]
 
@@ -44,6 +48,8 @@ class StepResult:
     reward: K floats. terms: K dicts of the named reward terms (floats summing to the reward).
     event: K strings from ``crowdnav_env.reward.EVENTS``. min_dist: K smallest boundary
     distances in m to any other agent or obstacle during the step (``inf`` with none).
+    min_dist_agents, min_dist_obstacles: the same split into agents (humans and other robots,
+    what the discomfort term reads) and static obstacles; None in worlds without obstacles.
     stepped: K bools, the robot was in the world during this step. terminated: K bools, success
     or collision. truncated: the time limit was reached. time: the clock in s after the step;
     step: the step count after the step.
@@ -58,10 +64,12 @@ class StepResult:
     truncated: bool
     time: float
     step: int
+    min_dist_agents: list[float] | None = None
+    min_dist_obstacles: list[float] | None = None
 
     def info(self, i: int) -> dict:
         """The ``info`` dict of robot i, shared by the Gymnasium and PettingZoo faces."""
-        return {
+        info = {
             "is_success": self.event[i] == EVENT_SUCCESS,
             "event": self.event[i],
             "reward_terms": self.terms[i],
@@ -69,6 +77,10 @@ class StepResult:
             "time": self.time,
             "step": self.step,
         }
+        if self.min_dist_obstacles is not None:
+            info["min_dist_agents"] = self.min_dist_agents[i]
+            info["min_dist_obstacles"] = self.min_dist_obstacles[i]
+        return info
 
 
 class CrowdSim:
@@ -76,6 +88,11 @@ class CrowdSim:
 
     def __init__(self, config: CrowdNavConfig) -> None:
         self.config = config
+        self.generator = resolve_generator(config)
+        #: rows of the observation's padded obstacle array (0: the world has no obstacles)
+        self.obstacle_slots = self.generator.obstacle_slots(config)
+        self.scenario: Scenario | None = None
+        self.obstacle_edges = np.zeros((0, 4))
         self.reward_fn = RewardFunction.from_config(config)
         self.human_policy = make_human_policy(config)
         self.robots = AgentArrays.empty(config.robot_num)
@@ -90,11 +107,62 @@ class CrowdSim:
         """The clock in s (step_count * dt)."""
         return self.step_count * self.config.time_step
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Start a new episode whose every draw comes from ``rng`` (kept for nonstop respawns)."""
+    def reset(self, rng: np.random.Generator, scenario: Scenario | None = None) -> None:
+        """Start a new episode: ``scenario`` when given, else one drawn by the config's generator
+        from ``rng`` (kept for nonstop respawns either way)."""
         self._rng = rng
-        self.robots, self.humans = spawn(self.config, rng)
-        self.robot_active = np.ones(self.config.robot_num, dtype=bool)
+        if scenario is None:
+            scenario = self.generator.generate(rng, self.config)
+        else:
+            self.check_scenario(scenario)
+        self._load(scenario)
+
+    def check_scenario(self, scenario: Scenario) -> None:
+        """Raise ValueError when ``scenario`` does not fit this simulator's config and spaces."""
+        cfg = self.config
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a crowdnav_env.Scenario, got {type(scenario).__name__}")
+        if len(scenario.robots) != cfg.robot_num or len(scenario.humans) != cfg.human_num:
+            raise ValueError(
+                f"scenario has {len(scenario.robots)} robot(s) and {len(scenario.humans)} human(s); this env needs "
+                f"robot_num={cfg.robot_num} and human_num={cfg.human_num}"
+            )
+        edges = scenario.obstacle_segments().shape[0]
+        if edges > self.obstacle_slots:
+            raise ValueError(
+                f"scenario has {edges} obstacle edges; this env's observation holds {self.obstacle_slots} "
+                f"(scenario={cfg.scenario!r}); use a world with obstacles such as CrowdObstacles-v0"
+            )
+        p, v, r = state_bounds(cfg)
+        extent = p - v * cfg.time_limit - 1.0
+        pts = scenario.points()
+        if pts.size and np.abs(pts).max() > extent:
+            raise ValueError(f"scenario coordinates must lie within +-{extent:g} m for this config, got up to {np.abs(pts).max():g}")
+        for h in scenario.humans:
+            if h.radius > r or h.v_pref > v:
+                raise ValueError(f"scenario human radius {h.radius} / v_pref {h.v_pref} exceed this config's bounds {r:g} m / {v:g} m/s")
+
+    def _load(self, scenario: Scenario) -> None:
+        cfg = self.config
+        self.scenario = scenario
+        robots, humans = AgentArrays.empty(cfg.robot_num), AgentArrays.empty(cfg.human_num)
+        robots.position[:] = [r.start for r in scenario.robots]
+        robots.goal[:] = [r.goal for r in scenario.robots]
+        robots.theta[:] = [r.theta for r in scenario.robots]
+        robots.radius[:] = cfg.robot_radius
+        robots.v_pref[:] = cfg.robot_v_pref
+        if scenario.humans:
+            humans.position[:] = [h.start for h in scenario.humans]
+            humans.goal[:] = [h.goal for h in scenario.humans]
+            humans.radius[:] = [h.radius for h in scenario.humans]
+            humans.v_pref[:] = [h.v_pref for h in scenario.humans]
+            d = humans.goal - humans.position
+            humans.theta[:] = np.arctan2(d[:, 1], d[:, 0])
+        self.robots, self.humans = robots, humans
+        self.obstacle_edges = scenario.obstacle_segments()
+        self._rules = self.generator.spawn_rules(cfg, scenario.polygons, scenario.segments)
+        self.human_policy.set_obstacles(scenario.polygons, scenario.segments)
+        self.robot_active = np.ones(cfg.robot_num, dtype=bool)
         self._all_active = True
         self.step_count = 0
         self.human_policy.reset(self.humans, self.robots, self.robot_active)
@@ -111,6 +179,8 @@ class CrowdSim:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.human_policy = make_human_policy(self.config)
+        if self.scenario is not None:
+            self.human_policy.set_obstacles(self.scenario.polygons, self.scenario.segments)
         if self._rng is not None:
             self.human_policy.reset(self.humans, self.robots, self.robot_active)
             self._build_world()
@@ -157,7 +227,8 @@ class CrowdSim:
         # 3. every robot against every agent, one broadcast: gaps (K, K + N)
         if k + cfg.human_num > 1:
             positions = np.concatenate([robots.position, humans.position])
-            velocities = np.concatenate([robot_vel, human_vel])
+            # the originals tested collisions with the humans' previous-step velocities
+            velocities = np.concatenate([robot_vel, humans.velocity if cfg.legacy.previous_velocity_collision else human_vel])
             gaps = min_boundary_distance(
                 positions[:k, None], velocities[:k, None], self._radii[:k, None],
                 positions[None], velocities[None], self._radii[None], dt,
@@ -166,21 +237,37 @@ class CrowdSim:
             min_dist = gaps.min(axis=1)
         else:
             min_dist = np.full(k, math.inf)
-        if self.world.has_static:
-            for i in np.flatnonzero(active).tolist():
-                min_dist[i] = min(min_dist[i], self.world.static_clearance(robots.position[i], robot_vel[i], robots.radius[i], dt))
         if not all_active:
             min_dist[~active] = math.inf
 
         end = robots.position + robot_vel * dt  # 4. (robots that left have zero velocity)
+        agent_dist = obstacle_dist = None
+        if self.obstacle_edges.shape[0]:
+            # the robot's swept disc against every obstacle edge, exactly (no sampling in time)
+            obstacle_dist = np.full(k, math.inf)
+            for i in np.flatnonzero(active).tolist():
+                obstacle_dist[i] = path_clearance(robots.position[i], end[i], robots.radius[i], self.obstacle_edges)
+            agent_dist = min_dist
+            # what the reward reads: an obstacle contact is a collision, discomfort is about agents
+            reward_dist = np.where(obstacle_dist < 0.0, obstacle_dist, agent_dist).tolist()
+            min_dist = np.minimum(agent_dist, obstacle_dist)
+            agent_dist, obstacle_dist = agent_dist.tolist(), obstacle_dist.tolist()
 
         self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
         truncated = self.step_count >= self._max_steps
+        # the originals checked their (earlier) time limit before collision and success
+        timeout_first = truncated and cfg.legacy.early_time_limit
         reward, terms, event, terminated = [], [], [], []
         min_dist, stepped = min_dist.tolist(), active.tolist()
-        for (ex, ey), (gx, gy), r, d, a in zip(end.tolist(), robots.goal.tolist(), robots.radius.tolist(), min_dist, stepped):
-            reached = a and math.hypot(ex - gx, ey - gy) < r
-            t = self.reward_fn.terms(d, reached) if a else dict(_NO_TERMS)
+        if agent_dist is None:
+            reward_dist = min_dist
+        for (ex, ey), (gx, gy), r, d, a in zip(end.tolist(), robots.goal.tolist(), robots.radius.tolist(), reward_dist, stepped):
+            if timeout_first:
+                d, a_now = math.inf, False
+            else:
+                a_now = a
+            reached = a_now and math.hypot(ex - gx, ey - gy) < r
+            t = self.reward_fn.terms(d, reached) if a_now else dict(_NO_TERMS)
             reward.append(self.reward_fn.total(t))
             terms.append(t)
             event.append(
@@ -196,10 +283,12 @@ class CrowdSim:
         if cfg.nonstop_human:
             hgap = humans.position - humans.goal
             for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
-                respawn_human(cfg, self._rng, j, humans, robots)
+                respawn_human(cfg, self._rng, j, humans, robots, self._rules)
         if any(terminated):
             self.robot_active = active & ~np.array(terminated)
             self._all_active = False
             self._update_exclusions()
         self._sync_world()
-        return StepResult(reward, terms, event, min_dist, stepped, terminated, truncated, self.time, self.step_count)
+        return StepResult(
+            reward, terms, event, min_dist, stepped, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
+        )

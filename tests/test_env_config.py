@@ -28,7 +28,7 @@ from crowdnav_env import ConfigError, CrowdNavConfig
         ({"kinematics": "diff_drive"}, r"kinematics must be one of \['holonomic', 'unicycle'\], got 'diff_drive'"),
         ({"human_policy": "sfm"}, r"human_policy must be one of \['orca', 'orca_decentralized'\]"),
         ({"action_type": "box"}, r"action_type must be one of \['discrete', 'continuous'\]"),
-        ({"scenario": "corridor"}, r"scenario must be one of"),
+        ({"scenario": "spiral"}, r"scenario must be one of"),
         ({"robot_visible": "yes"}, r"robot_visible must be True or False, got 'yes'"),
         ({"circle_radius": -4.0}, r"circle_radius must be a finite number > 0"),
         ({"discomfort_dist": -0.1}, r"discomfort_dist must be a finite number >= 0"),
