@@ -11,6 +11,7 @@ from __future__ import annotations
 from .config import ConfigError, CrowdNavConfig, LegacySettings, ORCAParams, RewardConfig
 from .generators import GENERATORS, CircleCrossing, Corridor, Doorway, ObstacleField, ScenarioGenerator, SquareCrossing
 from .kinematics import N_ACTIONS, action_table
+from .legacy import legacy_case, legacy_cases, legacy_resets
 from .parallel_env import env, parallel_env
 from .reward import EVENTS, RewardFunction
 from .scenario import HumanSpec, RobotSpec, Scenario, ScenarioError
@@ -33,6 +34,9 @@ __all__ = [
     "Doorway",
     "ObstacleField",
     "GENERATORS",
+    "legacy_cases",
+    "legacy_case",
+    "legacy_resets",
     "RewardFunction",
     "EVENTS",
     "N_ACTIONS",
