@@ -29,7 +29,8 @@ import math
 from .config import CrowdNavConfig
 from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 
-__all__ = ["observation_space", "observation_slots", "observe", "obstacle_arrays", "observation_dtype", "state_bounds"]
+__all__ = ["observation_space", "observation_slots", "observe", "obstacle_arrays", "observation_dtype", "state_bounds", "state_space",
+           "global_state"]
 
 
 def observation_slots(human_num: int, robot_num: int) -> int:
@@ -74,6 +75,33 @@ def observation_space(config: CrowdNavConfig, slots: int, obstacle_slots: int = 
         keys["obstacles"] = spaces.Box(-p, p, (obstacle_slots, 4), dt)
         keys["obstacle_mask"] = spaces.Box(0.0, 1.0, (obstacle_slots,), dt)
     return spaces.Dict(keys)
+
+
+def state_space(config: CrowdNavConfig, obstacle_slots: int = 0) -> spaces.Box:
+    """The flat Box of :func:`global_state` (float32, or float64 with legacy float64 observations)."""
+    p, v, r = state_bounds(config)
+    dt = observation_dtype(config)
+    agent_low = [-p, -p, -v, -v, 0.0, -p, -p, 0.0, -math.pi]
+    agent_high = [p, p, v, v, r, p, p, v, 2.0 * math.pi]
+    k, n = config.robot_num, config.human_num
+    low = agent_low * (k + n) + [0.0] * k + [-p] * (4 * obstacle_slots) + [0.0]
+    high = agent_high * (k + n) + [1.0] * k + [p] * (4 * obstacle_slots) + [config.time_limit]
+    return spaces.Box(np.array(low, dtype=dt), np.array(high, dtype=dt), dtype=dt)
+
+
+def global_state(
+    robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, obstacles: np.ndarray, time: float,
+    dtype: type = np.float32,
+) -> np.ndarray:
+    """The whole world as one flat vector, for centralised critics: every robot's full state (K x 9:
+    px, py, vx, vy, radius, gx, gy, v_pref, theta), every human's (N x 9, the same fields: the
+    simulator knows the humans' goals), each robot's active flag (K), the padded obstacle edges
+    (obstacle_slots x 4, absent in worlds without obstacles) and the clock in s (1). World frame, m,
+    m/s, rad."""
+    return np.concatenate(
+        [robots.full_state().ravel(), humans.full_state().ravel(), robot_active.astype(np.float64),
+         obstacles.ravel(), [time]]
+    ).astype(dtype)
 
 
 def obstacle_arrays(edges: np.ndarray, obstacle_slots: int, dtype: type = np.float32) -> dict[str, np.ndarray]:

@@ -17,7 +17,15 @@ from pettingzoo import ParallelEnv
 from .config import CrowdNavConfig
 from .gym_env import make_action_space, reset_options, validate_action
 from .kinematics import action_table
-from .observation import observation_dtype, observation_slots, observation_space, observe, obstacle_arrays
+from .observation import (
+    global_state,
+    observation_dtype,
+    observation_slots,
+    observation_space,
+    observe,
+    obstacle_arrays,
+    state_space,
+)
 from .render import SimRendering
 from .sim import CrowdSim
 
@@ -67,6 +75,11 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     Per robot: terminated on success or collision (collision wins), truncated at ``time_limit``.
     The episode ends when ``agents`` is empty.
 
+    ## Global state
+    ``state()`` is a flat vector in ``state_space`` (``Box``) for centralised critics: K robot and
+    N human full states (9 each: px, py, vx, vy, radius, gx, gy, v_pref, theta), the K robots'
+    active flags, the padded obstacle edges (only in worlds with obstacles) and the clock in s.
+
     ## Info (per agent)
     After ``step``: ``is_success``, ``event`` ("success", "collision", "timeout", "none"),
     ``reward_terms``, ``min_dist`` (m, to humans and other live robots), ``time`` (s), ``step``.
@@ -105,6 +118,8 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         self._dtype = observation_dtype(cfg)
         self._observation_spaces = {a: observation_space(cfg, self._slots, self.sim.obstacle_slots) for a in self.possible_agents}
         self._obstacle_obs: dict[str, np.ndarray] = {}
+        #: the Box of :meth:`state` (one object, made once)
+        self.state_space = state_space(cfg, self.sim.obstacle_slots)
         # One space object per agent, so that seeding one robot's space leaves the others alone.
         self._action_spaces = {a: make_action_space(cfg) for a in self.possible_agents}
         self._final_event: dict[str, str] = {}
@@ -151,6 +166,15 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         obs = {a: self._observe(a) for a in self.agents}
         infos = {a: {"time": 0.0, "step": 0} for a in self.agents}
         return obs, infos
+
+    def state(self) -> np.ndarray:
+        """The global state for centralised critics, a flat vector in :attr:`state_space`: every
+        robot's and human's full state (px, py, vx, vy, radius, gx, gy, v_pref, theta), the robots'
+        active flags, the padded obstacle edges (worlds with obstacles) and the clock in s."""
+        if self.sim.scenario is None:
+            raise RuntimeError("call reset() before state()")
+        edges = self._obstacle_obs.get("obstacles", np.zeros((0, 4)))
+        return global_state(self.sim.robots, self.sim.humans, self.sim.robot_active, edges, self.sim.time, self._dtype)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:

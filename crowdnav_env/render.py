@@ -1,5 +1,5 @@
 """Frames of a scene (matplotlib, lazy): robot, humans with indices, goal, velocity arrows, clock,
-and the discomfort zone. The env's frames never carry policy overlays.
+the discomfort zone and static obstacles. The env's frames never carry policy overlays.
 
 A :class:`Scene` is a plain snapshot of what is drawn; it is built from the simulator
 (:meth:`Scene.from_sim`, what the env's ``render()`` uses) or from an observation
@@ -10,7 +10,7 @@ can put overlays on top of exactly the same picture without the env knowing abou
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -22,6 +22,7 @@ ROBOT_COLOR = "gold"
 HUMAN_COLOR = "tab:blue"
 GOAL_COLOR = "red"
 DISCOMFORT_COLOR = "orange"
+OBSTACLE_COLOR = "dimgrey"
 
 
 def require_matplotlib():
@@ -40,7 +41,8 @@ class Scene:
     robot_theta (K,), robot_active (K,) bool; human_position (N, 2), human_velocity (N, 2),
     human_radius (N,) for the real humans only, and human_index (N,) int: each one's row in the
     observation (the index shown on the human, and its node ``j + 1`` in a relation matrix);
-    time: the clock in s.
+    time: the clock in s. obstacles (M, 4): static obstacle edges x1, y1, x2, y2 in m (drawn as
+    dark grey lines; empty in worlds without obstacles).
     """
 
     robot_position: np.ndarray
@@ -54,6 +56,7 @@ class Scene:
     human_radius: np.ndarray
     human_index: np.ndarray
     time: float
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @classmethod
     def from_sim(cls, sim) -> "Scene":
@@ -63,6 +66,7 @@ class Scene:
             r.position.copy(), r.velocity.copy(), r.radius.copy(), r.goal.copy(), r.theta.copy(),
             np.asarray(sim.robot_active, dtype=bool).copy(),
             h.position.copy(), h.velocity.copy(), h.radius.copy(), np.arange(len(h)), float(sim.time),
+            np.asarray(getattr(sim, "obstacle_edges", np.zeros((0, 4))), dtype=np.float64).copy(),
         )
 
     @classmethod
@@ -74,10 +78,14 @@ class Scene:
         mask = np.asarray(observation["mask"]) > 0.5
         index = np.flatnonzero(mask)
         real = humans[index]
+        edges = np.zeros((0, 4))
+        if "obstacles" in observation:
+            keep = np.asarray(observation["obstacle_mask"]) > 0.5
+            edges = np.asarray(observation["obstacles"], dtype=np.float64)[keep]
         return cls(
             robot[:, 0:2].copy(), robot[:, 2:4].copy(), robot[:, 4].copy(), robot[:, 5:7].copy(), robot[:, 8].copy(),
             np.ones(robot.shape[0], dtype=bool),
-            real[:, 0:2].copy(), real[:, 2:4].copy(), real[:, 4].copy(), index, float(time),
+            real[:, 0:2].copy(), real[:, 2:4].copy(), real[:, 4].copy(), index, float(time), edges,
         )
 
 
@@ -85,7 +93,11 @@ def scene_extent(config: CrowdNavConfig) -> float:
     """Half-width in m of the square view that holds the scenario."""
     if config.scenario == "circle_crossing":
         return config.circle_radius + 1.5
-    return config.square_width / 2 + 1.0
+    if config.scenario == "square_crossing":
+        return config.square_width / 2 + 1.0
+    from .generators import resolve_generator
+
+    return resolve_generator(config).extent(config, config.human_v_pref) + 0.5
 
 
 def draw_scene(ax, scene: Scene, config: CrowdNavConfig, extent: float | None = None, title: str | None = None) -> None:
@@ -101,6 +113,8 @@ def draw_scene(ax, scene: Scene, config: CrowdNavConfig, extent: float | None = 
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    for x1, y1, x2, y2 in scene.obstacles.tolist():
+        ax.plot([x1, x2], [y1, y2], color=OBSTACLE_COLOR, lw=2.5, solid_capstyle="round")
     for p, v, r, j in zip(scene.human_position, scene.human_velocity, scene.human_radius, scene.human_index):
         ax.add_patch(Circle(p, r, facecolor="none", edgecolor=HUMAN_COLOR, lw=1.5))
         ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color=HUMAN_COLOR, length_includes_head=True)

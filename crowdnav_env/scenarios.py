@@ -168,8 +168,7 @@ class _PlacementError(ConfigError):
 
 
 _SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often,
-_RESTART_BUDGET = 2000  # ... while the restarts re-place at most this many agents in all,
-_LATE_FAILURE = 0.75  # ... and only after a failure this late; an early jam means the crowd is too dense
+_RESTART_BUDGET = 2000  # ... while the restarts re-place at most this many agents in all
 
 
 def check_capacity(config: CrowdNavConfig) -> None:
@@ -228,10 +227,8 @@ def spawn(
         try:
             return _spawn_once(config, rng, rules)
         except _PlacementError as error:
-            if error.index < _LATE_FAILURE * total:
-                raise ConfigError(f"{error} (an early failure: the crowd is too dense to place)") from None
             last = error
-    raise ConfigError(f"{last} (the whole scene was drawn {tries} times)")
+    raise ConfigError(f"{last} (the whole scene was drawn {tries} times: the crowd is too dense to place)")
 
 
 def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules) -> tuple[AgentArrays, AgentArrays]:
