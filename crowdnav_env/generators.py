@@ -10,6 +10,7 @@ what they always drew, so their episodes are unchanged for every seed. See docs/
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -18,7 +19,7 @@ import numpy as np
 
 from .config import ConfigError, CrowdNavConfig
 from .scenario import HumanSpec, RobotSpec, Scenario, polygon_edges
-from .scenarios import SpawnRules, circle_candidates, spawn, square_candidates
+from .scenarios import SpawnRules, check_density, circle_candidates, spawn, spawn_counted, square_candidates
 from .state import AgentArrays
 
 __all__ = [
@@ -68,11 +69,26 @@ class ScenarioGenerator:
         start, goal and obstacle vertex (v_max: the fastest agent's v_pref, for spawn noise)."""
         return config.circle_radius + v_max
 
+    def check_density(self, config: CrowdNavConfig) -> None:
+        """Raise ConfigError when ``config``'s crowd cannot be placed on every reset (see
+        :func:`crowdnav_env.scenarios.check_density`); results are cached per (generator, config)."""
+        _check_density_cached(self, config)
+
+    def restarts(self, rng: np.random.Generator, config: CrowdNavConfig, max_restarts: int) -> int:
+        """Scene restarts that placing one scene from ``rng`` needs (ConfigError past max_restarts)."""
+        polygons, segments = self.obstacles(rng, config)
+        return spawn_counted(config, rng, self.spawn_rules(config, polygons, segments), max_restarts)[2]
+
     def generate(self, rng: np.random.Generator, config: CrowdNavConfig) -> Scenario:
         """A new scenario drawn from ``rng`` (obstacles, then robots, then humans)."""
         polygons, segments = self.obstacles(rng, config)
         robots, humans = spawn(config, rng, self.spawn_rules(config, polygons, segments))
         return scenario_from_arrays(robots, humans, polygons, segments)
+
+
+@functools.lru_cache(maxsize=512)
+def _check_density_cached(generator: ScenarioGenerator, config: CrowdNavConfig) -> None:
+    check_density(config, lambda rng, budget: generator.restarts(rng, config, budget))
 
 
 def _obstacle_rules(rules: SpawnRules, polygons, segments) -> SpawnRules:

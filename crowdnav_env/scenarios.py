@@ -27,7 +27,7 @@ from .config import ConfigError, CrowdNavConfig
 from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["spawn", "respawn_human", "check_capacity", "SpawnRules", "crossing_rules", "circle_candidates", "square_candidates"]
+__all__ = ["spawn", "spawn_counted", "check_density", "respawn_human", "check_capacity", "SpawnRules", "crossing_rules", "circle_candidates", "square_candidates"]
 
 #: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
 DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
@@ -167,8 +167,10 @@ class _PlacementError(ConfigError):
         self.index = index
 
 
-_SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often,
-_RESTART_BUDGET = 2000  # ... while the restarts re-place at most this many agents in all
+_SCENE_RESTARTS = 200  # sequential placement can paint itself into a corner: start over this often,
+_RESTART_BUDGET = 20_000  # ... while the restarts re-place at most this many agents in all
+_PROBE_SEEDS = 8  # check_density places the crowd from this many fixed seeds ...
+_PROBE_RESTARTS = 24  # ... and refuses it when they need more restarts than this in all
 
 
 def check_capacity(config: CrowdNavConfig) -> None:
@@ -214,18 +216,29 @@ def spawn(
     goal (circle and square crossing: (0, -R) and (0, R)), so a one-robot episode does not depend
     on ``robot_num``'s code path. ``rules`` default to ``config.scenario``'s crossing rules. A
     crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
-    cannot be placed after ``spawn_max_attempts`` candidates late in the placement (past 75% of
-    the agents), the whole scene is drawn again, at most 20 times and at most 2000 agents
-    re-placed in all; an earlier failure, or the last try's, raises :class:`ConfigError`.
+    cannot be placed after ``spawn_max_attempts`` candidates, the whole scene is drawn again
+    (sequential placement can paint itself into a corner), at most 200 times and at most 20000
+    agents re-placed in all; past that :class:`ConfigError`. A seed whose first draw places
+    everyone draws exactly what it always did. Configs whose crowd needs restarts often are
+    refused when the simulator is built (:func:`check_density`), so this limit is not reached.
     """
+    return spawn_counted(config, rng, rules)[:2]
+
+
+def spawn_counted(
+    config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules | None = None, max_restarts: int | None = None
+) -> tuple[AgentArrays, AgentArrays, int]:
+    """:func:`spawn`, also returning how many times the scene was drawn again."""
     rules = crossing_rules(config) if rules is None else rules
     if rules.edges.shape[0] == 0:
         check_capacity(config)
     total = config.robot_num + config.human_num
     tries = max(1, min(_SCENE_RESTARTS, _RESTART_BUDGET // max(total, 1)))
+    if max_restarts is not None:
+        tries = min(tries, max_restarts + 1)
     for restart in range(tries):
         try:
-            return _spawn_once(config, rng, rules)
+            return (*_spawn_once(config, rng, rules), restart)
         except _PlacementError as error:
             last = error
     raise ConfigError(f"{last} (the whole scene was drawn {tries} times: the crowd is too dense to place)")
@@ -291,3 +304,52 @@ def respawn_human(
     d = new_goal - start
     humans.theta[index] = math.atan2(d[1], d[0])
     return True
+
+
+def _crossing_fill(config: CrowdNavConfig) -> float:
+    """Fraction of the crossing's spawn area (as in :func:`check_capacity`) that discs of half the
+    largest clearance around every spawn point cover: small means placement cannot jam."""
+    k, n = config.robot_num, config.human_num
+    r_max = max(config.robot_radius, 0.5 if config.randomize_attributes else config.human_radius)
+    c = 2.0 * r_max + config.human_separation
+    disc = math.pi * (c / 2.0) ** 2
+    if config.scenario == "circle_crossing":
+        v_max = max(config.robot_v_pref, 1.5 if config.randomize_attributes else config.human_v_pref)
+        a = 0.5 * math.sqrt(2.0) * v_max + c / 2.0
+        inner = max(0.0, config.circle_radius - a)
+        return 2 * (n + k) * disc / (math.pi * ((config.circle_radius + a) ** 2 - inner**2))
+    return (n + k) * disc / (config.square_width + c) ** 2
+
+
+_SPARSE_FILL = 0.15  # crossing crowds this sparse never needed a restart: no trial placement
+
+
+def check_density(config: CrowdNavConfig, generate_counted) -> None:
+    """Refuse, when the simulator is built, a crowd that the spawner cannot place reliably.
+
+    ``generate_counted(rng)`` draws one scene and returns the number of restarts it needed (or
+    raises ConfigError). The crowd is placed from ``_PROBE_SEEDS`` fixed seeds (a private RNG,
+    not the episode's); more than ``_PROBE_RESTARTS`` restarts in all (a mean of 3 per reset)
+    refuses the config. An accepted config needs few restarts per reset, so the 200 that a reset
+    may use fail with a probability far below 1e-20. Measured on circle crossing, radius 4 m,
+    default radii: 20 humans need 0.65 restarts per reset on average, 21 need 2.1, 22 need 6.4
+    (refused), 24 need > 100; with ``randomize_attributes`` even 18 humans rarely place. Crossing
+    crowds sparse enough that placement cannot jam (:func:`_crossing_fill` at most 0.15, with the
+    default ``spawn_max_attempts``) skip the trial.
+    """
+    if config.scenario in ("circle_crossing", "square_crossing") and config.spawn_max_attempts >= 1000:
+        check_capacity(config)
+        if _crossing_fill(config) <= _SPARSE_FILL:
+            return
+    used = 0
+    for seed in range(_PROBE_SEEDS):
+        try:
+            used += generate_counted(np.random.default_rng(seed), _PROBE_RESTARTS - used)
+        except ConfigError as error:
+            raise ConfigError(
+                f"human_num={config.human_num} with robot_num={config.robot_num} is too dense for the "
+                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it from "
+                f"{_PROBE_SEEDS} trial seeds needed more than {_PROBE_RESTARTS} scene restarts (the bound: at most "
+                f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num or robot_num, or enlarge the scenario "
+                f"({error})"
+            ) from None

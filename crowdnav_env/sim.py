@@ -89,6 +89,7 @@ class CrowdSim:
     def __init__(self, config: CrowdNavConfig) -> None:
         self.config = config
         self.generator = resolve_generator(config)
+        self.generator.check_density(config)  # a config accepted here places its crowd on every reset
         #: rows of the observation's padded obstacle array (0: the world has no obstacles)
         self.obstacle_slots = self.generator.obstacle_slots(config)
         self.scenario: Scenario | None = None

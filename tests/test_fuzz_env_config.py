@@ -153,7 +153,7 @@ def env_settings(draw, *, robot_num: bool = False) -> dict:
 
 # ---------------------------------------------------------------------- contract checks
 def assert_finite_obs(obs: dict, space, where: str) -> None:
-    assert set(obs) == {"robot", "humans", "mask"}, where
+    assert set(obs) == set(space.spaces) and {"robot", "humans", "mask"} <= set(obs), where
     for k, v in obs.items():
         assert isinstance(v, np.ndarray) and v.dtype == np.float32, f"{where}: obs[{k!r}] is {type(v)} {getattr(v, 'dtype', '')}"
         assert np.all(np.isfinite(v)), f"{where}: non-finite obs[{k!r}] = {v}"
@@ -234,7 +234,8 @@ def test_fuzz_covers_both_outcomes():
     """Sanity of the harness itself: the default env runs, a bad value is a ConfigError."""
     assert run_gym_episode({}, 0) in EVENTS
     assert run_gym_episode({"human_radius": float("nan")}, 0) == "config_error"
-    assert run_gym_episode({"human_num": 300, "circle_radius": 1.0}, 0) == "spawn_error"
+    # too dense to place: refused when the env is built (an accepted config never fails a reset)
+    assert run_gym_episode({"human_num": 300, "circle_radius": 1.0}, 0) == "config_error"
 
 
 def test_step_count_limit_is_enforced():

@@ -81,7 +81,8 @@ def test_harness_outcomes():
     assert run_parallel_episode({"robot_num": 3}, 0) == "ran"
     assert run_parallel_episode({"robot_num": 0}, 0) == "config_error"
     assert run_parallel_episode({"robot_num": 2.0}, 0) == "config_error"
-    assert run_parallel_episode({"robot_num": 40, "human_num": 40, "circle_radius": 1.0}, 0) == "spawn_error"
+    # too dense to place: refused when the env is built
+    assert run_parallel_episode({"robot_num": 40, "human_num": 40, "circle_radius": 1.0}, 0) == "config_error"
 
 
 @pytest.mark.parametrize("robot_num, human_num", [(1, 0), (1, 12), (4, 0), (4, 8)])

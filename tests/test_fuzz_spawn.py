@@ -1,9 +1,10 @@
 """A crowd the spawner cannot place errors out quickly instead of looping (issue 8).
 
-Single env and PettingZoo env: ``reset`` of an over-full scene raises ``ConfigError`` naming what
-could not be placed and the settings to change, in bounded time (rejection sampling is bounded by
-``spawn_max_attempts`` per agent and 20 scene restarts); a fuzz over crowd sizes, radii and areas
-checks that ``reset`` always either succeeds or fails like that within the bound.
+Single env and PettingZoo env: an over-full scene is refused with a ``ConfigError`` naming what
+could not be placed and the settings to change, in bounded time, when the env is built (the
+spawner places the crowd from a few trial seeds, see crowdnav_env.scenarios.check_density); a
+config that is accepted places its crowd on every reset. A fuzz over crowd sizes, radii and areas
+checks that building and resetting always either succeeds or is refused like that within the bound.
 """
 
 from __future__ import annotations
@@ -24,20 +25,23 @@ SPAWN_LIMIT_S = 5.0  # CPU seconds of this process per reset (robust to the shar
 SPAWN_WALL_CAP_S = 30.0  # and wall seconds (a blocking hang burns no CPU)
 
 
-def timed_reset(env, seed: int = 0) -> tuple[str, float]:
-    """(outcome, CPU seconds) of one reset; asserts the wall-clock cap itself."""
+def timed_reset(make, seed: int = 0) -> tuple[str, float]:
+    """(outcome, CPU seconds) of building an env with ``make()`` and resetting it once; asserts
+    the wall-clock cap itself, and that an env that was built resets without error."""
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        env.reset(seed=seed)
-        outcome = "placed"
+        env = make()
     except ConfigError as e:
         msg = str(e)
-        # rejected up front by the area bound, or by bounded rejection sampling
-        assert "cannot fit" in msg or ("could not place" in msg and "after" in msg and "attempts" in msg), msg
+        # rejected up front by the area bound, or by the trial placement
+        assert "cannot fit" in msg or ("too dense" in msg and "could not place" in msg and "attempts" in msg), msg
         assert "lower human_num" in msg or "raise" in msg, f"the error does not say what to change: {msg}"
         outcome = "config_error"
+    else:
+        env.reset(seed=seed)  # an accepted config never fails a reset
+        outcome = "placed"
     wall = time.perf_counter() - t0
-    assert wall < SPAWN_WALL_CAP_S, f"reset took {wall:.1f} s wall ({outcome})"
+    assert wall < SPAWN_WALL_CAP_S, f"build + reset took {wall:.1f} s wall ({outcome})"
     return outcome, time.process_time() - c0
 
 
@@ -57,12 +61,11 @@ UNPLACEABLE = [
 
 @pytest.mark.parametrize("kwargs", UNPLACEABLE, ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items()))
 def test_unplaceable_crowd_errors_quickly_single(kwargs):
-    env = CrowdNavEnv(**kwargs)
-    outcome, dt = timed_reset(env)
+    outcome, dt = timed_reset(lambda: CrowdNavEnv(**kwargs))
     assert outcome == "config_error"
     assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s CPU to give up"
-    # the env is not left half-reset: a further reset fails the same way, quickly
-    outcome, dt = timed_reset(env, 1)
+    # refusing is repeatable and quick
+    outcome, dt = timed_reset(lambda: CrowdNavEnv(**kwargs), 1)
     assert outcome == "config_error" and dt < SPAWN_LIMIT_S
 
 
@@ -77,22 +80,20 @@ def test_unplaceable_crowd_errors_quickly_single(kwargs):
     ids=lambda k: ",".join(f"{a}={b}" for a, b in k.items()),
 )
 def test_unplaceable_crowd_errors_quickly_parallel(kwargs):
-    env = crowdnav_env.parallel_env(**kwargs)
-    outcome, dt = timed_reset(env)
+    outcome, dt = timed_reset(lambda: crowdnav_env.parallel_env(**kwargs))
     assert outcome == "config_error"
     assert dt < SPAWN_LIMIT_S, f"spawn took {dt:.1f} s CPU to give up"
 
 
 def test_error_names_the_agent_and_the_setting():
     # dense enough to jam the placement, not so dense that the area bound rejects them up front
-    env = crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)
-    with pytest.raises(ConfigError, match=r"could not place robot \d+ in the circle_crossing scenario .*robot_num=14.*circle_radius=2.0"):
-        env.reset(seed=0)
+    with pytest.raises(ConfigError, match=r"too dense .*could not place robot \d+ in the circle_crossing scenario .*robot_num=14.*circle_radius=2.0"):
+        crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)
     with pytest.raises(ConfigError, match=r"could not place human \d+ in the square_crossing scenario .*square_width=3.0.*raise square_width"):
-        CrowdNavEnv(scenario="square_crossing", human_num=20, square_width=3.0).reset(seed=0)
+        CrowdNavEnv(scenario="square_crossing", human_num=20, square_width=3.0)
     # impossible whatever the draws: the area bound names the counts, the size and the areas
     with pytest.raises(ConfigError, match=r"60 humans and 1 robot\(s\) cannot fit .*circle_radius=4.0.*need at least 61 m\^2, the spawn area holds 56 m\^2"):
-        CrowdNavEnv(human_num=60).reset(seed=0)
+        CrowdNavEnv(human_num=60)
 
 
 @st.composite
@@ -118,8 +119,9 @@ def crowds(draw) -> dict:
 @FUZZ
 @given(kwargs=crowds(), seed=st.integers(0, 2**32 - 1))
 def test_fuzz_spawn_terminates_quickly(kwargs, seed):
-    env = crowdnav_env.parallel_env(**kwargs) if "robot_num" in kwargs else CrowdNavEnv(**kwargs)
-    outcome, dt = timed_reset(env, seed)
+    outcome, dt = timed_reset(
+        lambda: crowdnav_env.parallel_env(**kwargs) if "robot_num" in kwargs else CrowdNavEnv(**kwargs), seed
+    )
     event(outcome)
     assert dt < SPAWN_LIMIT_S, f"reset took {dt:.1f} s CPU ({outcome}) for {kwargs}"
 
@@ -135,8 +137,8 @@ def test_large_overfull_area_gives_up_quickly():
     code = (
         "from crowdnav_env.gym_env import CrowdNavEnv\n"
         "from crowdnav_env import ConfigError\n"
-        "env = CrowdNavEnv(scenario='square_crossing', human_num=2000, square_width=30.0)\n"
-        "try:\n    env.reset(seed=0)\nexcept ConfigError:\n    print('config_error')\n"
+        "try:\n    CrowdNavEnv(scenario='square_crossing', human_num=2000, square_width=30.0).reset(seed=0)\n"
+        "except ConfigError:\n    print('config_error')\n"
     )
     t0 = time.perf_counter()
     try:

@@ -114,15 +114,13 @@ def test_single_env_settings_accepted_and_validated():
         crowdnav_env.parallel_env(render_mode="human")
 
 
-def test_overcrowded_scenario_raises_quickly():
-    env = crowdnav_env.parallel_env(robot_num=20, human_num=40, circle_radius=2.0)
+def test_overcrowded_scenario_is_refused_quickly_at_construction():
     t0 = time.perf_counter()
     with pytest.raises(ConfigError, match="40 humans and 20 robot.s. cannot fit .*lower human_num or robot_num"):
-        env.reset(seed=0)
+        crowdnav_env.parallel_env(robot_num=20, human_num=40, circle_radius=2.0)
     assert time.perf_counter() - t0 < 2.0
-    env = crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)  # fits, but jams
-    with pytest.raises(ConfigError, match="could not place robot .*robot_num=14"):
-        env.reset(seed=0)
+    with pytest.raises(ConfigError, match="too dense .*could not place robot .*robot_num=14"):  # fits, but jams
+        crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)
     assert time.perf_counter() - t0 < 4.0
 
 
