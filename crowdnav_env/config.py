@@ -10,19 +10,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = [
+    "ACTION_TYPES",
+    "HUMAN_POLICIES",
+    "KINEMATICS",
+    "SCENARIOS",
     "ConfigError",
     "CrowdNavConfig",
-    "ORCAParams",
     "LegacySettings",
+    "ORCAParams",
     "RewardConfig",
-    "SCENARIOS",
-    "KINEMATICS",
-    "HUMAN_POLICIES",
-    "ACTION_TYPES",
 ]
 
 SCENARIOS = ("circle_crossing", "square_crossing", "corridor", "doorway", "obstacle_field")
@@ -164,7 +165,7 @@ class LegacySettings:
             _check_bool(f"legacy.{f.name}", getattr(self, f.name))
 
     @classmethod
-    def all_on(cls) -> "LegacySettings":
+    def all_on(cls) -> LegacySettings:
         return cls(True, True, True, True)
 
 
@@ -259,7 +260,7 @@ class CrowdNavConfig:
         for name, (limit, unit) in _LIMITS.items():
             _check_at_most(name, getattr(self, name), limit, unit)
         # The reward terms are validated by building them once.
-        self.reward
+        self.reward  # noqa: B018 (the property validates)
 
     # ----------------------------------------------------------------- derived values
     @property
@@ -293,7 +294,7 @@ class CrowdNavConfig:
 
     # ----------------------------------------------------------------- construction
     @classmethod
-    def from_kwargs(cls, **kwargs: Any) -> "CrowdNavConfig":
+    def from_kwargs(cls, **kwargs: Any) -> CrowdNavConfig:
         """Build from keyword arguments, rejecting unknown keys with the list of valid ones.
 
         ``orca`` may be an :class:`ORCAParams` or a mapping of its fields.
@@ -320,7 +321,7 @@ class CrowdNavConfig:
             kwargs = {**kwargs, "legacy": LegacySettings(**legacy)}
         return cls(**kwargs)
 
-    def replace(self, **changes: Any) -> "CrowdNavConfig":
+    def replace(self, **changes: Any) -> CrowdNavConfig:
         """A copy with some settings changed (validated like a new config)."""
         return self.from_kwargs(**{**self.to_dict(), **changes})
 

@@ -23,13 +23,13 @@ from .scenarios import SpawnRules, check_density, circle_candidates, spawn, spaw
 from .state import AgentArrays
 
 __all__ = [
-    "ScenarioGenerator",
+    "GENERATORS",
     "CircleCrossing",
-    "SquareCrossing",
     "Corridor",
     "Doorway",
     "ObstacleField",
-    "GENERATORS",
+    "ScenarioGenerator",
+    "SquareCrossing",
     "resolve_generator",
     "scenario_from_arrays",
 ]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -15,7 +15,7 @@ from .render import SimRendering
 from .scenario import Scenario
 from .sim import CrowdSim
 
-__all__ = ["CrowdNavEnv", "validate_action", "make_action_space", "reset_options", "RESET_OPTIONS"]
+__all__ = ["RESET_OPTIONS", "CrowdNavEnv", "make_action_space", "reset_options", "validate_action"]
 
 #: The keys ``reset(options=...)`` accepts, with what each holds.
 RESET_OPTIONS = {"scenario": "a crowdnav_env.Scenario to run instead of drawing one"}
@@ -26,7 +26,9 @@ def reset_options(options: Any) -> Scenario | None:
     if options is None:
         return None
     if not isinstance(options, dict):
-        raise ValueError(f"options must be a dict (or None), got {type(options).__name__}; valid keys are {sorted(RESET_OPTIONS)}")
+        raise ValueError(  # noqa: TRY004 (Gymnasium reports bad reset arguments as ValueError)
+            f"options must be a dict (or None), got {type(options).__name__}; valid keys are {sorted(RESET_OPTIONS)}"
+        )
     unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; valid keys are {sorted(RESET_OPTIONS)}")
@@ -160,7 +162,7 @@ class CrowdNavEnv(SimRendering, gym.Env):
     - v0: first version.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         if "robot_num" in kwargs:

@@ -16,7 +16,7 @@ import pyrvo
 from .config import CrowdNavConfig
 from .state import AgentArrays
 
-__all__ = ["preferred_velocity", "cap_speed", "CentralizedORCA", "DecentralizedORCA", "make_human_policy"]
+__all__ = ["CentralizedORCA", "DecentralizedORCA", "cap_speed", "make_human_policy", "preferred_velocity"]
 
 
 #: Relative overshoot of v_pref left alone: RVO2's single-precision velocities exceed max_speed by

@@ -23,14 +23,14 @@ arguments of a whole split. See docs/worlds.md.
 from __future__ import annotations
 
 import math
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
 from .config import CrowdNavConfig
 from .scenario import HumanSpec, RobotSpec, Scenario
 
-__all__ = ["LEGACY_SPLITS", "legacy_cases", "legacy_case", "legacy_resets"]
+__all__ = ["LEGACY_SPLITS", "legacy_case", "legacy_cases", "legacy_resets"]
 
 #: split -> (first seed, number of cases) of the originals' case sets
 LEGACY_SPLITS = {"test": (1000, 500), "val": (0, 100)}

@@ -20,14 +20,15 @@ The definitions:
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
 from .config import CrowdNavConfig
 
-__all__ = ["EpisodeRecord", "EpisodeRecorder", "summarize", "return_upper_bound", "minimum_time", "SUMMARY_KEYS"]
+__all__ = ["SUMMARY_KEYS", "EpisodeRecord", "EpisodeRecorder", "minimum_time", "return_upper_bound", "summarize"]
 
 
 def minimum_time(config: CrowdNavConfig) -> float:
@@ -82,7 +83,8 @@ class EpisodeRecorder:
         self.rewards.append(float(reward))
         if info["reward_terms"]["discomfort"] < 0.0:
             self.discomfort_steps += 1
-            self.discomfort_min_dist_sum += float(info["min_dist"])
+            # the discomfort term is about agents: in worlds with obstacles read their distance only
+            self.discomfort_min_dist_sum += float(info.get("min_dist_agents", info["min_dist"]))
         p = np.asarray(position, dtype=np.float64)[:2]
         self.path_length += float(np.hypot(*(p - self._last)))
         self._last = p.copy()

@@ -21,16 +21,24 @@ With ``legacy.float64_observations`` every array is float64 instead of float32.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
-
-import math
 
 from .config import CrowdNavConfig
 from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 
-__all__ = ["observation_space", "observation_slots", "observe", "obstacle_arrays", "observation_dtype", "state_bounds", "state_space",
-           "global_state"]
+__all__ = [
+    "global_state",
+    "observation_dtype",
+    "observation_slots",
+    "observation_space",
+    "observe",
+    "obstacle_arrays",
+    "state_bounds",
+    "state_space",
+]
 
 
 def observation_slots(human_num: int, robot_num: int) -> int:

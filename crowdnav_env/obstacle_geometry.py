@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["point_segment_distance", "path_clearance", "inside_convex", "points_clearance"]
+__all__ = ["inside_convex", "path_clearance", "point_segment_distance", "points_clearance"]
 
 
 def point_segment_distance(points: np.ndarray, edges: np.ndarray) -> np.ndarray:

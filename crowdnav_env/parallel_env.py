@@ -7,7 +7,7 @@ validates action dicts, and builds the per-agent dicts.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -29,7 +29,7 @@ from .observation import (
 from .render import SimRendering
 from .sim import CrowdSim
 
-__all__ = ["CrowdNavParallelEnv", "parallel_env", "env"]
+__all__ = ["CrowdNavParallelEnv", "env", "parallel_env"]
 
 
 class CrowdNavParallelEnv(SimRendering, ParallelEnv):
@@ -95,7 +95,7 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     - v0 (``crowdnav_parallel_v0``): first version.
     """
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "crowdnav_parallel_v0",
         "render_modes": ["rgb_array"],
         "render_fps": 4,
@@ -200,7 +200,7 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     def _validate(self, actions: Any) -> np.ndarray:
         """The (K, 2) continuous robot actions of an action dict, or a ValueError naming the fault."""
         if not isinstance(actions, dict):
-            raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+            raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")  # noqa: TRY004 (API errors are ValueError)
         live = set(self.agents)
         for a in actions:
             if a not in self._index:

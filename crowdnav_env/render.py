@@ -16,7 +16,7 @@ import numpy as np
 
 from .config import CrowdNavConfig
 
-__all__ = ["Scene", "SceneRenderer", "draw_scene", "scene_extent", "figure_to_array", "require_matplotlib"]
+__all__ = ["Scene", "SceneRenderer", "draw_scene", "figure_to_array", "require_matplotlib", "scene_extent"]
 
 ROBOT_COLOR = "gold"
 HUMAN_COLOR = "tab:blue"
@@ -59,7 +59,7 @@ class Scene:
     obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @classmethod
-    def from_sim(cls, sim) -> "Scene":
+    def from_sim(cls, sim) -> Scene:
         """A copy of the simulator's current state (every human, indices 0..N-1)."""
         r, h = sim.robots, sim.humans
         return cls(
@@ -70,7 +70,7 @@ class Scene:
         )
 
     @classmethod
-    def from_observation(cls, observation: dict, time: float = 0.0) -> "Scene":
+    def from_observation(cls, observation: dict, time: float = 0.0) -> Scene:
         """From one observation of the Gymnasium env (robot (9,), humans (N, 5), mask (N,)):
         only the rows whose mask is set are drawn, labelled with their row index."""
         robot = np.asarray(observation["robot"], dtype=np.float64).reshape(-1, 9)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["RobotSpec", "HumanSpec", "Scenario", "ScenarioError", "polygon_edges"]
+__all__ = ["HumanSpec", "RobotSpec", "Scenario", "ScenarioError", "polygon_edges"]
 
 Point = tuple[float, float]
 
@@ -166,7 +166,7 @@ class Scenario:
         return json.dumps(self.to_dict())
 
     @classmethod
-    def from_dict(cls, data: Any) -> "Scenario":
+    def from_dict(cls, data: Any) -> Scenario:
         if not isinstance(data, dict):
             raise ScenarioError(f"a scenario must be a JSON object, got {type(data).__name__}")
         valid = {"robots", "humans", "polygons", "segments"}
@@ -186,5 +186,5 @@ class Scenario:
         return cls(robots, humans, polygons, segments)
 
     @classmethod
-    def from_json(cls, text: str) -> "Scenario":
+    def from_json(cls, text: str) -> Scenario:
         return cls.from_dict(json.loads(text))

@@ -18,8 +18,8 @@ to change.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from .config import ConfigError, CrowdNavConfig
 from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["spawn", "spawn_counted", "check_density", "respawn_human", "check_capacity", "SpawnRules", "crossing_rules", "circle_candidates", "square_candidates"]
+__all__ = ["SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn", "spawn_counted", "square_candidates"]
 
 #: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
 DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]

@@ -28,8 +28,8 @@ from .generators import resolve_generator
 from .geometry import min_boundary_distance
 from .humans import make_human_policy
 from .kinematics import action_to_velocity
-from .obstacle_geometry import path_clearance
 from .observation import state_bounds
+from .obstacle_geometry import path_clearance
 from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
 from .scenario import Scenario
 from .scenarios import respawn_human
@@ -122,7 +122,7 @@ class CrowdSim:
         """Raise ValueError when ``scenario`` does not fit this simulator's config and spaces."""
         cfg = self.config
         if not isinstance(scenario, Scenario):
-            raise ValueError(f"scenario must be a crowdnav_env.Scenario, got {type(scenario).__name__}")
+            raise ValueError(f"scenario must be a crowdnav_env.Scenario, got {type(scenario).__name__}")  # noqa: TRY004
         if len(scenario.robots) != cfg.robot_num or len(scenario.humans) != cfg.human_num:
             raise ValueError(
                 f"scenario has {len(scenario.robots)} robot(s) and {len(scenario.humans)} human(s); this env needs "

@@ -14,12 +14,11 @@ import math
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
+from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.reward import EVENTS
-
-from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 
 def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> str:

@@ -14,12 +14,11 @@ import time
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
+from test_fuzz_env_config import FUZZ
 
 import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.gym_env import CrowdNavEnv
-
-from test_fuzz_env_config import FUZZ
 
 SPAWN_LIMIT_S = 5.0  # CPU seconds of this process per reset (robust to the shared machine's load)
 SPAWN_WALL_CAP_S = 30.0  # and wall seconds (a blocking hang burns no CPU)
@@ -142,7 +141,7 @@ def test_large_overfull_area_gives_up_quickly():
     )
     t0 = time.perf_counter()
     try:
-        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=8 + 4)  # + import time
+        r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=8 + 4)  # + import time
     except subprocess.TimeoutExpired:
         pytest.fail(f"reset had not given up after {time.perf_counter() - t0:.0f} s")
     assert r.stdout.strip() == "config_error", r.stderr

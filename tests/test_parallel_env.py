@@ -263,7 +263,7 @@ def test_aec_collision_reaches_both_agents():
     aec.step(EAST)
     aec.step(WEST)
     for agent in aec.agent_iter():
-        _, reward, term, trunc, info = aec.last()
+        _, reward, term, _trunc, info = aec.last()
         assert term and reward == -0.25 and info["event"] == "collision"
         aec.step(None)
     assert aec.agents == []

@@ -62,15 +62,15 @@ def main() -> int:
         "",
         "| settings | success | collision | timeout | nav time (s) | avg return | wall (s) |",
         "|---|---|---|---|---|---|---|",
-        f"| originals' code (target) | {TARGET['success']:.3f} | {TARGET['collision']:.3f} | 0.004 | "
-        f"{TARGET['nav_time']:.3f} | {TARGET['avg_return']:.4f} | |",
+        (f"| originals' code (target) | {TARGET['success']:.3f} | {TARGET['collision']:.3f} | 0.004 | "
+        f"{TARGET['nav_time']:.3f} | {TARGET['avg_return']:.4f} | |"),
     ]
     for legacy, s, wall in rows:
         name = "legacy=True" if legacy else "defaults"
         lines.append(f"| {name} | {s['success']:.3f} | {s['collision']:.3f} | {s['timeout']:.3f} | {s['nav_time']:.3f} | "
                      f"{s['avg_return']:.5f} | {wall:.1f} |")
-    lines += ["", f"Episodes with the same final event under both settings: {same} of 500"
-              f"{' (' + '; '.join(differ) + ')' if differ else ''}.",
+    lines += ["", (f"Episodes with the same final event under both settings: {same} of 500"
+              f"{' (' + '; '.join(differ) + ')' if differ else ''}."),
               "The defaults differ from the originals on purpose (collision tested with the humans' real motion,",
               "30 s limit with collision and success before timeout, capped human speed, float32 observations);",
               "a changed outcome moves the success rate by 0.002 and the mean navigation time of the successes.", ""]
