@@ -114,11 +114,13 @@ def main(argv: list[str] | None = None) -> int:
                      f"{c['spawn_violations']} | {c['non_finite']} | {c['wall_s']:.0f} |")
         print(lines[-1], flush=True)
     med = reset_median(20, a.resets)
-    lines += ["", f"Median reset time, CrowdCircle-v0 with 20 humans, {a.resets} resets: {1e3 * med:.1f} ms.", "",
+    lines += ["", ("Deepest overlap is max(0, radius - distance from a human centre to the nearest edge) over every step: "
+              "0 means no human ever came within its radius of an obstacle."), "", f"Median reset time, CrowdCircle-v0 with 20 humans, {a.resets} resets: {1e3 * med:.1f} ms.", "",
               "| id | largest human_num accepted at construction | resets run (every accepted human_num) | failed resets |",
               "|---|---|---|---|"]
     for env_id, largest, ran, failures in densities(a.resets):
-        lines.append(f"| {env_id} | {largest} | {ran} | {failures} |")
+        cap = " (the scan stops at 40)" if largest == 40 else ""
+        lines.append(f"| {env_id} | {largest}{cap} | {ran} | {failures} |")
         print(lines[-1], flush=True)
     atomic_write(OUT, "\n".join(lines) + "\n")
     print("\n".join(lines))
