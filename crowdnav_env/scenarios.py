@@ -350,6 +350,7 @@ def check_density(config: CrowdNavConfig, generate_counted) -> None:
                 f"human_num={config.human_num} with robot_num={config.robot_num} is too dense for the "
                 f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it from "
                 f"{_PROBE_SEEDS} trial seeds needed more than {_PROBE_RESTARTS} scene restarts (the bound: at most "
-                f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num or robot_num, or enlarge the scenario "
+                f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num, robot_num, human_radius, robot_radius "
+                f"or discomfort_dist, or enlarge the scenario "
                 f"({error})"
             ) from None
