@@ -203,7 +203,8 @@ def check_capacity(config: CrowdNavConfig) -> None:
         raise ConfigError(
             f"{n} humans and {k} robot(s) cannot fit in the {config.scenario} scenario "
             f"({size}={getattr(config, size)}): {points} spawn points {c:.2f} m apart need at least "
-            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, or raise {size}"
+            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, human_radius, robot_radius "
+            f"or discomfort_dist, or raise {size}"
         )
 
 
