@@ -7,7 +7,7 @@ validates action dicts, and builds the per-agent dicts.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -15,13 +15,21 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from .config import CrowdNavConfig
-from .gym_env import make_action_space, validate_action
+from .gym_env import make_action_space, reset_options, validate_action
 from .kinematics import action_table
-from .observation import observation_slots, observation_space, observe
+from .observation import (
+    global_state,
+    observation_dtype,
+    observation_slots,
+    observation_space,
+    observe,
+    obstacle_arrays,
+    state_space,
+)
 from .render import SimRendering
 from .sim import CrowdSim
 
-__all__ = ["CrowdNavParallelEnv", "parallel_env", "env"]
+__all__ = ["CrowdNavParallelEnv", "env", "parallel_env"]
 
 
 class CrowdNavParallelEnv(SimRendering, ParallelEnv):
@@ -67,6 +75,11 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     Per robot: terminated on success or collision (collision wins), truncated at ``time_limit``.
     The episode ends when ``agents`` is empty.
 
+    ## Global state
+    ``state()`` is a flat vector in ``state_space`` (``Box``) for centralised critics: K robot and
+    N human full states (9 each: px, py, vx, vy, radius, gx, gy, v_pref, theta), the K robots'
+    active flags, the padded obstacle edges (only in worlds with obstacles) and the clock in s.
+
     ## Info (per agent)
     After ``step``: ``is_success``, ``event`` ("success", "collision", "timeout", "none"),
     ``reward_terms``, ``min_dist`` (m, to humans and other live robots), ``time`` (s), ``step``.
@@ -82,7 +95,7 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     - v0 (``crowdnav_parallel_v0``): first version.
     """
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "crowdnav_parallel_v0",
         "render_modes": ["rgb_array"],
         "render_fps": 4,
@@ -102,7 +115,11 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._slots = observation_slots(cfg.human_num, cfg.robot_num)
         # One space object per agent, made once: observation_space(a) is observation_space(a).
-        self._observation_spaces = {a: observation_space(cfg, self._slots) for a in self.possible_agents}
+        self._dtype = observation_dtype(cfg)
+        self._observation_spaces = {a: observation_space(cfg, self._slots, self.sim.obstacle_slots) for a in self.possible_agents}
+        self._obstacle_obs: dict[str, np.ndarray] = {}
+        #: the Box of :meth:`state` (one object, made once)
+        self.state_space = state_space(cfg, self.sim.obstacle_slots)
         # One space object per agent, so that seeding one robot's space leaves the others alone.
         self._action_spaces = {a: make_action_space(cfg) for a in self.possible_agents}
         self._final_event: dict[str, str] = {}
@@ -138,14 +155,26 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        scenario = reset_options(options)
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
-        self.sim.reset(self.np_random)
+        self.sim.reset(self.np_random, scenario)
+        if self.sim.obstacle_slots:
+            self._obstacle_obs = obstacle_arrays(self.sim.obstacle_edges, self.sim.obstacle_slots, self._dtype)
         self.agents = self.possible_agents[:]
         self._final_event = {}
         obs = {a: self._observe(a) for a in self.agents}
         infos = {a: {"time": 0.0, "step": 0} for a in self.agents}
         return obs, infos
+
+    def state(self) -> np.ndarray:
+        """The global state for centralised critics, a flat vector in :attr:`state_space`: every
+        robot's and human's full state (px, py, vx, vy, radius, gx, gy, v_pref, theta), the robots'
+        active flags, the padded obstacle edges (worlds with obstacles) and the clock in s."""
+        if self.sim.scenario is None:
+            raise RuntimeError("call reset() before state()")
+        edges = self._obstacle_obs.get("obstacles", np.zeros((0, 4)))
+        return global_state(self.sim.robots, self.sim.humans, self.sim.robot_active, edges, self.sim.time, self._dtype)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -171,7 +200,7 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
     def _validate(self, actions: Any) -> np.ndarray:
         """The (K, 2) continuous robot actions of an action dict, or a ValueError naming the fault."""
         if not isinstance(actions, dict):
-            raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")
+            raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")  # noqa: TRY004 (API errors are ValueError)
         live = set(self.agents)
         for a in actions:
             if a not in self._index:
@@ -196,7 +225,10 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         return out
 
     def _observe(self, agent: str) -> dict[str, np.ndarray]:
-        return observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots)
+        obs = observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots, self._dtype)
+        for key, value in self._obstacle_obs.items():
+            obs[key] = value.copy()
+        return obs
 
     @property
     def gamma_step(self) -> float:

@@ -18,31 +18,75 @@ to change.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .config import ConfigError, CrowdNavConfig
+from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["spawn", "respawn_human", "check_capacity"]
+__all__ = ["SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn", "spawn_counted", "square_candidates"]
+
+#: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
+DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SpawnRules:
+    """How a world places its agents by rejection sampling.
+
+    draw: candidate (start, goal) pairs for one agent. pairwise_all: True to test a candidate's
+    start and goal against every placed start and goal (circle crossing's rule); False to test
+    starts against starts and goals against goals (square crossing's). robot_start, robot_goal:
+    robot 0's fixed start and goal (m). edges (M, 4) and polygons (CCW vertex arrays): static
+    obstacles that every start and goal keeps ``radius + discomfort_dist`` away from.
+    size_setting: the config setting to name in a placement error.
+    """
+
+    draw: DrawFn
+    pairwise_all: bool
+    robot_start: tuple[float, float]
+    robot_goal: tuple[float, float]
+    size_setting: str
+    edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    polygons: tuple[np.ndarray, ...] = ()
+
+
+def crossing_rules(config: CrowdNavConfig) -> SpawnRules:
+    """The circle- or square-crossing rules of ``config.scenario`` (no obstacles)."""
+    r = config.circle_radius
+    circle = config.scenario == "circle_crossing"
+    return SpawnRules(_draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width")
 
 _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
 
 
 def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """n candidate (start, goal) pairs for one agent, each (n, 2)."""
+    """n candidate (start, goal) pairs for one agent of ``config.scenario``'s crossing, each (n, 2)."""
     if config.scenario == "circle_crossing":
-        u = rng.random((n, 3))
-        angle = u[:, 0] * (2.0 * math.pi)
-        start = np.stack(
-            [
-                config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
-                config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
-            ],
-            axis=1,
-        )
-        return start, -start
+        return circle_candidates(config, rng, v_pref, n)
+    return square_candidates(config, rng, v_pref, n)
+
+
+def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
+    u = rng.random((n, 3))
+    angle = u[:, 0] * (2.0 * math.pi)
+    start = np.stack(
+        [
+            config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
+            config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
+        ],
+        axis=1,
+    )
+    return start, -start
+
+
+def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Square crossing: n (start, goal) pairs across the ``square_width`` square, each (n, 2)."""
     u = rng.random((n, 5))
     sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
     w = config.square_width
@@ -70,10 +114,13 @@ def _place(
     radii: np.ndarray,
     what: str,
     index: int = 0,
+    rules: SpawnRules | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw a start and goal for one agent that keep clearance from the placed ones."""
+    rules = crossing_rules(config) if rules is None else rules
     clearance = radius + radii + config.human_separation
-    if config.scenario == "circle_crossing":
+    obstacle_clear = radius + config.human_separation
+    if rules.pairwise_all:
         refs = np.concatenate([starts, goals])
         ref_clear = np.concatenate([clearance, clearance])
     tried, batch = 0, _FIRST_BATCH
@@ -83,15 +130,18 @@ def _place(
         n = min(batch, config.spawn_max_attempts - tried)
         tried += n
         batch = min(2 * batch, max_batch)
-        start, goal = _draw_candidates(config, rng, v_pref, n)
-        if config.scenario == "circle_crossing":
+        start, goal = rules.draw(config, rng, v_pref, n)
+        if rules.pairwise_all:
             bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
         else:
             bad = _too_close(start, starts, clearance) | _too_close(goal, goals, clearance)
+        if rules.edges.shape[0]:
+            bad |= points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
+            bad |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
         ok = np.flatnonzero(~bad)
         if ok.size:
             return start[ok[0]], goal[ok[0]]
-    size = "circle_radius" if config.scenario == "circle_crossing" else "square_width"
+    size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
         f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, "
@@ -117,9 +167,10 @@ class _PlacementError(ConfigError):
         self.index = index
 
 
-_SCENE_RESTARTS = 20  # sequential placement can paint itself into a corner: start over this often,
-_RESTART_BUDGET = 2000  # ... while the restarts re-place at most this many agents in all,
-_LATE_FAILURE = 0.75  # ... and only after a failure this late; an early jam means the crowd is too dense
+_SCENE_RESTARTS = 200  # sequential placement can paint itself into a corner: start over this often,
+_RESTART_BUDGET = 20_000  # ... while the restarts re-place at most this many agents in all
+_PROBE_SEEDS = 8  # check_density places the crowd from this many fixed seeds ...
+_PROBE_RESTARTS = 24  # ... and refuses it when they need more restarts than this in all
 
 
 def check_capacity(config: CrowdNavConfig) -> None:
@@ -152,44 +203,59 @@ def check_capacity(config: CrowdNavConfig) -> None:
         raise ConfigError(
             f"{n} humans and {k} robot(s) cannot fit in the {config.scenario} scenario "
             f"({size}={getattr(config, size)}): {points} spawn points {c:.2f} m apart need at least "
-            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, or raise {size}"
+            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, human_radius, robot_radius "
+            f"or discomfort_dist, or raise {size}"
         )
 
 
-def spawn(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
+def spawn(
+    config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules | None = None
+) -> tuple[AgentArrays, AgentArrays]:
     """Starts, goals and attributes of all robots and humans for a new episode.
 
-    Returns (robots, humans) with zero velocities. Robot 0 always has the benchmark start
-    (0, -R) and goal (0, R), so a one-robot episode does not depend on ``robot_num``'s code path.
-    A crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
-    cannot be placed after ``spawn_max_attempts`` candidates late in the placement (past 75% of
-    the agents), the whole scene is drawn again, at most 20 times and at most 2000 agents
-    re-placed in all; an earlier failure, or the last try's, raises :class:`ConfigError`.
+    Returns (robots, humans) with zero velocities. Robot 0 always has the world's fixed start and
+    goal (circle and square crossing: (0, -R) and (0, R)), so a one-robot episode does not depend
+    on ``robot_num``'s code path. ``rules`` default to ``config.scenario``'s crossing rules. A
+    crowd that cannot fit at all is rejected up front (:func:`check_capacity`). When an agent
+    cannot be placed after ``spawn_max_attempts`` candidates, the whole scene is drawn again
+    (sequential placement can paint itself into a corner), at most 200 times and at most 20000
+    agents re-placed in all; past that :class:`ConfigError`. A seed whose first draw places
+    everyone draws exactly what it always did. Configs whose crowd needs restarts often are
+    refused when the simulator is built (:func:`check_density`), so this limit is not reached.
     """
-    check_capacity(config)
+    return spawn_counted(config, rng, rules)[:2]
+
+
+def spawn_counted(
+    config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules | None = None, max_restarts: int | None = None
+) -> tuple[AgentArrays, AgentArrays, int]:
+    """:func:`spawn`, also returning how many times the scene was drawn again."""
+    rules = crossing_rules(config) if rules is None else rules
+    if rules.edges.shape[0] == 0:
+        check_capacity(config)
     total = config.robot_num + config.human_num
     tries = max(1, min(_SCENE_RESTARTS, _RESTART_BUDGET // max(total, 1)))
+    if max_restarts is not None:
+        tries = min(tries, max_restarts + 1)
     for restart in range(tries):
         try:
-            return _spawn_once(config, rng)
+            return (*_spawn_once(config, rng, rules), restart)
         except _PlacementError as error:
-            if error.index < _LATE_FAILURE * total:
-                raise ConfigError(f"{error} (an early failure: the crowd is too dense to place)") from None
             last = error
-    raise ConfigError(f"{last} (the whole scene was drawn {tries} times)")
+    raise ConfigError(f"{last} (the whole scene was drawn {tries} times: the crowd is too dense to place)")
 
 
-def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[AgentArrays, AgentArrays]:
+def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules) -> tuple[AgentArrays, AgentArrays]:
     k, n = config.robot_num, config.human_num
     robots, humans = AgentArrays.empty(k), AgentArrays.empty(n)
-    r = config.circle_radius
     starts = np.zeros((k + n, 2))
     goals = np.zeros((k + n, 2))
     radii = np.zeros(k + n)
-    starts[0], goals[0], radii[0] = (0.0, -r), (0.0, r), config.robot_radius
+    starts[0], goals[0], radii[0] = rules.robot_start, rules.robot_goal, config.robot_radius
     for i in range(1, k):
         starts[i], goals[i] = _place(
-            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i
+            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i,
+            rules,
         )
         radii[i] = config.robot_radius
     robots.radius[:] = config.robot_radius
@@ -197,7 +263,9 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
     for j in range(n):
         i = k + j
         radius, v_pref = _human_attributes(config, rng)
-        starts[i], goals[i] = _place(config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i)
+        starts[i], goals[i] = _place(
+            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules
+        )
         radii[i] = radius
         humans.radius[j], humans.v_pref[j] = radius, v_pref
     robots.position[:], robots.goal[:] = starts[:k], goals[:k]
@@ -210,7 +278,8 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator) -> tuple[Agent
 
 
 def respawn_human(
-    config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays
+    config: CrowdNavConfig, rng: np.random.Generator, index: int, humans: AgentArrays, robots: AgentArrays,
+    rules: SpawnRules | None = None,
 ) -> bool:
     """Give human ``index`` a new start and goal (nonstop humans), in place; True if it moved.
 
@@ -226,7 +295,8 @@ def respawn_human(
     radii = np.concatenate([robots.radius, humans.radius[others]])
     try:
         start, new_goal = _place(
-            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)"
+            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)",
+            rules=rules,
         )
     except _PlacementError:
         return False
@@ -235,3 +305,53 @@ def respawn_human(
     d = new_goal - start
     humans.theta[index] = math.atan2(d[1], d[0])
     return True
+
+
+def _crossing_fill(config: CrowdNavConfig) -> float:
+    """Fraction of the crossing's spawn area (as in :func:`check_capacity`) that discs of half the
+    largest clearance around every spawn point cover: small means placement cannot jam."""
+    k, n = config.robot_num, config.human_num
+    r_max = max(config.robot_radius, 0.5 if config.randomize_attributes else config.human_radius)
+    c = 2.0 * r_max + config.human_separation
+    disc = math.pi * (c / 2.0) ** 2
+    if config.scenario == "circle_crossing":
+        v_max = max(config.robot_v_pref, 1.5 if config.randomize_attributes else config.human_v_pref)
+        a = 0.5 * math.sqrt(2.0) * v_max + c / 2.0
+        inner = max(0.0, config.circle_radius - a)
+        return 2 * (n + k) * disc / (math.pi * ((config.circle_radius + a) ** 2 - inner**2))
+    return (n + k) * disc / (config.square_width + c) ** 2
+
+
+_SPARSE_FILL = 0.15  # crossing crowds this sparse never needed a restart: no trial placement
+
+
+def check_density(config: CrowdNavConfig, generate_counted) -> None:
+    """Refuse, when the simulator is built, a crowd that the spawner cannot place reliably.
+
+    ``generate_counted(rng)`` draws one scene and returns the number of restarts it needed (or
+    raises ConfigError). The crowd is placed from ``_PROBE_SEEDS`` fixed seeds (a private RNG,
+    not the episode's); more than ``_PROBE_RESTARTS`` restarts in all (a mean of 3 per reset)
+    refuses the config. An accepted config needs few restarts per reset, so the 200 that a reset
+    may use fail with a probability far below 1e-20. Measured on circle crossing, radius 4 m,
+    default radii: 20 humans need 0.65 restarts per reset on average, 21 need 2.1, 22 need 6.4
+    (refused), 24 need > 100; with ``randomize_attributes`` even 18 humans rarely place. Crossing
+    crowds sparse enough that placement cannot jam (:func:`_crossing_fill` at most 0.15, with the
+    default ``spawn_max_attempts``) skip the trial.
+    """
+    if config.scenario in ("circle_crossing", "square_crossing") and config.spawn_max_attempts >= 1000:
+        check_capacity(config)
+        if _crossing_fill(config) <= _SPARSE_FILL:
+            return
+    used = 0
+    for seed in range(_PROBE_SEEDS):
+        try:
+            used += generate_counted(np.random.default_rng(seed), _PROBE_RESTARTS - used)
+        except ConfigError as error:
+            raise ConfigError(
+                f"human_num={config.human_num} with robot_num={config.robot_num} is too dense for the "
+                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it from "
+                f"{_PROBE_SEEDS} trial seeds needed more than {_PROBE_RESTARTS} scene restarts (the bound: at most "
+                f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num, robot_num, human_radius, robot_radius "
+                f"or discomfort_dist, or enlarge the scenario "
+                f"({error})"
+            ) from None

@@ -14,12 +14,11 @@ import math
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
+from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.reward import EVENTS
-
-from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 
 def run_parallel_episode(kwargs: dict, seed: int, respawn_bug_ok: bool = False) -> str:
@@ -81,7 +80,8 @@ def test_harness_outcomes():
     assert run_parallel_episode({"robot_num": 3}, 0) == "ran"
     assert run_parallel_episode({"robot_num": 0}, 0) == "config_error"
     assert run_parallel_episode({"robot_num": 2.0}, 0) == "config_error"
-    assert run_parallel_episode({"robot_num": 40, "human_num": 40, "circle_radius": 1.0}, 0) == "spawn_error"
+    # too dense to place: refused when the env is built
+    assert run_parallel_episode({"robot_num": 40, "human_num": 40, "circle_radius": 1.0}, 0) == "config_error"
 
 
 @pytest.mark.parametrize("robot_num, human_num", [(1, 0), (1, 12), (4, 0), (4, 8)])
