@@ -94,7 +94,7 @@ _REWARD_LIMITS = {"success_reward": 1e6, "collision_penalty": 1e6, "discomfort_d
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """The reward's named terms (REFERENCE section 1).
+    """The reward's named terms (docs/env.md, "Rewards").
 
     success_reward: reward when the robot reaches its goal.
     collision_penalty: reward when the robot collides (negative).
@@ -119,7 +119,7 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class ORCAParams:
-    """Parameters of the ORCA humans (REFERENCE section 2). Distances in m, times in s."""
+    """Parameters of the ORCA humans (docs/env.md, "ORCA humans"). Distances in m, times in s."""
 
     neighbor_dist: float = 10.0
     max_neighbors: int = 10

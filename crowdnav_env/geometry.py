@@ -1,4 +1,4 @@
-"""Continuous-time geometry of moving discs (REFERENCE section 3).
+"""Continuous-time geometry of moving discs (docs/env.md, "One step").
 
 Both the simulator and the agents' planner decide collisions and the discomfort distance with
 these functions, so the geometry is written once. Every function is vectorised over leading

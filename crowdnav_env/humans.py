@@ -1,4 +1,4 @@
-"""Human policies: ORCA through the RVO2 library (``pyrvo``), REFERENCE section 2.
+"""Human policies: ORCA through the RVO2 library (``pyrvo``); docs/env.md, "ORCA humans".
 
 Both policies map the state at time t to the humans' velocities for the step; neither knows the
 robots' actions. Fidelity rules: the simulator state stays float64 here; each step every agent's

@@ -1,4 +1,4 @@
-"""Robot kinematics and the discrete action set (REFERENCE section 4).
+"""Robot kinematics and the discrete action set (docs/env.md, "Actions").
 
 An *action* is what the policy outputs; a *velocity* is what the robot moves with during the
 step. Holonomic robots: the action is a world-frame velocity (vx, vy) in m/s. Unicycle robots:

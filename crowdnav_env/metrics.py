@@ -1,4 +1,4 @@
-"""Episode metrics of the paper's Table 1 (REFERENCE section 5), from what the env returns.
+"""Episode metrics of the paper's Table 1 (docs/env.md, "Metrics"), from what the env returns.
 
 :class:`EpisodeRecorder` collects one episode's rewards and infos step by step;
 :meth:`EpisodeRecorder.record` turns it into an :class:`EpisodeRecord`; :func:`summarize`

@@ -1,4 +1,4 @@
-"""The reward function with named terms (REFERENCE sections 1 and 3).
+"""The reward function with named terms (docs/env.md, "Rewards").
 
 One object, :class:`RewardFunction`, decides the reward of a step from two facts about it: the
 smallest boundary distance ``min_dist`` between the robot and any other agent during the step

@@ -1,6 +1,6 @@
 """Scenario generators: the starts and goals of robots and humans, drawn from one RNG.
 
-Circle crossing (REFERENCE section 1): robot 0 starts at (0, -R) with goal (0, R), heading +y.
+Circle crossing (docs/env.md, "Scenario generation"): robot 0 starts at (0, -R) with goal (0, R), heading +y.
 Every other agent (extra robots of the multi-robot env first, then humans) gets an angle
 a ~ U[0, 2pi) and starts at R (cos a, sin a) plus noise U[-0.5, 0.5] * v_pref on x and on y; its goal
 is the start reflected through the origin. A candidate is rejected when its start or its goal is

@@ -1,4 +1,4 @@
-"""The simulator core: one crowd, ``robot_num`` robots, a step in the order of REFERENCE section 3.
+"""The simulator core: one crowd, ``robot_num`` robots, a step in the order of docs/env.md ("One step").
 
 :class:`CrowdSim` is the only place where physics, rewards and outcomes happen; the Gymnasium
 env and the PettingZoo env are thin adapters over it. One step:

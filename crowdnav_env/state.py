@@ -1,7 +1,7 @@
 """Typed arrays of agent states. World frame, metres, seconds, radians; float64 throughout.
 
 The simulator keeps its state in float64 so that ORCA trajectories match the original code
-(REFERENCE section 2); observations are cast to float32 only when they are built.
+(docs/env.md, "ORCA humans"); observations are cast to float32 only when they are built.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 
 __all__ = ["AgentArrays", "ROBOT_STATE_DIM", "HUMAN_STATE_DIM", "ROBOT_STATE_FIELDS", "HUMAN_STATE_FIELDS"]
 
-#: Robot full state, in this order (REFERENCE section 4).
+#: Robot full state, in this order (docs/env.md, "Observation").
 ROBOT_STATE_FIELDS = ("px", "py", "vx", "vy", "radius", "gx", "gy", "v_pref", "theta")
 #: Observable state of a human (or of another robot), in this order.
 HUMAN_STATE_FIELDS = ("px", "py", "vx", "vy", "radius")

@@ -1,7 +1,7 @@
 """State features of the baselines: the robot-centric transform and the LM-SARL local map.
 
 Everything is vectorised in torch over a batch of states and over humans. A *state* here is the
-world-frame observation layout of ``crowdnav_env`` (docs/env.md, "Observations"):
+world-frame observation layout of ``crowdnav_env`` (docs/env.md, "Observation"):
 
 - ``robot`` (B, 9): px, py (m), vx, vy (m/s), radius (m), gx, gy (m), v_pref (m/s), theta (rad);
 - ``humans`` (B, N, 5): px, py (m), vx, vy (m/s), radius (m);

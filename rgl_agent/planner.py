@@ -1,4 +1,4 @@
-"""d-step planning with action clipping (Value Prediction Networks; REFERENCE section 6).
+"""d-step planning with action clipping (Value Prediction Networks; docs/agents.md, "The d-step planner").
 
     V^1(s) = f_V(s)
     V^d(s) = (1/d) V^1(s) + ((d-1)/d) max_{a in top-w(s)} [R_hat(s, a, s') + gamma_step V^(d-1)(s')]

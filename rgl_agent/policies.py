@@ -216,8 +216,11 @@ class CrowdNavPolicy(BasePolicy):
 
 def _check_observation_space(space: spaces.Space) -> None:
     want = {"robot": (len(ROBOT_STATE_FIELDS),), "humans": (None, len(HUMAN_STATE_FIELDS)), "mask": (None,)}
-    if not isinstance(space, spaces.Dict) or set(space.spaces) != set(want):
-        raise ValueError(f"observation_space must be a Dict with keys robot, humans, mask (crowdnav_env layout), got {space}")
+    # Worlds with static obstacles add these keys; the paper's methods read the crowd only.
+    optional = {"obstacles", "obstacle_mask"}
+    if not isinstance(space, spaces.Dict) or not set(want) <= set(space.spaces) <= set(want) | optional:
+        raise ValueError(f"observation_space must be a Dict with keys robot, humans, mask (and optionally obstacles, "
+                         f"obstacle_mask: the crowdnav_env layout), got {space}")
     shapes = {k: space[k].shape for k in want}
     slots = shapes["humans"][0] if len(shapes["humans"]) == 2 else None
     ok = shapes["robot"] == want["robot"] and shapes["humans"] == (slots, want["humans"][1]) and shapes["mask"] == (slots,)
@@ -239,7 +242,7 @@ def _action_space_from_json(d: dict[str, Any]) -> spaces.Space:
 
 # ---------------------------------------------------------------------- ORCA
 class ORCAPolicy(CrowdNavPolicy):
-    """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (docs/agents.md, "ORCA").
+    """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (docs/agents.md, "The methods").
 
     Every real human in the observation is an RVO2 agent with its observed velocity and zero
     preferred velocity (the robot cannot know their goals), max speed ``config.human_v_pref``;

@@ -101,13 +101,15 @@ def stack_observations(obs: Sequence[dict[str, np.ndarray]]) -> dict[str, np.nda
 
 def run_episodes(envs: Sequence[CrowdNavEnv], seeds: Sequence[int | None], choose: Chooser, keep_obs: bool = True,
                  observe: StepObserver | None = None, max_steps: int | None = None,
-                 record_extra: dict[str, Any] | None = None) -> list[Episode]:
+                 record_extra: dict[str, Any] | None = None,
+                 reset_options: Callable[[int | None], dict[str, Any] | None] | None = None) -> list[Episode]:
     """One episode per seed, ``len(envs)`` at a time in lock step (see the module docstring).
     ``envs``: Gymnasium envs over ``CrowdNavEnv`` (wrapped or not); ``keep_obs``: keep every
     observation (training needs them; evaluation does not); ``observe``: called after every step;
     ``max_steps``: cut every episode after that many steps (its event stays "none");
-    ``record_extra``: fields added to every record (e.g. the method). Returns the episodes in the
-    order of ``seeds``."""
+    ``record_extra``: fields added to every record (e.g. the method); ``reset_options(seed)``: the
+    ``options`` of each episode's reset (e.g. a given scenario). Returns the episodes in the order
+    of ``seeds``."""
     if max_steps is not None and max_steps < 0:
         raise ValueError(f"max_steps must be >= 0 or None, got {max_steps}")
     out: list[Episode] = []
@@ -116,7 +118,7 @@ def run_episodes(envs: Sequence[CrowdNavEnv], seeds: Sequence[int | None], choos
         episodes = [Episode(s) for s in wave]
         current, recorders = [], []
         for env, ep in zip(envs, episodes):
-            o, _ = env.reset(seed=ep.seed)
+            o, _ = env.reset(seed=ep.seed, options=None if reset_options is None else reset_options(ep.seed))
             core = env.unwrapped
             current.append(o)
             recorders.append(EpisodeRecorder(core.config, ep.seed, core.sim.robots.position[0]))

@@ -105,7 +105,7 @@ def test_goal_reached_gives_the_success_reward():
 
 # --------------------------------------------------------------------------- reference search
 class Reference:
-    """A plain, one-state-at-a-time implementation of REFERENCE section 6 (loops, no batching)."""
+    """A plain, one-state-at-a-time implementation of the d-step recursion in docs/agents.md (loops, no batching)."""
 
     def __init__(self, value, model, actions, kinematics="holonomic"):
         self.value, self.model = value, model

@@ -28,7 +28,7 @@ from crowdnav_env.atomic import atomic_write
 from crowdnav_env.config import CrowdNavConfig
 
 from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_dir
-from .evaluate import BACKENDS, check_specs, evaluate_specs
+from .evaluate import BACKENDS, CASES, case_seeds, check_specs, evaluate_specs
 from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
@@ -103,6 +103,9 @@ def build_parser() -> ArgumentParser:
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="any other env setting (a CrowdNavConfig field), e.g. time_limit=40")
     ap.add_argument("--split", default="test", choices=["test", "val"], help="seed split (default test: 500 seeds)")
+    ap.add_argument("--cases", default="seeds", choices=CASES,
+                    help="seeds: the benchmark's seeded episodes; legacy: the original code's own 500 test / 100 "
+                         "val cases (add --set legacy=true for the originals' step rules too)")
     ap.add_argument("--episodes", type=int_at_least(1), default=None, help="first N seeds of the split (default: all)")
     ap.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS, metavar="METHOD",
                     help=f"subset of {list(ALL_METHODS)}")
@@ -125,7 +128,7 @@ def _body(argv: Sequence[str] | None) -> int:
     env_kwargs = {**crowdnav_env.ENV_IDS[args.env], "human_num": args.human_num, "robot_visible": args.robot_visible,
                   **_parse_set(args.set)}
     config = CrowdNavConfig.from_kwargs(**env_kwargs)  # validates every setting before any work
-    seeds = crowdnav_env.benchmark_seeds(args.split)
+    seeds = case_seeds(args.cases, args.split)
     if args.episodes is not None:
         if args.episodes > len(seeds):
             raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {args.split!r}, got {args.episodes}")
@@ -143,7 +146,8 @@ def _body(argv: Sequence[str] | None) -> int:
     t0 = time.perf_counter()
     try:
         evaluations = evaluate_specs(specs, env_kwargs, seeds, workers=args.workers, backend=args.backend,
-                                     progress=bar.update if bar else None, ray_address=args.ray_address)
+                                     progress=bar.update if bar else None, ray_address=args.ray_address,
+                                     cases=args.cases)
     finally:
         if bar:
             bar.close()
@@ -157,6 +161,7 @@ def _body(argv: Sequence[str] | None) -> int:
         "changed": sorted(_parse_set(args.set)),
         "env_kwargs": env_kwargs,
         "split": args.split,
+        "cases": args.cases,
         "episodes": len(seeds),
         "workers": args.workers or os.cpu_count(),
         "backend": args.backend,

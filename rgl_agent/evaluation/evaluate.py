@@ -21,17 +21,22 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from crowdnav_env import CrowdNavConfig
+from crowdnav_env import CrowdNavConfig, benchmark_seeds
 from crowdnav_env.gym_env import CrowdNavEnv
+from crowdnav_env.legacy import LEGACY_SPLITS, legacy_case
 from crowdnav_env.metrics import summarize
 
 from ..rollout import greedy_chooser, run_episodes
 from .resolve import PolicySpec
 
-__all__ = ["Evaluation", "evaluate", "evaluate_specs", "check_specs", "env_settings_for", "CHUNK", "BACKENDS"]
+__all__ = ["Evaluation", "evaluate", "evaluate_specs", "check_specs", "env_settings_for", "case_seeds", "CHUNK",
+           "BACKENDS", "CASES"]
 
 CHUNK = 25  # episodes stepped in lock step by one batched policy call
 BACKENDS = ("local", "ray")
+#: ``seeds``: each episode from ``reset(seed=s)`` (the benchmark's splits); ``legacy``: the original
+#: code's own cases (``crowdnav_env.legacy_cases``), episode seed first + i for case i of a split.
+CASES = ("seeds", "legacy")
 
 
 @dataclass
@@ -44,6 +49,35 @@ class Evaluation:
     summary: dict[str, float]
 
 
+def case_seeds(cases: str, split: str) -> list[int]:
+    """The episode seeds of ``split`` for a case set (see :data:`CASES`)."""
+    if cases not in CASES:
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
+    if cases == "seeds":
+        return benchmark_seeds(split)
+    if split not in LEGACY_SPLITS:
+        raise ValueError(f"split must be one of {sorted(LEGACY_SPLITS)}, got {split!r}")
+    first, count = LEGACY_SPLITS[split]
+    return list(range(first, first + count))
+
+
+def _reset_options(cases: str, config: CrowdNavConfig) -> Callable[[int | None], dict[str, Any]] | None:
+    """None for seeded episodes; for legacy cases, the options that run the case of each seed."""
+    if cases == "seeds":
+        return None
+    if cases != "legacy":
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
+
+    def options(seed: int | None) -> dict[str, Any]:
+        for split, (first, count) in LEGACY_SPLITS.items():
+            if seed is not None and first <= seed < first + count:
+                return {"scenario": legacy_case(seed - first, split, config)}
+        raise ValueError(f"seed {seed} is no legacy case; legacy seeds are "
+                         f"{ {k: (f, f + n - 1) for k, (f, n) in LEGACY_SPLITS.items()} }")
+
+    return options
+
+
 def env_settings_for(env: Mapping[str, Any] | CrowdNavConfig) -> dict[str, Any]:
     """``CrowdNavEnv`` keyword arguments from a settings dict or a config (single robot)."""
     kwargs = env.to_dict() if isinstance(env, CrowdNavConfig) else dict(env)
@@ -52,7 +86,7 @@ def env_settings_for(env: Mapping[str, Any] | CrowdNavConfig) -> dict[str, Any]:
 
 
 def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], row: str,
-                    train_seed: int | None) -> list[dict[str, Any]]:
+                    train_seed: int | None, cases: str = "seeds") -> list[dict[str, Any]]:
     decision = [0.0, 0]
     choose = greedy_chooser(policy)
 
@@ -63,12 +97,13 @@ def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], r
         decision[1] += len(slots)
         return actions
 
-    episodes = run_episodes(envs, seeds, timed, keep_obs=False, record_extra={"method": row, "train_seed": train_seed})
+    episodes = run_episodes(envs, seeds, timed, keep_obs=False, record_extra={"method": row, "train_seed": train_seed},
+                            reset_options=_reset_options(cases, envs[0].unwrapped.config))
     ms = 1e3 * decision[0] / max(decision[1], 1)
     return [{**ep.record.to_dict(), "decision_ms_batched": ms} for ep in episodes]
 
 
-def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int]) -> list[dict[str, Any]]:
+def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], cases: str = "seeds") -> list[dict[str, Any]]:
     """Records of ``spec`` on ``seeds`` in lock step, in this process (one torch thread): the unit
     of work a worker process or a Ray task runs."""
     import torch
@@ -77,7 +112,7 @@ def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int]) ->
     kwargs = {**env_kwargs, **spec.env_overrides}
     envs = [CrowdNavEnv(**kwargs) for _ in seeds]
     policy = spec.build(envs[0])
-    return _run_chunk_with(policy, envs, seeds, spec.row, spec.train_seed)
+    return _run_chunk_with(policy, envs, seeds, spec.row, spec.train_seed, cases)
 
 
 def chunks(seeds: Sequence[int], size: int = CHUNK) -> list[list[int]]:
@@ -85,7 +120,7 @@ def chunks(seeds: Sequence[int], size: int = CHUNK) -> list[list[int]]:
     return [seeds[i: i + size] for i in range(0, len(seeds), size)]
 
 
-def _run_tasks(tasks: list[tuple[PolicySpec, dict[str, Any], list[int]]], workers: int, backend: str,
+def _run_tasks(tasks: list[tuple[PolicySpec, dict[str, Any], list[int], str]], workers: int, backend: str,
                progress: Callable[[int], None] | None, ray_address: str | None) -> list[list[dict[str, Any]]]:
     results: list[list[dict[str, Any]] | None] = [None] * len(tasks)
     if backend == "ray":
@@ -118,14 +153,17 @@ def check_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavCo
 
 def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig, seeds: Sequence[int],
                    workers: int | None = None, progress: Callable[[int], None] | None = None,
-                   backend: str = "local", ray_address: str | None = None) -> list[Evaluation]:
+                   backend: str = "local", ray_address: str | None = None, cases: str = "seeds") -> list[Evaluation]:
     """One :class:`Evaluation` per spec, each over every seed. ``env``: env settings (the specs'
     ``env_overrides`` go on top); ``workers``: processes (default: all cores; 1 runs in this
     process); ``backend``: ``"local"`` or ``"ray"`` (chunks as Ray tasks; ``ray_address`` joins a
-    cluster); ``progress(n)`` is called as n more episodes finish. Every spec is built once here
-    first, so a bad method or a missing checkpoint fails before any work."""
+    cluster); ``progress(n)`` is called as n more episodes finish; ``cases``: see :data:`CASES`.
+    Every spec is built once here first, so a bad method or a missing checkpoint fails before any
+    work."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if cases not in CASES:
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
     if workers is None:
         workers = os.cpu_count() or 1
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -137,7 +175,7 @@ def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNa
     specs = list(specs)
     check_specs(specs, env_kwargs)
     seed_chunks = chunks(seeds)
-    tasks = [(spec, env_kwargs, chunk) for spec in specs for chunk in seed_chunks]
+    tasks = [(spec, env_kwargs, chunk, cases) for spec in specs for chunk in seed_chunks]
     results = _run_tasks(tasks, workers, backend, progress, ray_address)
     out = []
     for i, spec in enumerate(specs):

@@ -47,7 +47,8 @@ def paper_row(row: str, meta: dict[str, Any]) -> dict[str, tuple]:
     """The paper's numbers for ``row``, only in the paper's setting (5 humans, invisible robot,
     circle crossing, the test split, the default env settings); empty elsewhere."""
     paper_setting = (meta.get("env_id") == "CrowdCircle-v0" and meta.get("human_num") == 5
-                     and not meta.get("robot_visible") and meta.get("split") == "test" and not meta.get("changed"))
+                     and not meta.get("robot_visible") and meta.get("split") == "test"
+                     and set(meta.get("changed", ())) <= {"legacy"})
     if not paper_setting:
         return {}
     return TABLE1.get(row, {})
@@ -69,7 +70,8 @@ def markdown_table(summary: dict[str, dict[str, Any]], meta: dict[str, Any]) -> 
             + " | timeout | discomfort /s | d_min in discomfort (m) | path length (m) | disc. return from t=0 |")
     visible = "visible" if meta["robot_visible"] else "invisible"
     lines = [
-        f"# {meta['env_id']}, {meta['human_num']} humans, robot {visible}, {meta['episodes']} {meta['split']} episodes",
+        f"# {meta['env_id']}, {meta['human_num']} humans, robot {visible}, {meta['episodes']} {meta['split']} "
+        + ("episodes (the original code's own cases)" if meta.get("cases") == "legacy" else "episodes"),
         "",
         f"Command: `{meta['command']}`  ",
         f"Machine: {meta['machine']}; {meta['wall_s']:.0f} s wall with {meta['workers']} worker(s); "

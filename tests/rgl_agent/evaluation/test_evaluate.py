@@ -179,3 +179,31 @@ def test_load_pretrained_rejects_a_seed_that_is_not_an_int(seed):
 def test_load_pretrained_rejects_a_seed_for_orca():
     with pytest.raises(ValueError, match="orca has no training seeds"):
         load_pretrained("orca", seed=0)
+
+
+def test_legacy_cases_run_the_original_codes_own_initial_states():
+    import itertools
+
+    from crowdnav_env.gym_env import CrowdNavEnv
+    from crowdnav_env.legacy import legacy_resets
+
+    from rgl_agent.evaluation import case_seeds
+    from rgl_agent.rollout import greedy_chooser
+
+    seeds = case_seeds("legacy", "test")[:3]
+    assert seeds == [1000, 1001, 1002] and case_seeds("legacy", "val")[:2] == [0, 1]
+    spec = PolicySpec("orca", env_overrides={"action_type": "continuous"})
+    records = evaluate_specs([spec], {}, seeds, workers=1, cases="legacy")[0].records
+    env = CrowdNavEnv(action_type="continuous")
+    policy = spec.build(env)
+    choose = greedy_chooser(policy)
+    for record, kw in zip(records, itertools.islice(legacy_resets("test", env.config), 3)):
+        obs, _ = env.reset(**kw)
+        steps = 0
+        while True:
+            obs, _, term, trunc, info = env.step(choose([0], {k: v[None] for k, v in obs.items()})[0])
+            steps += 1
+            if term or trunc:
+                break
+        assert (record["seed"], record["steps"], record["event"]) == (kw["seed"], steps, info["event"] if
+                                                                     info["event"] != "none" else "timeout")
