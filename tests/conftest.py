@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from crowdnav_env.gym_env import CrowdNavEnv
+
+#: The repository's root and the tests' data folder (tests/ mirrors the packages, so files sit at
+#: different depths).
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO / "tests" / "data"
 
 
 @pytest.fixture(autouse=True, scope="session")

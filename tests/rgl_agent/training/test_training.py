@@ -1,4 +1,4 @@
-"""Training (issue 5): a tiny run end to end with resume, IL beats random, the done mask of the TD
+"""Training: a tiny run end to end with resume, IL beats random, the done mask of the TD
 target, seeded runs, the shipped pretrained policies. Fast: tiny schedules only."""
 
 from __future__ import annotations

@@ -17,8 +17,9 @@ from rgl_agent.sweep.grid import load_grid_file
 from rgl_agent.sweep.trial import train_run_folder
 from rgl_agent.training.config import TrainConfig
 from rgl_agent.training.trainer import Trainer
+from conftest import REPO
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = REPO
 
 #: a schedule of seconds: 2 IL demos, 1 IL epoch, 4 RL episodes in 2 rounds, 2 validation episodes
 TINY = {"il_episodes": 2, "il_epochs": 1, "rl_episodes": 4, "num_envs": 2, "val_episodes": 2, "train_batches": 2,

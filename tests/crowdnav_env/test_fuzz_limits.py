@@ -1,5 +1,5 @@
-"""Magnitude fuzzing (issue 8): one setting at a time at an extreme magnitude (1e-12 .. 1e12,
-either sign), the rest at their defaults. The contract of tests/test_fuzz_env_config.py holds at
+"""Magnitude fuzzing: one setting at a time at an extreme magnitude (1e-12 .. 1e12,
+either sign), the rest at their defaults. The contract of tests/crowdnav_env/test_fuzz_env_config.py holds at
 every magnitude: a ``ConfigError`` naming the setting, or a full episode with finite
 observations inside ``observation_space`` and finite rewards, in bounded time.
 
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from crowdnav_env import ConfigError
 from crowdnav_env.gym_env import CrowdNavEnv
 
-from test_fuzz_env_config import FUZZ, run_gym_episode
+from fuzz_support import FUZZ, run_gym_episode
 
 FLOAT_SETTINGS = [
     "time_step", "circle_radius", "square_width", "robot_radius", "robot_v_pref", "human_radius", "human_v_pref",

@@ -1,4 +1,4 @@
-"""Training survives SIGKILL (issue 8): a run killed with ``kill -9`` in the middle of RL resumes
+"""Training survives SIGKILL: a run killed with ``kill -9`` in the middle of RL resumes
 from its last checkpoint with the same config, loses at most one checkpoint interval, and ends
 exactly where an uninterrupted run with the same command ends (same episodes, same weights).
 
@@ -147,9 +147,8 @@ def test_sigkill_mid_rl_resumes_from_the_last_checkpoint(tmp_path, reference_run
 
 
 def test_resume_after_a_row_cut_by_sigkill(tmp_path):
-    """SIGKILL can land inside ``_CSV.write`` and leave a partial last row in episodes.csv.
-    Until 6edc538 the resume's ``_CSV.keep`` called ``int(r["episode"])`` on a row whose episode
-    was None and died with TypeError; it now drops rows a kill cut short."""
+    """SIGKILL can land inside ``CSVLog.write`` and leave a partial last row in episodes.csv: the
+    resume drops rows a kill cut short."""
     out = tmp_path / "run"
     _kill_after_first_rl_checkpoint(out)
     with open(out / "episodes.csv", "a") as f:

@@ -1,4 +1,4 @@
-"""Action fuzzing (issue 8): random, extreme, NaN, inf, wrongly shaped and wrongly typed actions.
+"""Action fuzzing: random, extreme, NaN, inf, wrongly shaped and wrongly typed actions.
 
 Contract, for the Gymnasium env (discrete and continuous, holonomic and unicycle) and the
 PettingZoo env: ``step(action)`` either makes a valid step (finite observation inside

@@ -1,6 +1,6 @@
-"""Configuration fuzzing of the PettingZoo env ``crowdnav_env.parallel_env`` (issue 8).
+"""Configuration fuzzing of the PettingZoo env ``crowdnav_env.parallel_env``.
 
-The contract of tests/test_fuzz_env_config.py, per robot: every draw of settings (``robot_num``
+The contract of tests/crowdnav_env/test_fuzz_env_config.py, per robot: every draw of settings (``robot_num``
 included) either raises ``ConfigError`` (construction, or reset for a crowd the spawner cannot
 place) or runs one full episode in which every robot leaves ``agents`` by ``max_steps``, with
 finite observations inside each agent's observation space and finite rewards, within a bounded
@@ -14,7 +14,7 @@ import math
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
-from test_fuzz_env_config import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
+from fuzz_support import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 import crowdnav_env
 from crowdnav_env import ConfigError

@@ -13,6 +13,7 @@ import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.parallel_env import CrowdNavParallelEnv
+from conftest import REPO
 
 # Discrete indices 1 + h*5 + s at full speed (s = 4): heading 0 = +x, heading 8 = -x.
 EAST, WEST, STOP = 1 + 0 * 5 + 4, 1 + 8 * 5 + 4, 0
@@ -296,7 +297,7 @@ def test_multi_robot_example_runs(capsys):
     import runpy
     from pathlib import Path
 
-    example = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "multi_robot.py"))
+    example = runpy.run_path(str(REPO / "examples" / "multi_robot.py"))
     example["main"](["--robots", "2", "--humans", "3", "--episodes", "1"])
     out = capsys.readouterr().out
     assert "episode 0 (seed 0): robot_0:" in out and "robot_1:" in out and "robot outcomes:" in out

@@ -6,8 +6,9 @@ import runpy
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
-EXAMPLES = Path(__file__).parents[1] / "examples"
+EXAMPLES = REPO / "examples"
 
 
 def _script(name: str) -> dict:

@@ -1,13 +1,12 @@
-"""Fuzzing of the agents' settings (issue 8): ``rgl_agent.make_policy(name, obs_space, act_space, ...)``.
+"""Fuzzing of the agents' settings: ``rgl_agent.make_policy(name, obs_space, act_space, ...)``.
 
 Contract: every draw of (policy name, spaces of an env of any crowd size and action kind, config,
 seed, depth, width, mask_terminal, safety_margin, unknown keywords) either raises ``ValueError`` /
 ``TypeError`` naming the bad argument, or builds a policy whose ``predict`` on real env
 observations returns an action inside the action space, within a bounded CPU and wall time.
 
-``test_known_*``: regression tests for settings once accepted although a single decision could
-not finish (the planner's tree grows as width ** (depth - 1) * 81; it is now bounded), and a
-non-bool ``mask_terminal`` once silently taken as True.
+The planner's tree grows as width ** (depth - 1) * 81 successor states per decision: settings
+whose tree is too large to search are refused, as is a ``mask_terminal`` that is not a bool.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from hypothesis import strategies as st
 import rgl_agent
 from crowdnav_env.gym_env import CrowdNavEnv
 
-from test_fuzz_env_config import FUZZ, Budget
+from fuzz_support import FUZZ, Budget
 
 PLANNING = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
 BAD_DEPTH = st.sampled_from([0, -1, 1.5, 2.0, "2", True, float("nan"), np.int64(2), [2]])
@@ -55,7 +54,7 @@ def agent_setup(draw) -> tuple[str, dict, dict]:
             # keep the tree small enough for the wall budget on a loaded CPU: width ** (depth - 1) <= 9
             # (LM-SARL at depth 2 with all 81 actions takes ~2 s per decision)
             # (a depth > 1 without a width keeps the class default, all 81 actions for the linear
-            # methods: that is test_known_unbounded_planning_tree_is_accepted)
+            # methods: see test_a_planning_tree_too_large_to_search_is_refused_naming_depth_and_width)
             if depth > 1 or draw(st.booleans()):
                 kwargs["width"] = draw(st.integers(1, 9 if depth <= 2 else 3) | (st.none() if depth == 1 else st.just(2)))
         if draw(st.integers(0, 3)) == 0:
@@ -129,17 +128,12 @@ def test_unknown_policy_name_lists_the_valid_ones():
         rgl_agent.make_policy("sarl", env.observation_space, env.action_space)
 
 
-# ---------------------------------------------------------------------- known bugs
+# ---------------------------------------------------------------------- planning budget and flags
 @pytest.mark.parametrize("name, depth, width", [("mp-rgl-multistep", 5, None), ("mp-rgl-multistep", 4, 81),
                                                 ("mp-rgl-multistep", 8, 10), ("lm-sarl-linear", 3, -1)])
-def test_known_unbounded_planning_tree_is_accepted(name, depth, width):
-    """make_policy accepts settings whose one decision expands width ** (depth - 1) * 81
-    successor states (depth 5, all actions: 3.5e9 graph evaluations; hours, or out of memory; even
-    LM-SARL-Linear with depth=3 and its default width, all 81 actions, took 137 s for two decisions
-    on the shared 2-core machine).
-    The call below only constructs the policy (it never plans, so the test is fast). Suggested
-    fix (rgl_agent/planner.py, Planner._check): raise ValueError when
-    ``width ** (depth - 1) * n_actions`` exceeds a bound (e.g. 1e6 nodes), naming depth and width."""
+def test_a_planning_tree_too_large_to_search_is_refused_naming_depth_and_width(name, depth, width):
+    """One decision expands width ** (depth - 1) * 81 successor states (depth 5 with all actions:
+    3.5e9 graph evaluations): make_policy refuses such settings before any planning."""
     env = CrowdNavEnv()
     policy = None
     with pytest.raises(ValueError, match="depth|width"):
@@ -148,9 +142,7 @@ def test_known_unbounded_planning_tree_is_accepted(name, depth, width):
 
 
 @pytest.mark.parametrize("value", ["False", "no", 0.5, [0]])
-def test_known_mask_terminal_accepts_any_value(value):
-    """Suggested fix (rgl_agent/planner.py, Planner.__init__): reject a non-bool mask_terminal
-    with ValueError instead of ``bool(mask_terminal)``."""
+def test_a_mask_terminal_that_is_not_a_bool_is_refused(value):
     env = CrowdNavEnv()
     with pytest.raises((ValueError, TypeError), match="mask_terminal"):
         rgl_agent.make_policy("mp-rgl-onestep", env.observation_space, env.action_space, mask_terminal=value)

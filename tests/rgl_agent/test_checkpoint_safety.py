@@ -1,4 +1,4 @@
-"""Checkpoint safety (issue 8): policy files (safetensors + JSON metadata) and training checkpoints.
+"""Checkpoint safety: policy files (safetensors + JSON metadata) and training checkpoints.
 
 - A corrupted, truncated or mismatched file (other method, other observation layout, other
   format version, bad config/settings/weights) raises ``PolicyFileError`` naming the file and the
@@ -8,8 +8,6 @@
 - Saving is atomic: a crash inside the writer, a failing rename or a SIGKILL mid-save leaves the
   previous file loadable, and no temporary file behind (except after SIGKILL); the bytes are
   fsync'ed before the rename.
-
-``test_known_*`` began as strict xfails with a suggested fix each; the fixed ones are regression tests.
 """
 
 from __future__ import annotations
@@ -36,6 +34,7 @@ import rgl_agent
 from crowdnav_env.gym_env import CrowdNavEnv
 from rgl_agent import PolicyFileError, load_policy
 from rgl_agent.policies import MPRGLMultistepPolicy, MPRGLOnestepPolicy, ORCAPolicy
+from conftest import REPO
 
 META_KEY = "rgl_agent"
 
@@ -338,11 +337,10 @@ def test_sigkill_during_repeated_saves_never_leaves_a_broken_file(tmp_path):
     assert any(same_weights(got, r) for r in refs), "the file holds neither policy"
 
 
-# ---------------------------------------------------------------------- known gaps
-def test_known_corrupted_weight_bytes_load_silently(saved):
-    """safetensors has no checksum: bytes flipped inside the tensor data load as other weights.
-    Suggested fix (rgl_agent/policies.py): store ``sha256`` of the tensor bytes in the metadata
-    at save, recompute and compare in load_policy (PolicyFileError "checksum mismatch")."""
+# ---------------------------------------------------------------------- damaged files
+def test_corrupted_weight_bytes_fail_the_checksum(saved):
+    """safetensors has no checksum of its own: the file carries the sha256 of its tensor bytes,
+    and bytes flipped inside the tensor data are refused."""
     data = bytearray(saved.read_bytes())
     off = data_offset(saved)
     for i in range(off + 10, len(data), 997):
@@ -351,9 +349,7 @@ def test_known_corrupted_weight_bytes_load_silently(saved):
     assert_load_error(saved)
 
 
-def test_known_non_finite_weights_load_silently(saved, tmp_path):
-    """Suggested fix (rgl_agent/policies.py, load_policy): reject tensors that are not all
-    finite (``torch.isfinite(t).all()``), naming the tensor."""
+def test_non_finite_weights_are_refused_naming_the_tensor(saved, tmp_path):
     tensors, meta = read_raw(saved)
     key = sorted(tensors)[0]
     tensors[key] = torch.full_like(tensors[key], float("nan"))
@@ -367,21 +363,14 @@ def test_known_non_finite_weights_load_silently(saved, tmp_path):
      lambda m: m.update(observation_layout=["robot"])],
     ids=["no-slots", "slots-not-int", "box-without-bounds", "no-type", "layout-not-a-dict"],
 )
-def test_known_malformed_layout_escapes_as_raw_error(saved, tmp_path, edit):
-    """load_policy reads ``layout["slots"]`` and the action-space JSON outside its try blocks.
-    Suggested fix (rgl_agent/policies.py, load_policy): wrap the observation/action space
-    construction in ``try ... except (KeyError, TypeError, ValueError) as e: raise
-    PolicyFileError(f"{path}: invalid observation_layout/action_space metadata: {e}")`` and
-    check ``isinstance(layout, dict)``."""
+def test_malformed_layout_metadata_is_a_policy_file_error(saved, tmp_path, edit):
     bad = edited(saved, tmp_path / "bad.safetensors", edit)
     assert_load_error(bad)
 
 
-def test_known_package_version_is_not_checked(saved, tmp_path):
-    """Issue 8 asks for the package version in the metadata to be checked on load; a file from
-    rgl_agent 99.0 loads without a word. Suggested fix (rgl_agent/policies.py, load_policy):
-    PolicyFileError when the major version differs, a UserWarning naming both versions when only
-    the minor/patch differs."""
+def test_a_file_of_another_package_version_warns_or_is_refused(saved, tmp_path):
+    """The package version in the metadata is checked on load: a file of rgl_agent 99.0 gives a
+    warning or a PolicyFileError naming the version."""
     bad = edited(saved, tmp_path / "v99.safetensors", lambda m: m.update(package_version="99.0.0"))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -394,10 +383,7 @@ def test_known_package_version_is_not_checked(saved, tmp_path):
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage"])
-def test_known_corrupt_training_checkpoint_error_does_not_name_the_file(tmp_path, damage):
-    """Suggested fix (rgl_agent/training/checkpoint.py, load_checkpoint): catch torch's
-    RuntimeError / UnpicklingError / EOFError and raise ValueError(f"{path}: corrupt or truncated
-    training checkpoint ({e}); delete it to restart the run") ."""
+def test_a_corrupt_training_checkpoint_error_names_the_file(tmp_path, damage):
     from rgl_agent.training.checkpoint import load_checkpoint, save_checkpoint
 
     path = tmp_path / "last.pt"
@@ -448,7 +434,7 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
             write_atomic(p, b if i % 2 else a); i += 1
         """
     )
-    _kill_while_writing(script, pause=(0.2, 0.3), cwd=Path(__file__).resolve().parents[1])
+    _kill_while_writing(script, pause=(0.2, 0.3), cwd=REPO)
     assert table.read_text() in (a, b), "a half-written table after SIGKILL"
 
 

@@ -11,8 +11,9 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import DATA
 
-_SCRIPT = Path(__file__).parent / "data" / "make_training_golden.py"
+_SCRIPT = DATA / "make_training_golden.py"
 _spec = importlib.util.spec_from_file_location("make_training_golden", _SCRIPT)
 golden = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(golden)
@@ -60,7 +61,7 @@ def test_checkpoint_written_by_the_unsplit_trainer_resumes_to_the_golden_values(
     with the weights of the round in flight): the current code resumes it to the end of the
     uninterrupted run (its one extra validation at the stop aside)."""
     out = tmp_path / "run"
-    shutil.copytree(Path(__file__).parent / "data" / "run_stopped_mid_rl", out)
+    shutil.copytree(DATA / "run_stopped_mid_rl", out)
     got = json.loads(json.dumps(golden.resume(out)))
     want = WANT["methods"]["rgl-linear"]
     done_before = 3 * 6 + golden.SCHEDULE["num_envs"] * golden.SCHEDULE["train_batches"]  # IL, then one RL round

@@ -1,4 +1,4 @@
-"""benchmarks/soak.py keeps working (issue 8): a tiny soak writes a passing soak.md / soak.json."""
+"""benchmarks/soak.py keeps working: a tiny soak writes a passing soak.md / soak.json."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 
 import torch
+from conftest import REPO
 
-SOAK = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
+SOAK = REPO / "benchmarks" / "soak.py"
 
 
 def _load_soak():

@@ -23,8 +23,9 @@ from rgl_agent.training.rollout import Episode
 from rgl_agent.training.run_folder import EPISODE_FIELDS, CSVLog, RunFolder
 from rgl_agent.training.trainer import EPISODE_FIELDS as TRAINER_EPISODE_FIELDS
 from rgl_agent.training.trainer import IL_FIELDS, VAL_FIELDS
+from conftest import DATA
 
-MAIN_CHECKPOINT = Path(__file__).parent / "data" / "run_stopped_mid_rl" / "last.pt"
+MAIN_CHECKPOINT = DATA / "run_stopped_mid_rl" / "last.pt"
 
 
 def test_csv_columns_are_the_ones_the_logs_always_had():

@@ -1,4 +1,4 @@
-"""A crowd the spawner cannot place errors out quickly instead of looping (issue 8).
+"""A crowd the spawner cannot place errors out quickly instead of looping.
 
 Single env and PettingZoo env: an over-full scene is refused with a ``ConfigError`` naming what
 could not be placed and the settings to change, in bounded time, when the env is built (the
@@ -14,7 +14,7 @@ import time
 import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
-from test_fuzz_env_config import FUZZ
+from fuzz_support import FUZZ
 
 import crowdnav_env
 from crowdnav_env import ConfigError
@@ -126,10 +126,9 @@ def test_fuzz_spawn_terminates_quickly(kwargs, seed):
 
 
 def test_large_overfull_area_gives_up_quickly():
-    """Giving up used to grow as restarts x placed agents x attempts x placed agents (an 80 m
-    square with 12000 humans took minutes; 2000 is now the largest human_num accepted). The spawner now rejects crowds whose discs cannot
-    fit in the spawn area up front, and restarts a scene only after a late failure. Run in a
-    subprocess killed after 8 s so the check stays bounded."""
+    """A crowd whose discs cannot fit in the spawn area is refused up front (giving up by trial
+    would cost restarts x placed agents x attempts x placed agents). Run in a subprocess killed
+    after 8 s so the check stays bounded."""
     import subprocess
     import sys
 
@@ -149,8 +148,8 @@ def test_large_overfull_area_gives_up_quickly():
 
 def test_crowds_too_large_to_place_in_bounded_time_are_refused():
     """Rejection sampling tests every candidate against every placed agent, so a reset costs
-    O(human_num^2): on a 10 km circle 10000 humans took 29 s and 100000 would take close to an
-    hour. The config now caps human_num at 2000 (about 2 s) and says so."""
+    O(human_num^2) (10000 humans on a 10 km circle: 29 s): the config caps human_num at 2000
+    (about 2 s) and says so."""
     with pytest.raises(ConfigError, match=r"human_num must be at most 2000 humans in magnitude, got 20000"):
         CrowdNavEnv(human_num=20000, circle_radius=1e4)
     t0 = time.perf_counter()

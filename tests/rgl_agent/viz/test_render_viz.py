@@ -1,4 +1,4 @@
-"""Rendering and visualisation (issue 7): frames, overlays from explain(), value heatmaps,
+"""Rendering and visualisation: frames, overlays from explain(), value heatmaps,
 relation-graph edge widths, videos and their optional dependencies, the CLI and the gallery
 script. Untrained policies and short episodes keep this fast."""
 
@@ -30,8 +30,9 @@ from rgl_agent.viz import (  # noqa: E402
     value_heatmap,
 )
 from rgl_agent.viz.cli import main as render_main  # noqa: E402
+from conftest import REPO
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 SIZE = 160
 
 
