@@ -442,7 +442,10 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
 def _shipped() -> list[Path]:
     from rgl_agent.pretrained import pretrained_dir
 
-    return sorted(Path(pretrained_dir()).glob("*.safetensors"))
+    from rgl_agent.pretrained import SB3_NAMES
+
+    sb3 = tuple(f"{n}-seed" for n in SB3_NAMES)  # SB3 weights: tests/rgl_agent/sb3/test_sb3_pretrained.py
+    return sorted(p for p in Path(pretrained_dir()).glob("*.safetensors") if not p.name.startswith(sb3))
 
 
 @pytest.mark.parametrize("path", _shipped(), ids=lambda p: p.name)

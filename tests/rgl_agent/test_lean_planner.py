@@ -13,9 +13,9 @@ import crowdnav_env
 import rgl_agent
 from rgl_agent.lean import LeanMLP, mlp_layers, node_padding
 from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, mlp
-from rgl_agent.pretrained import PRETRAINED_NAMES
+from rgl_agent.pretrained import PRETRAINED_NAMES, SB3_NAMES
 
-PLANNERS = [n for n in PRETRAINED_NAMES if n != "orca"]
+PLANNERS = [n for n in PRETRAINED_NAMES if n != "orca" and n not in SB3_NAMES]
 EPISODE_SEEDS = (0, 1)
 MAX_STEPS = 30
 
@@ -25,7 +25,7 @@ def recorded_states() -> dict[str, np.ndarray]:
     """Observations of two seeded episodes (at most MAX_STEPS steps) driven by each of the five
     shipped methods, stacked into one batch."""
     obs_list = []
-    for name in PRETRAINED_NAMES:
+    for name in ["orca", *PLANNERS]:
         policy = rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0)
         action_type = "continuous" if name == "orca" else "discrete"
         env = gym.make("CrowdCircle-v0", action_type=action_type)

@@ -25,9 +25,18 @@ def _run(method: str, out: Path, resume: str | None = None) -> dict:
     return json.loads(json.dumps(golden.run(method, out, resume)))  # as the golden file holds it
 
 
+def _recorded_part(got, want):
+    """``got`` restricted to the keys ``want`` has, recursively: settings added to the configs since
+    the golden run was recorded (with defaults that keep the old behaviour) are not compared."""
+    if isinstance(got, dict) and isinstance(want, dict):
+        return {k: _recorded_part(got[k], want[k]) if k in got else got.get(k) for k in want}
+    return got
+
+
 def _assert_equal(got: dict, want: dict) -> None:
     for key, value in want.items():  # one key at a time, so that a failure names what changed
-        assert got[key] == value, f"{key} differs from the golden run"
+        have = _recorded_part(got[key], value) if key == "config" else got[key]
+        assert have == value, f"{key} differs from the golden run"
 
 
 def test_golden_schedule_is_the_recorded_one():

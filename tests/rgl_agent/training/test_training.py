@@ -13,7 +13,7 @@ import torch
 from crowdnav_env import CrowdNavConfig, benchmark_seeds
 from crowdnav_env.gym_env import CrowdNavEnv
 from rgl_agent import POLICY_NAMES, load_pretrained
-from rgl_agent.pretrained import PRETRAINED_NAMES, available
+from rgl_agent.pretrained import PRETRAINED_NAMES, SB3_NAMES, available
 from rgl_agent.training import ReplayMemory, TrainConfig, Trainer, evaluate, td_targets
 from rgl_agent.training.cli import main as cli_main
 from rgl_agent.training.rollout import make_envs, run_episodes, summarize
@@ -304,7 +304,7 @@ def test_load_pretrained_errors():
         load_pretrained("sarl")
     with pytest.raises(FileNotFoundError, match="seed"):
         load_pretrained("rgl-linear", seed=987654)
-    assert set(PRETRAINED_NAMES) == set(POLICY_NAMES)
+    assert set(PRETRAINED_NAMES) == set(POLICY_NAMES) | set(SB3_NAMES)  # every method ships, and the SB3 ones
 
 
 def _autograd_and_hand_written(f, robot, humans, mask, target, nxt, motion_weight):
