@@ -2,7 +2,8 @@
 
 ``make_policy(name, observation_space, action_space, **kwargs)`` builds one of
 :data:`POLICY_NAMES`: ``orca``, ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``,
-``mp-rgl-multistep``. The package reads only observations and the env's settings; it imports the
+``mp-rgl-multistep``, ``mp-rgl-rc`` (MP-RGL-Multistep with both networks on the robot-centric
+frame). The package reads only observations and the env's settings; it imports the
 env's reward function and action set, never an env instance.
 """
 
@@ -20,6 +21,7 @@ from .policies import (
     MPRGLMultistepPolicy,
     MPRGLOnestepPolicy,
     MPRGLPolicy,
+    MPRGLRobotCentricPolicy,
     ORCAPolicy,
     PlanningPolicy,
     PolicyFileError,
@@ -43,6 +45,7 @@ __all__ = [
     "MPRGLPolicy",
     "MPRGLOnestepPolicy",
     "MPRGLMultistepPolicy",
+    "MPRGLRobotCentricPolicy",
     "PolicyFileError",
     "Planner",
     "PlanResult",

@@ -23,6 +23,9 @@ __all__ = [
     "LOCAL_MAP_CHANNELS",
     "LOCAL_MAP_DIM",
     "robot_frame_features",
+    "robot_frame",
+    "humans_to_robot_frame",
+    "humans_from_robot_frame",
     "robot_centric",
     "local_map",
 ]
@@ -74,6 +77,34 @@ def robot_frame_features(
         dim=-1,
     )
     return self_feats, human_feats
+
+
+def robot_frame(robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The robot-centric frame of :func:`robot_frame_features`: robot (B, 9) -> origin (B, 2) (the
+    robot's world position, m) and cos, sin (B,) of its x axis's world angle (robot to goal)."""
+    dx, dy = robot[:, 5] - robot[:, 0], robot[:, 6] - robot[:, 1]
+    rot = torch.atan2(dy, dx)
+    return robot[:, 0:2], torch.cos(rot), torch.sin(rot)
+
+
+def humans_to_robot_frame(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
+    """World-frame human states (B, N, 5) -> the same states in the robot-centric frame of
+    ``robot`` (B, 9): px', py' (m, relative to the robot), vx', vy' (m/s, rotated), radius (m)."""
+    origin, c, s = robot_frame(robot)
+    c, s = c[:, None], s[:, None]
+    hx, hy = humans[..., 0] - origin[:, None, 0], humans[..., 1] - origin[:, None, 1]
+    vx, vy = humans[..., 2], humans[..., 3]
+    return torch.stack([hx * c + hy * s, hy * c - hx * s, vx * c + vy * s, vy * c - vx * s, humans[..., 4]], dim=-1)
+
+
+def humans_from_robot_frame(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
+    """The inverse of :func:`humans_to_robot_frame`: robot-centric human states (B, N, 5) in the
+    frame of ``robot`` (B, 9) -> world-frame states (B, N, 5)."""
+    origin, c, s = robot_frame(robot)
+    c, s = c[:, None], s[:, None]
+    x, y, vx, vy = humans[..., 0], humans[..., 1], humans[..., 2], humans[..., 3]
+    return torch.stack([origin[:, None, 0] + x * c - y * s, origin[:, None, 1] + x * s + y * c,
+                        vx * c - vy * s, vx * s + vy * c, humans[..., 4]], dim=-1)
 
 
 def robot_centric(robot: torch.Tensor, humans: torch.Tensor, unicycle: bool = False) -> torch.Tensor:

@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 
 import torch
 
-from .nets import MotionNetwork
+from .nets import MotionNetwork, RobotCentricMotionNetwork
 
 __all__ = ["RobotKinematics", "TransitionModel", "LinearModel", "LearnedModel"]
 
@@ -88,11 +88,13 @@ class LinearModel(TransitionModel):
 
 
 class LearnedModel(TransitionModel):
-    """MP-RGL's learned human motion: :class:`~rgl_agent.nets.MotionNetwork` (one forward call)."""
+    """MP-RGL's learned human motion: :class:`~rgl_agent.nets.MotionNetwork` or
+    :class:`~rgl_agent.nets.RobotCentricMotionNetwork` (one forward call; both return world-frame
+    states)."""
 
     network_calls = 1
 
-    def __init__(self, network: MotionNetwork, kinematics: str, time_step: float) -> None:
+    def __init__(self, network: MotionNetwork | RobotCentricMotionNetwork, kinematics: str, time_step: float) -> None:
         super().__init__(kinematics, time_step)
         self.network = network
 

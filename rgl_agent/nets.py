@@ -21,7 +21,16 @@ from typing import Sequence
 import torch
 from torch import nn
 
-from .features import HUMAN_DIM, JOINT_DIM, LOCAL_MAP_DIM, SELF_DIM, local_map, robot_frame_features
+from .features import (
+    HUMAN_DIM,
+    JOINT_DIM,
+    LOCAL_MAP_DIM,
+    SELF_DIM,
+    humans_from_robot_frame,
+    humans_to_robot_frame,
+    local_map,
+    robot_frame_features,
+)
 
 __all__ = [
     "mlp",
@@ -29,6 +38,7 @@ __all__ = [
     "RelationalGraph",
     "MPRGLValueNetwork",
     "MotionNetwork",
+    "RobotCentricMotionNetwork",
     "RGLLinearValueNetwork",
     "SARLValueNetwork",
     "ROBOT_STATE_DIM",
@@ -217,6 +227,63 @@ class MotionNetwork(nn.Module):
         h, a = self.graph(robot, humans, mask)
         pred = self.head(h[..., 1:, :])
         return torch.where(mask[..., None] > 0.5, pred, humans), a
+
+    def prediction_and_target(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(prediction, target) (B, N, 5) of the motion loss, in the frame the network predicts in:
+        here the world frame, so the target is ``next_humans`` (the true next world-frame states)."""
+        return self(robot, humans, mask)[0], next_humans
+
+
+class RobotCentricMotionNetwork(nn.Module):
+    """f_P on the robot-centric frame: the same relational graph and motion head sizes as
+    :class:`MotionNetwork`, but its nodes read the robot-centric features of
+    :func:`~rgl_agent.features.robot_frame_features` (robot node: 6 self features; human nodes:
+    7 features each) and the head predicts every human's next (px', py', vx', vy', radius) in the
+    robot-centric frame of the *current* state (origin at the robot, x axis towards its goal).
+
+    :meth:`forward` maps the prediction back to the world frame for the planner, so the network
+    is a drop-in for :class:`MotionNetwork`; its output does not depend on where the world's
+    origin is or how the world is rotated (up to float rounding)."""
+
+    def __init__(
+        self, x_dim: int = 32, motion_dims: Sequence[int] = (64, HUMAN_STATE_DIM), unicycle: bool = False
+    ) -> None:
+        super().__init__()
+        self.unicycle = unicycle
+        self.graph = RelationalGraph(SELF_DIM, HUMAN_DIM, x_dim)
+        self.head = mlp(x_dim, motion_dims)
+
+    def features(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """robot (B, 9), humans (B, N, 5) -> the graph's node inputs: self (B, 6), humans (B, N, 7)."""
+        return robot_frame_features(robot, humans, self.unicycle)
+
+    def forward_frame(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """robot (M, 9), humans (M, N, 5), mask (M, N) -> (next humans in the robot-centric frame of
+        ``robot`` (M, N, 5), A (M, N+1, N+1)). Padded rows hold meaningless predictions."""
+        self_f, human_f = self.features(robot, humans)
+        h, a = self.graph(self_f, human_f, mask)
+        return self.head(h[..., 1:, :]), a
+
+    def forward(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`MotionNetwork.forward`: world-frame next humans (M, N, 5) and A; rows of padded
+        humans are returned unchanged."""
+        pred, a = self.forward_frame(robot, humans, mask)
+        return torch.where(mask[..., None] > 0.5, humans_from_robot_frame(robot, pred), humans), a
+
+    def prediction_and_target(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(prediction, target) (B, N, 5) of the motion loss in the robot-centric frame of ``robot``
+        (the frame the head predicts in): the target is ``next_humans`` (true next world-frame
+        states) expressed in that frame. A rigid change of frame keeps squared position and
+        velocity errors, so this loss equals the world-frame one up to rounding."""
+        return self.forward_frame(robot, humans, mask)[0], humans_to_robot_frame(robot, next_humans)
 
 
 class RGLLinearValueNetwork(nn.Module):

@@ -37,7 +37,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
 from .models import LearnedModel, LinearModel, TransitionModel
-from .nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, SARLValueNetwork
+from .nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, RobotCentricMotionNetwork, SARLValueNetwork
 from .planner import Planner, PlanResult
 
 __all__ = [
@@ -49,7 +49,9 @@ __all__ = [
     "MPRGLPolicy",
     "MPRGLOnestepPolicy",
     "MPRGLMultistepPolicy",
+    "MPRGLRobotCentricPolicy",
     "VALUE_FRAMES",
+    "MOTION_FRAMES",
     "POLICY_NAMES",
     "POLICY_CLASSES",
     "make_policy",
@@ -341,7 +343,7 @@ class PlanningPolicy(CrowdNavPolicy):
     def _build_value_net(self) -> torch.nn.Module:
         raise NotImplementedError
 
-    def _build_motion_net(self) -> MotionNetwork | None:
+    def _build_motion_net(self) -> MotionNetwork | RobotCentricMotionNetwork | None:
         return None
 
     def _build_model(self) -> TransitionModel:
@@ -440,33 +442,47 @@ class RGLLinearPolicy(PlanningPolicy):
 
 
 #: What MP-RGL's f_V reads: ``world`` (the paper's: raw world-frame states) or ``robot-centric``
-#: (an ablation: RGL-Linear's value network on the robot-centric transform).
+#: (RGL-Linear's value network on the robot-centric transform).
 VALUE_FRAMES = ("world", "robot-centric")
+#: What MP-RGL's f_P reads and predicts in: ``world`` (the paper's: raw world-frame states) or
+#: ``robot-centric`` (:class:`~rgl_agent.nets.RobotCentricMotionNetwork`: the humans in the frame
+#: with its origin at the robot and its x axis towards the goal, predictions mapped back to the
+#: world frame for the planner).
+MOTION_FRAMES = ("world", "robot-centric")
 
 
 class MPRGLPolicy(PlanningPolicy):
-    """MP-RGL: f_V and f_P, two relational graph models on raw world-frame states, planning with
-    the learned motion model.
+    """MP-RGL: f_V and f_P, two relational graph models, planning with the learned motion model.
 
     value_frame: one of :data:`VALUE_FRAMES`; ``robot-centric`` swaps f_V for
-    :class:`~rgl_agent.nets.RGLLinearValueNetwork` (an ablation; f_P stays world-frame)."""
+    :class:`~rgl_agent.nets.RGLLinearValueNetwork`. motion_frame: one of :data:`MOTION_FRAMES`;
+    ``robot-centric`` swaps f_P for :class:`~rgl_agent.nets.RobotCentricMotionNetwork`. Both
+    default to ``world`` (the paper's MP-RGL; policy files saved without a frame load as world).
+    With both robot-centric the policy's actions do not depend on where the world's origin is
+    nor on how the world is rotated (up to float rounding; holonomic actions rotate with it)."""
 
     def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
-                 width: int | None = -1, mask_terminal: bool = False, value_frame: str = "world") -> None:
+                 width: int | None = -1, mask_terminal: bool = False, value_frame: str = "world",
+                 motion_frame: str = "world") -> None:
         if value_frame not in VALUE_FRAMES:
             raise ValueError(f"value_frame must be one of {list(VALUE_FRAMES)}, got {value_frame!r}")
+        if motion_frame not in MOTION_FRAMES:
+            raise ValueError(f"motion_frame must be one of {list(MOTION_FRAMES)}, got {motion_frame!r}")
         self.value_frame = value_frame
+        self.motion_frame = motion_frame
         super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal)
 
     def settings(self) -> dict[str, Any]:
-        return {**super().settings(), "value_frame": self.value_frame}
+        return {**super().settings(), "value_frame": self.value_frame, "motion_frame": self.motion_frame}
 
     def _build_value_net(self) -> torch.nn.Module:
         if self.value_frame == "robot-centric":
             return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
         return MPRGLValueNetwork()
 
-    def _build_motion_net(self) -> MotionNetwork:
+    def _build_motion_net(self) -> MotionNetwork | RobotCentricMotionNetwork:
+        if self.motion_frame == "robot-centric":
+            return RobotCentricMotionNetwork(unicycle=self.config.kinematics == "unicycle")
         return MotionNetwork()
 
     def _build_model(self) -> TransitionModel:
@@ -487,8 +503,28 @@ class MPRGLMultistepPolicy(MPRGLPolicy):
     default_depth, default_width = 2, 2
 
 
+class MPRGLRobotCentricPolicy(MPRGLPolicy):
+    """MP-RGL-Multistep, robot-centric (d = 2, w = 2): f_V and f_P both read the robot-centric
+    frame (``value_frame`` and ``motion_frame`` are ``robot-centric`` and cannot be changed; the
+    world-frame variants are ``mp-rgl-multistep`` with those settings)."""
+
+    method = "mp-rgl-rc"
+    default_depth, default_width = 2, 2
+
+    def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
+                 width: int | None = -1, mask_terminal: bool = False, value_frame: str = "robot-centric",
+                 motion_frame: str = "robot-centric") -> None:
+        for name, frame in (("value_frame", value_frame), ("motion_frame", motion_frame)):
+            if frame != "robot-centric":
+                raise ValueError(f"{self.method} reads the robot-centric frame in both networks: {name} must be "
+                                 f"'robot-centric', got {frame!r} (use mp-rgl-multistep for other frames)")
+        super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal,
+                         value_frame, motion_frame)
+
+
 POLICY_CLASSES: dict[str, type[CrowdNavPolicy]] = {
-    c.method: c for c in (ORCAPolicy, LMSARLLinearPolicy, RGLLinearPolicy, MPRGLOnestepPolicy, MPRGLMultistepPolicy)
+    c.method: c for c in (ORCAPolicy, LMSARLLinearPolicy, RGLLinearPolicy, MPRGLOnestepPolicy, MPRGLMultistepPolicy,
+                          MPRGLRobotCentricPolicy)
 }
 POLICY_NAMES: tuple[str, ...] = tuple(POLICY_CLASSES)
 
@@ -497,7 +533,8 @@ def make_policy(name: str, observation_space: spaces.Dict, action_space: spaces.
     """Build the policy ``name`` (one of :data:`POLICY_NAMES`) for the given spaces.
 
     kwargs go to the policy's constructor: ``config`` (CrowdNavConfig), ``seed``; ``depth``,
-    ``width``, ``mask_terminal`` for the planning policies; ``safety_margin`` for ORCA."""
+    ``width``, ``mask_terminal`` for the planning policies; ``value_frame``, ``motion_frame`` for
+    the MP-RGL ones; ``safety_margin`` for ORCA."""
     if name not in POLICY_CLASSES:
         raise ValueError(f"unknown policy {name!r}; valid names are {list(POLICY_NAMES)}")
     return POLICY_CLASSES[name](observation_space, action_space, **kwargs)

@@ -24,6 +24,7 @@ LABELS = {
     "rgl-linear": "RGL-Linear",
     "mp-rgl-onestep": "MP-RGL-Onestep",
     "mp-rgl-multistep": "MP-RGL-Multistep (d=2, w=2)",
+    "mp-rgl-rc": "MP-RGL-Multistep, robot-centric (d=2, w=2)",
 }
 
 

@@ -16,7 +16,9 @@ from typing import Any
 
 __all__ = ["load_pretrained", "available", "PRETRAINED_NAMES", "pretrained_dir", "metadata"]
 
-PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+#: Every name :func:`load_pretrained` knows; ``mp-rgl-rc`` ships no checkpoint yet (loading it
+#: raises FileNotFoundError until one is added).
+PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc")
 _FILE = re.compile(r"^(?P<name>[a-z\-]+)-seed(?P<seed>\d+)\.safetensors$")
 
 
@@ -60,7 +62,7 @@ def load_pretrained(name: str, seed: int | None = None, device: str = "cpu", obs
     """A ready policy: ``orca`` (no weights; safety margin 0, the paper's ORCA row; a continuous
     controller, acting in ``action_type="continuous"`` envs with the normalised command
     velocity / v_pref) or one of the learned methods
-    ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``, ``mp-rgl-multistep`` from the
+    ``lm-sarl-linear``, ``rgl-linear``, ``mp-rgl-onestep``, ``mp-rgl-multistep``, ``mp-rgl-rc`` from the
     shipped checkpoints (``seed``: the training seed; None = the lowest shipped). The learned
     policies act in ``Discrete(81)`` envs (``CrowdCircle-v0``) with the planning (d, w) they
     were trained with. ``observation_space``: the Dict space of the env the policy will act in,

@@ -24,6 +24,10 @@ def _parse_optional_int(s: str):
     return None if s.lower() in ("none", "") else int(s)
 
 
+def _parse_optional_str(s: str) -> str | None:
+    return None if s.lower() in ("none", "") else s
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="crowdnav-train", description=__doc__.splitlines()[0])
     p.add_argument("--method", required=True, choices=METHODS, help="the method to train")
@@ -44,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
         hint = hints[f.name]
         if hint is bool:
             p.add_argument(opt, type=_parse_bool, default=default, metavar="BOOL", help=f"default {default}")
+        elif hint == typing.Optional[str]:
+            # the declared default (None: the method's own), not the value TrainConfig() resolves it to
+            p.add_argument(opt, type=_parse_optional_str, default=f.default, help="default: the method's own")
         elif default is None or hint in (typing.Optional[int],):
             p.add_argument(opt, type=_parse_optional_int, default=default, help=f"default {default}")
         else:

@@ -15,12 +15,14 @@ from typing import Any
 from crowdnav_env import CrowdNavConfig
 
 from ..nets import GRAPH_INITS
-from ..policies import VALUE_FRAMES
+from ..policies import MOTION_FRAMES, VALUE_FRAMES
 
 __all__ = ["TrainConfig", "METHODS", "TrainConfigError"]
 
 #: The learned methods this package trains (``rgl_agent.POLICY_NAMES`` minus ``orca``).
-METHODS = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+METHODS = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc")
+#: The frames a method reads when ``value_frame`` / ``motion_frame`` are left None.
+_OWN_FRAME = {"mp-rgl-rc": "robot-centric"}
 
 
 class TrainConfigError(ValueError):
@@ -71,9 +73,14 @@ class TrainConfig:
     graph_init: how the relational graphs' W_a and W(l) are drawn at the start of a run (MP-RGL's
     f_V and f_P, RGL-Linear's value graph; ignored by LM-SARL): ``xavier`` (the default) or
     ``normal`` (standard normal, RGL's code), see :data:`rgl_agent.nets.GRAPH_INITS`.
-    value_frame: MP-RGL only: what f_V reads, ``world`` (the paper's raw world-frame states, the
-    default) or ``robot-centric`` (an ablation: RGL-Linear's value network; f_P unchanged), see
-    :data:`rgl_agent.policies.VALUE_FRAMES`.
+    value_frame: MP-RGL only: what f_V reads, ``world`` (the paper's raw world-frame states) or
+    ``robot-centric`` (RGL-Linear's value network), see :data:`rgl_agent.policies.VALUE_FRAMES`.
+    motion_frame: MP-RGL only: what f_P reads and predicts in, ``world`` or ``robot-centric``
+    (:class:`rgl_agent.nets.RobotCentricMotionNetwork`; its motion loss compares the prediction
+    with the true next human states expressed in the same robot-centric frame), see
+    :data:`rgl_agent.policies.MOTION_FRAMES`. Both: None (the default) is the method's own frame,
+    ``robot-centric`` for ``mp-rgl-rc`` (which allows no other) and ``world`` for every other
+    method, and is replaced by it at construction (the saved config names the frame).
     """
 
     method: str = "mp-rgl-multistep"
@@ -109,7 +116,8 @@ class TrainConfig:
     motion_loss_weight: float = 1.0
     fused_update: bool = True
     graph_init: str = "xavier"
-    value_frame: str = "world"
+    value_frame: str | None = None
+    motion_frame: str | None = None
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
 
     def __post_init__(self) -> None:
@@ -149,10 +157,19 @@ class TrainConfig:
                 raise TrainConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.graph_init not in GRAPH_INITS:
             raise TrainConfigError(f"graph_init must be one of {list(GRAPH_INITS)}, got {self.graph_init!r}")
-        if self.value_frame not in VALUE_FRAMES:
-            raise TrainConfigError(f"value_frame must be one of {list(VALUE_FRAMES)}, got {self.value_frame!r}")
-        if self.value_frame != "world" and not self.method.startswith("mp-rgl"):
-            raise TrainConfigError(f"value_frame {self.value_frame!r} applies to the mp-rgl methods only, not {self.method!r}")
+        own = _OWN_FRAME.get(self.method, "world")
+        for name, valid in (("value_frame", VALUE_FRAMES), ("motion_frame", MOTION_FRAMES)):
+            v = getattr(self, name)
+            if v is None:
+                object.__setattr__(self, name, own)  # frozen: the method's own frame, resolved once here
+                continue
+            if v not in valid:
+                raise TrainConfigError(f"{name} must be one of {list(valid)} or None, got {v!r}")
+            if v != "world" and not self.method.startswith("mp-rgl"):
+                raise TrainConfigError(f"{name} {v!r} applies to the mp-rgl methods only, not {self.method!r}")
+            if v != own and self.method in _OWN_FRAME:
+                raise TrainConfigError(f"{self.method} reads the {own} frame in both networks: {name} must be "
+                                       f"{own!r} or None, got {v!r}")
         if not isinstance(self.env, CrowdNavConfig):
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":

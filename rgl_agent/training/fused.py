@@ -10,7 +10,11 @@ graph runs the same code with a stack of one (its robot-centric features, which 
 parameters, computed first). MP-RGL with the robot-centric f_V (``value_frame="robot-centric"``,
 an ablation: RGL-Linear's value network beside f_P) stacks the two graphs too; only the first
 layers of f_r and f_h differ in shape there (f_V reads 6 + 7 robot-centric features, f_P the raw
-9 + 5 state values), so those two layers run once per graph and everything after them stacked.
+9 + 5 state values), so those two layers run once per graph and everything after them stacked. The robot-centric f_P
+(``motion_frame="robot-centric"``, :class:`~rgl_agent.nets.RobotCentricMotionNetwork`) reads the
+same robot-centric features as RGL-Linear's value network and predicts in the robot-centric
+frame: its motion loss compares with the true next human states expressed in that frame (as the
+eager step does), so no gradient flows through the map back to the world frame.
 
 The policy's modules keep their own ``nn.Parameter`` objects. For two graphs their storage
 becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
@@ -35,7 +39,16 @@ from typing import Any
 import torch
 from torch import nn
 
-from ..nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork, _node_mask, masked_softmax
+from ..features import humans_from_robot_frame, humans_to_robot_frame, robot_frame_features
+from ..nets import (
+    MotionNetwork,
+    MPRGLValueNetwork,
+    RelationalGraph,
+    RGLLinearValueNetwork,
+    RobotCentricMotionNetwork,
+    _node_mask,
+    masked_softmax,
+)
 
 __all__ = ["FusedGraphs", "can_fuse"]
 
@@ -70,7 +83,15 @@ def _graphs(value_net: nn.Module, motion_net: nn.Module | None) -> list[Relation
         return None
     if motion_net is None:
         return [value_net.graph]
-    return [value_net.graph, motion_net.graph] if isinstance(motion_net, MotionNetwork) else None
+    ok = isinstance(motion_net, (MotionNetwork, RobotCentricMotionNetwork))
+    return [value_net.graph, motion_net.graph] if ok else None
+
+
+def _feature_key(net: nn.Module | None) -> tuple[str, bool] | None:
+    """What a network's graph reads: None (the raw states) or ("robot-centric", unicycle)."""
+    if isinstance(net, (RGLLinearValueNetwork, RobotCentricMotionNetwork)):
+        return ("robot-centric", bool(net.unicycle))
+    return None
 
 
 def _first_layer_positions(g: RelationalGraph) -> tuple[int, int]:
@@ -95,8 +116,14 @@ def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
     if any(len(s) != len(shapes[0]) for s in shapes):
         return False
     firsts = _first_layer_positions(graphs[0])
-    return all(s[i] == shapes[0][i] if i not in firsts else s[i][0] == shapes[0][i][0]  # inputs may differ
-               for s in shapes for i in range(len(s)))
+    if not all(s[i] == shapes[0][i] if i not in firsts else s[i][0] == shapes[0][i][0]  # inputs may differ
+               for s in shapes for i in range(len(s))):
+        return False
+    # graphs whose first layers have one shape are fed one input (FusedGraphs._forward_parts): it
+    # must be the same features for all of them
+    same_inputs = all(s[i] == shapes[0][i] for s in shapes for i in firsts)
+    keys = {_feature_key(value_net)} | ({_feature_key(motion_net)} if motion_net is not None else set())
+    return not same_inputs or len(keys) == 1
 
 
 class FusedGraphs(nn.Module):
@@ -118,9 +145,9 @@ class FusedGraphs(nn.Module):
         self.num_graphs = len(graphs)
         self.num_layers = graphs[0].num_layers
         # per graph: None (it reads the raw states) or RGL-Linear's robot-centric feature transform
-        self._features = [value_net._features if isinstance(value_net, RGLLinearValueNetwork) else None]
-        if motion_net is not None:
-            self._features.append(None)
+        self._features = [_feature_key(value_net)] + ([_feature_key(motion_net)] if motion_net is not None else [])
+        #: the motion network predicts in the robot-centric frame (its loss target is mapped there)
+        self._motion_robot_centric = isinstance(motion_net, RobotCentricMotionNetwork)
         self.stacked = nn.ParameterList()
         #: first-layer weights of different shapes, one per graph, kept apart (the modules' own)
         self.per_graph = nn.ParameterList()
@@ -151,16 +178,11 @@ class FusedGraphs(nn.Module):
     def _inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
         """Each graph's node inputs: the raw states robot (B, 9), humans (B, N, 5) (MP-RGL) or
         RGL-Linear's robot-centric features, robot (B, 6) and humans (B, N, 7)."""
-        robots, humans_ = [], []
-        for features in self._features:
-            if features is None:
-                robots.append(robot)
-                humans_.append(humans)
-            else:
-                self_f, human_f = features(robot[:, None], humans)
-                robots.append(self_f[:, 0])
-                humans_.append(human_f[:, 0])
-        return robots, humans_
+        inputs: dict[Any, tuple[torch.Tensor, torch.Tensor]] = {None: (robot, humans)}
+        for key in self._features:  # each distinct transform once
+            if key not in inputs:
+                inputs[key] = robot_frame_features(robot, humans, unicycle=key[1])
+        return [inputs[k][0] for k in self._features], [inputs[k][1] for k in self._features]
 
     def _split(self) -> tuple[list[Any], list[Any], torch.Tensor, list[torch.Tensor]]:
         """The parameters by role: (f_r's [w1, b1, ...], f_h's [w1, b1, ...], W_a, [W(0), W(1), ...]),
@@ -237,6 +259,8 @@ class FusedGraphs(nn.Module):
         if f["m_acts"] is None:
             return f["v_acts"][-1][:, 0], None
         pred = f["m_acts"][-1].view(humans.shape)
+        if self._motion_robot_centric:
+            pred = humans_from_robot_frame(robot, pred)
         return f["v_acts"][-1][:, 0], torch.where(mask[..., None] > 0.5, pred, humans)
 
     @torch.no_grad()
@@ -247,7 +271,9 @@ class FusedGraphs(nn.Module):
         """The training losses and their gradients, without autograd.
 
         robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
-        next_humans (B, N, 5) the true next human states (MP-RGL). Returns (value loss, motion
+        next_humans (B, N, 5) the true next world-frame human states (MP-RGL; expressed in the
+        robot-centric frame of ``robot`` here for the robot-centric f_P, whose prediction is in that
+        frame). Returns (value loss, motion
         loss): ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w
         the mask (0 without a motion network), the same as the eager training step, and sets
         ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
@@ -271,6 +297,8 @@ class FusedGraphs(nn.Module):
         else:
             hd = humans.shape[-1]
             pred = m_acts[-1].view(b, n, hd)
+            if self._motion_robot_centric:
+                next_humans = humans_to_robot_frame(robot, next_humans)
             w_m = mask[..., None].to(pred.dtype)
             err_m = pred - next_humans
             err_mw = err_m * w_m

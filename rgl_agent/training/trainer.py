@@ -158,8 +158,9 @@ class Trainer:
             kwargs["depth"] = cfg.planning_depth
         if cfg.planning_width is not None:
             kwargs["width"] = cfg.planning_width
-        if cfg.value_frame != "world":
-            kwargs["value_frame"] = cfg.value_frame
+        for frame in ("value_frame", "motion_frame"):
+            if getattr(cfg, frame) != "world":
+                kwargs[frame] = getattr(cfg, frame)
         self.policy: PlanningPolicy = make_policy(cfg.method, obs_space, act_space, **kwargs)  # type: ignore[assignment]
         self._policy_kwargs = {k: v for k, v in kwargs.items() if k != "config"}
         self._acting: dict[str, torch.Tensor] | None = None  # async collection: the weights of the round in flight
@@ -329,12 +330,13 @@ class Trainer:
             self.optimizer.step()
             return loss_v, loss_m
         v = self._value(self.value_net, robot, humans, mask)
-        pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
-        if pred is not None:
+        if self.motion_net is not None:
+            # prediction and true next humans in the frame the motion network predicts in
+            pred, true_next = self.motion_net.prediction_and_target(robot, humans, mask, next_humans)
             w = mask[..., None]
-            loss_m = (((pred - next_humans) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
+            loss_m = (((pred - true_next) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
             loss = loss + self.config.motion_loss_weight * loss_m
         else:
             loss_m = self._zero
