@@ -13,9 +13,10 @@ import crowdnav_env
 import rgl_agent
 from rgl_agent.lean import LeanMLP, mlp_layers, node_padding
 from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, mlp
-from rgl_agent.pretrained import PRETRAINED_NAMES
+from rgl_agent.pretrained import PRETRAINED_NAMES, available
 
-PLANNERS = [n for n in PRETRAINED_NAMES if n != "orca"]
+SHIPPED = [n for n in PRETRAINED_NAMES if n == "orca" or available()[n]]  # mp-rgl-rc ships no checkpoint yet
+PLANNERS = [n for n in SHIPPED if n != "orca"]
 EPISODE_SEEDS = (0, 1)
 MAX_STEPS = 30
 
@@ -25,7 +26,7 @@ def recorded_states() -> dict[str, np.ndarray]:
     """Observations of two seeded episodes (at most MAX_STEPS steps) driven by each of the five
     shipped methods, stacked into one batch."""
     obs_list = []
-    for name in PRETRAINED_NAMES:
+    for name in SHIPPED:
         policy = rgl_agent.load_pretrained(name, seed=0)
         action_type = "continuous" if name == "orca" else "discrete"
         env = gym.make("CrowdCircle-v0", action_type=action_type)

@@ -39,7 +39,7 @@ def _observations(env, n=4, seed=0):
 
 
 def test_names_and_unknown_name(env):
-    assert POLICY_NAMES == ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
+    assert POLICY_NAMES == ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc")
     with pytest.raises(ValueError, match="valid names are.*mp-rgl-multistep"):
         make_policy("sarl", env.observation_space, env.action_space)
     assert set(rgl_agent.__all__) >= {"make_policy", "POLICY_NAMES", "ORCAPolicy", "MPRGLMultistepPolicy"}
@@ -50,8 +50,9 @@ def test_planning_settings_of_the_paper_rows(env):
     assert (p["mp-rgl-onestep"].depth, p["mp-rgl-onestep"].width) == (1, 81)
     assert (p["mp-rgl-multistep"].depth, p["mp-rgl-multistep"].width) == (2, 2)
     assert {n: q.forward_calls_per_decision for n, q in p.items()} == {
-        "lm-sarl-linear": 1, "rgl-linear": 1, "mp-rgl-onestep": 2, "mp-rgl-multistep": 4,
+        "lm-sarl-linear": 1, "rgl-linear": 1, "mp-rgl-onestep": 2, "mp-rgl-multistep": 4, "mp-rgl-rc": 4,
     }
+    assert (p["mp-rgl-rc"].depth, p["mp-rgl-rc"].width) == (2, 2)
     q = make_policy("mp-rgl-onestep", env.observation_space, env.action_space, depth=3, width=4)
     assert (q.depth, q.width) == (3, 4)
     q.set_planning(depth=2, width=2)
