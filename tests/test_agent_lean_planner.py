@@ -27,7 +27,7 @@ def recorded_states() -> dict[str, np.ndarray]:
     shipped methods, stacked into one batch."""
     obs_list = []
     for name in SHIPPED:
-        policy = rgl_agent.load_pretrained(name, seed=0)
+        policy = rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0)  # orca has no training seeds
         action_type = "continuous" if name == "orca" else "discrete"
         env = gym.make("CrowdCircle-v0", action_type=action_type)
         for seed in EPISODE_SEEDS:
