@@ -459,7 +459,10 @@ class MPRGLPolicy(PlanningPolicy):
     ``robot-centric`` swaps f_P for :class:`~rgl_agent.nets.RobotCentricMotionNetwork`. Both
     default to ``world`` (the paper's MP-RGL; policy files saved without a frame load as world).
     With both robot-centric the policy's actions do not depend on where the world's origin is
-    nor on how the world is rotated (up to float rounding; holonomic actions rotate with it)."""
+    nor on how the world is rotated (up to float rounding; holonomic actions, world velocities,
+    rotate with it, so only rotations by multiples of 2 pi / 16 map the action set onto itself).
+    With unicycle kinematics the heading feature theta - atan2(goal - robot) is not wrapped to one
+    period, so a rotation can move it by 2 pi and change the decision."""
 
     def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
                  width: int | None = -1, mask_terminal: bool = False, value_frame: str = "world",

@@ -267,13 +267,16 @@ def test_motion_loss_is_computed_in_the_robot_centric_frame_and_equals_the_world
     torch.testing.assert_close(((pred - target) ** 2).sum(), world_err, rtol=1e-5, atol=1e-5)
 
 
-def test_fused_update_of_mp_rgl_rc_equals_the_eager_one():
-    """The fused pass stacks the two robot-centric graphs (one shape, one input) and gives the
-    same losses and weights as the eager networks."""
-    cfg = tiny(il_epochs=0, rl_episodes=0, val_episodes=0)
+@pytest.mark.parametrize("method, frames, per_graph", [("mp-rgl-rc", {}, 0),
+                                                        ("mp-rgl-multistep", {"motion_frame": "robot-centric"}, 4)])
+def test_fused_update_with_the_robot_centric_motion_network_equals_the_eager_one(method, frames, per_graph):
+    """The fused pass (mp-rgl-rc: the two robot-centric graphs stacked, one shape and one input;
+    world f_V with the robot-centric f_P: first layers per graph) gives the same losses and
+    weights as the eager networks."""
+    cfg = tiny(method=method, il_epochs=0, rl_episodes=0, val_episodes=0, **frames)
     a = Trainer(cfg, None, progress=False).learn()
     b = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
-    assert a.fused is not None and b.fused is None and len(a.fused.per_graph) == 0
+    assert a.fused is not None and b.fused is None and len(a.fused.per_graph) == per_graph
     idx = torch.randint(0, len(a.memory), (5, 20), generator=torch.Generator().manual_seed(0))
     la, ma = a._train_on(idx, lambda i: a.memory.mc_value[i])
     lb, mb = b._train_on(idx, lambda i: b.memory.mc_value[i])
