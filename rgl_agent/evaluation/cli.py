@@ -33,10 +33,19 @@ from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
-__all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "LEARNED", "ALL_METHODS", "DEFAULT_OUT"]
+__all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "shipped_methods", "LEARNED", "ALL_METHODS",
+           "DEFAULT_OUT"]
 
-LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "ppo-rgl")
+LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc", "ppo-rgl")
 ALL_METHODS = ("orca",) + LEARNED
+
+
+def shipped_methods() -> list[str]:
+    """The default rows: ORCA and every learned method with a shipped checkpoint."""
+    from rgl_agent.pretrained import available
+
+    shipped = available()
+    return ["orca"] + [m for m in LEARNED if shipped.get(m)]
 ORCA_ENV = {"action_type": "continuous"}  # ORCA is a velocity controller
 DEFAULT_OUT = Path("crowdnav-results") / "table1"
 
@@ -107,8 +116,8 @@ def build_parser() -> ArgumentParser:
                     help="seeds: the benchmark's seeded episodes; legacy: the original code's own 500 test / 100 "
                          "val cases (add --set legacy=true for the originals' step rules too)")
     ap.add_argument("--episodes", type=int_at_least(1), default=None, help="first N seeds of the split (default: all)")
-    ap.add_argument("--methods", nargs="+", default=list(ALL_METHODS), choices=ALL_METHODS, metavar="METHOD",
-                    help=f"subset of {list(ALL_METHODS)}")
+    ap.add_argument("--methods", nargs="+", default=None, choices=ALL_METHODS, metavar="METHOD",
+                    help=f"subset of {list(ALL_METHODS)} (default: ORCA and every method with a shipped checkpoint)")
     ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
                     help="training seeds of the shipped checkpoints (default: all shipped)")
     ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD=PATH",
@@ -136,7 +145,8 @@ def _body(argv: Sequence[str] | None) -> int:
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out)
-    specs = default_specs(args.methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    methods = args.methods if args.methods is not None else shipped_methods()
+    specs = default_specs(methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
     check_specs(specs, env_kwargs)
     bar = None
     if not args.no_progress:

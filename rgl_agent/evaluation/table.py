@@ -25,6 +25,7 @@ LABELS = {
     "mp-rgl-onestep": "MP-RGL-Onestep",
     "mp-rgl-multistep": "MP-RGL-Multistep (d=2, w=2)",
     "ppo-rgl": "PPO + relational-graph extractor (SB3)",
+    "mp-rgl-rc": "MP-RGL-Multistep, robot-centric (d=2, w=2)",
 }
 
 

@@ -67,8 +67,9 @@ def _make_policy(cfg: TrainConfig, env) -> tuple[PlanningPolicy, dict[str, Any]]
         kwargs["depth"] = cfg.planning_depth
     if cfg.planning_width is not None:
         kwargs["width"] = cfg.planning_width
-    if cfg.value_frame != "world":
-        kwargs["value_frame"] = cfg.value_frame
+    for frame in ("value_frame", "motion_frame"):
+        if getattr(cfg, frame) != "world":
+            kwargs[frame] = getattr(cfg, frame)
     policy: PlanningPolicy = make_policy(cfg.method, env.observation_space, env.action_space, **kwargs)  # type: ignore[assignment]
     if cfg.graph_init != "xavier":
         g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_INIT, 0))

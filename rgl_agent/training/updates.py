@@ -115,12 +115,13 @@ class Updater:
             self.optimizer.step()
             return loss_v, loss_m
         v = self.value(self.value_net, robot, humans, mask)
-        pred = self.motion_net(robot, humans, mask)[0] if self.motion_net is not None else None
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
-        if pred is not None:
+        if self.motion_net is not None:
+            # prediction and true next humans in the frame the motion network predicts in
+            pred, true_next = self.motion_net.prediction_and_target(robot, humans, mask, next_humans)
             w = mask[..., None]
-            loss_m = (((pred - next_humans) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
+            loss_m = (((pred - true_next) ** 2) * w).sum() / (w.sum() * pred.shape[-1]).clamp(min=1.0)
             loss = loss + self.motion_loss_weight * loss_m
         else:
             loss_m = self._zero

@@ -13,9 +13,10 @@ import crowdnav_env
 import rgl_agent
 from rgl_agent.lean import LeanMLP, mlp_layers, node_padding
 from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, mlp
-from rgl_agent.pretrained import PRETRAINED_NAMES, SB3_NAMES
+from rgl_agent.pretrained import PRETRAINED_NAMES, SB3_NAMES, available
 
-PLANNERS = [n for n in PRETRAINED_NAMES if n != "orca" and n not in SB3_NAMES]
+SHIPPED = [n for n in PRETRAINED_NAMES if (n == "orca" or available()[n]) and n not in SB3_NAMES]
+PLANNERS = [n for n in SHIPPED if n != "orca"]
 EPISODE_SEEDS = (0, 1)
 MAX_STEPS = 30
 
@@ -25,8 +26,8 @@ def recorded_states() -> dict[str, np.ndarray]:
     """Observations of two seeded episodes (at most MAX_STEPS steps) driven by each of the five
     shipped methods, stacked into one batch."""
     obs_list = []
-    for name in ["orca", *PLANNERS]:
-        policy = rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0)
+    for name in SHIPPED:
+        policy = rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0)  # orca has no training seeds
         action_type = "continuous" if name == "orca" else "discrete"
         env = gym.make("CrowdCircle-v0", action_type=action_type)
         for seed in EPISODE_SEEDS:
