@@ -7,10 +7,13 @@ test seeds of CrowdCircle-v0, and the table is written with the paper's numbers 
     crowdnav-bench --methods orca mp-rgl-multistep --episodes 100
     crowdnav-bench --human-num 10 --robot-visible --split val
     crowdnav-bench --checkpoint mp-rgl-multistep=runs/x/best.safetensors
+    crowdnav-bench --suite generalisation --episodes 100   # every method over the worlds of docs/worlds.md
 
 Outputs, each written atomically under ``--out`` (default ``./crowdnav-results/table1``):
 ``table.md`` (paper layout, ours beside the paper's), ``summary.json`` (per row and per training
 seed), ``episodes.csv`` and ``episodes.json`` (one record per episode), ``table.png`` (bar chart).
+With ``--suite`` (default ``./crowdnav-results/<suite>``): ``suite.md`` (method x world, per metric),
+``suite.json``, ``episodes.json``, ``suite.png`` (heat maps).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, 
 from .evaluate import BACKENDS, CASES, case_seeds, check_specs, evaluate_specs
 from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
+from .suite import SUITES, run_suite, write_suite
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
 __all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "shipped_methods", "LEARNED", "ALL_METHODS",
@@ -106,8 +110,11 @@ def _parse_checkpoints(items: Sequence[str]) -> dict[str, list[str]]:
 
 def build_parser() -> ArgumentParser:
     ap = ArgumentParser(prog="crowdnav-bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--env", default="CrowdCircle-v0", choices=sorted(crowdnav_env.ENV_IDS), help="registered env id")
-    ap.add_argument("--human-num", type=int_at_least(0), default=5, help="humans in the crowd (default 5)")
+    ap.add_argument("--env", default=None, choices=sorted(crowdnav_env.ENV_IDS),
+                    help="registered env id (default CrowdCircle-v0)")
+    ap.add_argument("--human-num", type=int_at_least(0), default=None, help="humans in the crowd (default 5)")
+    ap.add_argument("--suite", default=None, choices=sorted(SUITES),
+                    help="instead of one env: every method over a suite of worlds (method x world tables)")
     ap.add_argument("--robot-visible", action="store_true", help="humans see and avoid the robot")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="any other env setting (a CrowdNavConfig field), e.g. time_limit=40")
@@ -127,13 +134,19 @@ def build_parser() -> ArgumentParser:
     ap.add_argument("--backend", default="local", choices=BACKENDS,
                     help="local worker processes, or Ray tasks (pip install 'crowdnav-rgl[distributed]')")
     ap.add_argument("--ray-address", default=None, help="with --backend ray: the cluster to join (default: a local one)")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
+    ap.add_argument("--out", type=Path, default=None,
+                    help=f"output folder (default ./{DEFAULT_OUT}, or ./crowdnav-results/<suite> with --suite)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 
 
 def _body(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    if args.suite is not None:
+        return _suite_body(args, argv)
+    args.env = args.env or "CrowdCircle-v0"
+    args.human_num = 5 if args.human_num is None else args.human_num
+    args.out = DEFAULT_OUT if args.out is None else args.out
     env_kwargs = {**crowdnav_env.ENV_IDS[args.env], "human_num": args.human_num, "robot_visible": args.robot_visible,
                   **_parse_set(args.set)}
     config = CrowdNavConfig.from_kwargs(**env_kwargs)  # validates every setting before any work
@@ -177,7 +190,7 @@ def _body(argv: Sequence[str] | None) -> int:
         "backend": args.backend,
         "wall_s": time.perf_counter() - t0,
         "machine": machine_line(),
-        "git": git_rev(),
+        "git": git_rev(Path(__file__)),
         "date": time.strftime("%Y-%m-%d"),
     }
     atomic_write(out / "episodes.json", json.dumps(records, indent=1))
@@ -190,6 +203,47 @@ def _body(argv: Sequence[str] | None) -> int:
     table = markdown_table(summary, meta)
     atomic_write(out / "table.md", table)  # last: its presence means the run completed
     print(table)
+    return 0
+
+
+def _suite_body(args, argv: Sequence[str] | None) -> int:
+    """``--suite``: the methods over the suite's worlds (each world's own settings)."""
+    given = [opt for opt, value in (("--env", args.env), ("--human-num", args.human_num),
+                                    ("--robot-visible", args.robot_visible or None), ("--set", args.set or None),
+                                    ("--cases", None if args.cases == "seeds" else args.cases)) if value is not None]
+    if given:
+        raise CLIError(f"--suite {args.suite} sets each world itself; drop {' '.join(given)}")
+    worlds = SUITES[args.suite]
+    seeds = case_seeds("seeds", args.split)
+    if args.episodes is not None:
+        if args.episodes > len(seeds):
+            raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {args.split!r}, got {args.episodes}")
+        seeds = seeds[: args.episodes]
+    if any(m < 0 for m in args.orca_margins):
+        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
+    out = writable_dir(args.out if args.out is not None else Path("crowdnav-results") / args.suite)
+    methods = args.methods if args.methods is not None else shipped_methods()
+    specs = default_specs(methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    for world in worlds:
+        check_specs(specs, world.env_kwargs())
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs) * len(seeds) * len(worlds), unit="ep", desc=f"crowdnav-bench {args.suite}")
+    t0 = time.perf_counter()
+    try:
+        result = run_suite(specs, worlds, seeds, workers=args.workers, backend=args.backend,
+                           progress=bar.update if bar else None)
+    finally:
+        if bar:
+            bar.close()
+    meta = {"command": "crowdnav-bench " + " ".join(sys.argv[1:] if argv is None else argv), "suite": args.suite,
+            "split": args.split, "episodes": len(seeds), "workers": args.workers or os.cpu_count(),
+            "backend": args.backend, "wall_s": time.perf_counter() - t0, "machine": machine_line(),
+            "git": git_rev(Path(__file__)),
+            "date": time.strftime("%Y-%m-%d")}
+    print(write_suite(out, result, worlds, meta))
     return 0
 
 

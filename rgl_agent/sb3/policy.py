@@ -80,6 +80,8 @@ class SB3Policy:
         missing = set(self.observation_space.spaces) - set(observation)
         if missing:
             raise ValueError(f"observation lacks keys {sorted(missing)} that the model was trained with")
+        # a world may add keys (static obstacles) that a model trained without them does not read
+        observation = {k: observation[k] for k in self.observation_space.spaces}
         return self.model.predict(observation, state, episode_start, deterministic)
 
 
