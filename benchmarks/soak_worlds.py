@@ -105,18 +105,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resets", type=int, default=200)
     a = p.parse_args(argv)
     lines = ["# Soak: worlds with obstacles, dense crowds", "",
-             f"`PYTHONPATH=. python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets}` (random discrete actions).", "",
-             ("| world | steps | episodes | human-obstacle penetrations > 1e-6 m | deepest overlap (m) | spawns inside clearance "
-             "| non-finite values | wall (s) |"), "|---|---|---|---|---|---|---|---|"]
+             (f"`PYTHONPATH=. python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets}` "
+              "(random discrete actions)."), "",
+             ("| world | steps | episodes | human-obstacle penetrations > 1e-6 m | deepest overlap (m) "
+              "| spawns inside clearance | non-finite values | wall (s) |"), "|---|---|---|---|---|---|---|---|"]
     for env_id in OBSTACLE_IDS:
         c = soak_world(env_id, a.steps)
-        lines.append(f"| {env_id} | {c['steps']} | {c['episodes']} | {c['penetrations']} | {c['deepest_overlap_m']:.3g} | "
-                     f"{c['spawn_violations']} | {c['non_finite']} | {c['wall_s']:.0f} |")
+        lines.append(f"| {env_id} | {c['steps']} | {c['episodes']} | {c['penetrations']} | "
+                     f"{c['deepest_overlap_m']:.3g} | {c['spawn_violations']} | {c['non_finite']} | "
+                     f"{c['wall_s']:.0f} |")
         print(lines[-1], flush=True)
     med = reset_median(20, a.resets)
-    lines += ["", ("Deepest overlap is max(0, radius - distance from a human centre to the nearest edge) over every step: "
-              "0 means no human ever came within its radius of an obstacle."), "", f"Median reset time, CrowdCircle-v0 with 20 humans, {a.resets} resets: {1e3 * med:.1f} ms.", "",
-              "| id | largest human_num accepted at construction | resets run (every accepted human_num) | failed resets |",
+    lines += ["", ("Deepest overlap is max(0, radius - distance from a human centre to the nearest edge) "
+                   "over every step: 0 means no human ever came within its radius of an obstacle."), "",
+              f"Median reset time, CrowdCircle-v0 with 20 humans, {a.resets} resets: {1e3 * med:.1f} ms.", "",
+              ("| id | largest human_num accepted at construction | resets run (every accepted human_num) "
+               "| failed resets |"),
               "|---|---|---|---|"]
     for env_id, largest, ran, failures in densities(a.resets):
         cap = " (the scan stops at 40)" if largest == 40 else ""

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from crowdnav_env import benchmark_seeds
 from rgl_agent.viz import CheckpointError, decision_values, load_for_render, render_episode, render_heatmap, run_episode
 
@@ -48,7 +49,8 @@ def pick_decision(policy, env, seed, max_steps):
         s = ep.scenes[t]
         gaps = np.hypot(*(s.human_position - s.robot_position[0]).T) - s.human_radius - s.robot_radius[0]
         nearest.append(float(gaps.min()) if gaps.size else np.inf)
-    differ = [t for t in steps if decision_values(policy, ep.observations[t], 1)[1] != decision_values(policy, ep.observations[t], 2)[1]]
+    differ = [t for t in steps
+              if decision_values(policy, ep.observations[t], 1)[1] != decision_values(policy, ep.observations[t], 2)[1]]
     pool = differ or list(steps)
     return min(pool, key=lambda t: nearest[t]), bool(differ)
 
@@ -72,12 +74,14 @@ def main(argv=None) -> int:
         print(f"make_gallery: {exc}", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    seed = args.seed if args.seed is not None else pick_episode(policy, env, benchmark_seeds("test")[: args.search], args.max_steps)
+    seed = (args.seed if args.seed is not None
+            else pick_episode(policy, env, benchmark_seeds("test")[: args.search], args.max_steps))
     gif = render_episode(policy, env, seed, args.out / "mp_rgl_crossing.gif", size=args.size, max_steps=args.max_steps)
-    traj = render_episode(policy, env, seed, args.out / "mp_rgl_trajectory.png", kind="trajectory", max_steps=args.max_steps)
+    traj = render_episode(policy, env, seed, args.out / "mp_rgl_trajectory.png", kind="trajectory",
+                          max_steps=args.max_steps)
     step, differ = pick_decision(policy, env, seed, args.max_steps)
-    heat = render_heatmap(policy, env, seed, args.out / "value_heatmap_d1_vs_d2.png", step=step, depths=[1, 2], size=360,
-                          zoom=3.5)
+    heat = render_heatmap(policy, env, seed, args.out / "value_heatmap_d1_vs_d2.png", step=step, depths=[1, 2],
+                          size=360, zoom=3.5)
     train_seed = args.train_seed
     if train_seed is None and not (args.untrained or args.checkpoint):
         from rgl_agent.pretrained import available
@@ -85,7 +89,8 @@ def main(argv=None) -> int:
         train_seed = (available().get(args.method) or [None])[0]  # what load_pretrained(seed=None) picks
     record = {
         "method": policy.method,
-        "weights": "untrained" if args.untrained else (args.checkpoint or f"load_pretrained({args.method!r}, seed={train_seed})"),
+        "weights": ("untrained" if args.untrained
+                    else (args.checkpoint or f"load_pretrained({args.method!r}, seed={train_seed})")),
         "episode_seed": seed,
         "heatmap_step": step,
         "depths_choose_differently": differ,

@@ -57,8 +57,8 @@ def main(argv: list[str] | None = None) -> int:
         event, frames = episode(env, policy, seed, SceneRenderer(env.config, size=a.size))
         images = [Image.fromarray(f).convert("P", palette=Image.ADAPTIVE, colors=64) for f in frames]
         buf = io.BytesIO()
-        images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 * env.config.time_step),
-                       loop=0, optimize=True)
+        images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
+                       duration=int(1000 * env.config.time_step), loop=0, optimize=True)
         path = a.out / f"{env_id.split('-')[0].lower()}.gif"
         atomic_write(path, buf.getvalue())
         print(f"{env_id}: seed {seed}, {event} after {len(frames) - 1} steps -> {path.relative_to(ROOT)}")

@@ -30,7 +30,7 @@ from pathlib import Path
 import crowdnav_env
 import rgl_agent
 from rgl_agent.evaluation import evaluate
-from rgl_agent.training import METHODS, RunFolderError, Trainer, TrainConfig
+from rgl_agent.training import METHODS, RunFolderError, TrainConfig, Trainer
 
 
 def short_config(method: str, seed: int, il_episodes: int, il_epochs: int, rl_episodes: int,
@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"first {a.test_episodes} test seeds:")
     print("  " + report(f"{a.method} (this run)", trained, a.test_episodes))
     if a.method in rgl_agent.pretrained.available():
-        print("  " + report(f"{a.method} (shipped, seed 0)", rgl_agent.load_pretrained(a.method, seed=0), a.test_episodes))
+        shipped = rgl_agent.load_pretrained(a.method, seed=0)
+        print("  " + report(f"{a.method} (shipped, seed 0)", shipped, a.test_episodes))
     return 0
 
 

@@ -28,7 +28,8 @@ TARGET = {"success": 0.428, "collision": 0.568, "nav_time": 10.926, "avg_return"
 
 def run(legacy: bool) -> tuple[dict[str, float], list[str]]:
     env = CrowdNavEnv(action_type="continuous", legacy=legacy)
-    policy = rgl_agent.make_policy("orca", env.observation_space, env.action_space, config=env.config, safety_margin=0.0)
+    policy = rgl_agent.make_policy("orca", env.observation_space, env.action_space, config=env.config,
+                                   safety_margin=0.0)
     records, events = [], []
     for kw in crowdnav_env.legacy_resets("test", env.config):
         obs, _ = env.reset(**kw)
@@ -53,12 +54,15 @@ def main() -> int:
         wall = time.perf_counter() - t0
         rows.append((legacy, summary, wall))
     same = sum(a == b for a, b in zip(events[False], events[True]))
-    differ = [f"case {i}: {a} (defaults) vs {b} (legacy)" for i, (a, b) in enumerate(zip(events[False], events[True])) if a != b]
+    differ = [f"case {i}: {a} (defaults) vs {b} (legacy)"
+              for i, (a, b) in enumerate(zip(events[False], events[True])) if a != b]
     lines = [
         "# ORCA robot on the originals' 500 test cases",
         "",
-        "Made by `PYTHONPATH=. python benchmarks/experiments/legacy_cases/check_orca.py`: the ORCA robot at safety margin 0,",
-        "continuous actions, on `crowdnav_env.legacy_cases(\"test\")`, run through `reset(options={\"scenario\": case})`.",
+        "Made by `PYTHONPATH=. python benchmarks/experiments/legacy_cases/check_orca.py`: "
+        "the ORCA robot at safety margin 0,",
+        "continuous actions, on `crowdnav_env.legacy_cases(\"test\")`, "
+        "run through `reset(options={\"scenario\": case})`.",
         "",
         "| settings | success | collision | timeout | nav time (s) | avg return | wall (s) |",
         "|---|---|---|---|---|---|---|",
@@ -67,8 +71,8 @@ def main() -> int:
     ]
     for legacy, s, wall in rows:
         name = "legacy=True" if legacy else "defaults"
-        lines.append(f"| {name} | {s['success']:.3f} | {s['collision']:.3f} | {s['timeout']:.3f} | {s['nav_time']:.3f} | "
-                     f"{s['avg_return']:.5f} | {wall:.1f} |")
+        lines.append(f"| {name} | {s['success']:.3f} | {s['collision']:.3f} | {s['timeout']:.3f} | "
+                     f"{s['nav_time']:.3f} | {s['avg_return']:.5f} | {wall:.1f} |")
     lines += ["", (f"Episodes with the same final event under both settings: {same} of 500"
               f"{' (' + '; '.join(differ) + ')' if differ else ''}."),
               "The defaults differ from the originals on purpose (collision tested with the humans' real motion,",
@@ -77,8 +81,8 @@ def main() -> int:
     for legacy, s, _ in rows:
         diffs = {k: abs(s[k] - v) for k, v in TARGET.items()}
         worst = max(diffs, key=diffs.get)
-        lines.append(f"- {'legacy=True' if legacy else 'defaults'}: largest gap to the target {diffs[worst]:.4f} ({worst}); "
-                     f"avg return {s['avg_return']!r}")
+        lines.append(f"- {'legacy=True' if legacy else 'defaults'}: "
+                     f"largest gap to the target {diffs[worst]:.4f} ({worst}); avg return {s['avg_return']!r}")
     text = "\n".join(lines) + "\n"
     atomic_write(HERE / "results.md", text)
     print(text)

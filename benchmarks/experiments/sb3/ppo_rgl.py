@@ -26,9 +26,9 @@ ROOT = HERE.parents[2]
 if str(ROOT) not in sys.path:  # run from any checkout without installing it
     sys.path.insert(0, str(ROOT))
 
-import crowdnav_env
-from crowdnav_env.atomic import atomic_write
-from rgl_agent.sb3.train import SB3TrainConfig, train
+import crowdnav_env  # noqa: E402
+from crowdnav_env.atomic import atomic_write  # noqa: E402
+from rgl_agent.sb3.train import SB3TrainConfig, train  # noqa: E402
 
 BC_EPISODES, BC_EPOCHS, PROGRESS = 500, 20, 1.0
 LONG, SHORT = 80_000, 40_000
@@ -160,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             result = run_main(args.runs_dir) if name == MAIN else train(config_of(RUNS[name][0]), args.runs_dir / name)
             s = result["summary"]
-            print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} ({time.perf_counter() - t0:.0f} s)",
-                  flush=True)
+            print(f"{name}: success {s['success']:.2f} collision {s['collision']:.2f} "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
     if args.test:
         from rgl_agent.sb3 import load_sb3_policy
         from rgl_agent.sb3.train import evaluate_model

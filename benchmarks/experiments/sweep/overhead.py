@@ -63,14 +63,16 @@ def main(argv: list[str] | None = None) -> int:
         "ratio": (t2 - t1) / ideal, "ratio_with_init": (t2 - t0) / ideal,
         "trial_wall_s_in_ray": [report["trials"][t.name]["train"]["wall_s"] for t in trials],
         "loadavg_before": load0, "loadavg_after": os.getloadavg(), "cpu_count": os.cpu_count(),
-        "command": "python benchmarks/experiments/sweep/overhead.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": ("python benchmarks/experiments/sweep/overhead.py "
+                    + " ".join(sys.argv[1:] if argv is None else argv)),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     md = "\n".join([
         "# crowdnav-sweep overhead: local Ray against trials run back to back by hand", "",
         (f"Command: `{result['command']}` ({result['date']}; {os.cpu_count()} cores, load average before "
         f"{load0[0]:.2f}, after {result['loadavg_after'][0]:.2f})."), "",
-        f"{args.trials} tiny rgl-linear trials ({json.dumps(SCHEDULE)}), Ray with {args.cpus} CPUs, 1 CPU per trial.", "",
+        (f"{args.trials} tiny rgl-linear trials ({json.dumps(SCHEDULE)}), "
+         f"Ray with {args.cpus} CPUs, 1 CPU per trial."), "",
         "| | s |", "|---|---|",
         f"| by hand, each | {', '.join(f'{h:.2f}' for h in hand)} |",
         f"| by hand, sum | {sum(hand):.2f} |",
