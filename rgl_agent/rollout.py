@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.metrics import EpisodeRecord, EpisodeRecorder

@@ -63,7 +63,8 @@ def default_specs(methods: Sequence[str], checkpoints: dict[str, list[str]], tra
                 specs.append(PolicySpec("orca", label=label, policy_kwargs={"safety_margin": margin},
                                         env_overrides=ORCA_ENV))
         elif method in checkpoints:
-            specs.extend(PolicySpec(method, checkpoint=path, train_seed=k) for k, path in enumerate(checkpoints[method]))
+            specs.extend(PolicySpec(method, checkpoint=path, train_seed=k)
+                         for k, path in enumerate(checkpoints[method]))
         else:
             seeds = train_seeds if train_seeds is not None else pretrained_seeds(method)
             specs.extend(PolicySpec(method, train_seed=s) for s in seeds)
@@ -113,11 +114,13 @@ def build_parser() -> ArgumentParser:
                     help="training seeds of the shipped checkpoints (default: all shipped)")
     ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD=PATH",
                     help="evaluate these policy files instead of the shipped ones (repeat for several seeds)")
-    ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0, 0.2], help="ORCA safety margins (m) to report")
+    ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0, 0.2],
+                    help="ORCA safety margins (m) to report")
     ap.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: all cores)")
     ap.add_argument("--backend", default="local", choices=BACKENDS,
                     help="local worker processes, or Ray tasks (pip install 'crowdnav-rgl[distributed]')")
-    ap.add_argument("--ray-address", default=None, help="with --backend ray: the cluster to join (default: a local one)")
+    ap.add_argument("--ray-address", default=None,
+                    help="with --backend ray: the cluster to join (default: a local one)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default ./{DEFAULT_OUT})")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
@@ -176,7 +179,8 @@ def _body(argv: Sequence[str] | None) -> int:
     try:
         atomic_write(out / "table.png", bar_chart_png(summary, meta))
     except ImportError:
-        print("crowdnav-bench: matplotlib is missing, no table.png (pip install 'crowdnav-rgl[render]')", file=sys.stderr)
+        print("crowdnav-bench: matplotlib is missing, no table.png (pip install 'crowdnav-rgl[render]')",
+              file=sys.stderr)
     table = markdown_table(summary, meta)
     atomic_write(out / "table.md", table)  # last: its presence means the run completed
     print(table)

@@ -103,7 +103,8 @@ def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], r
     return [{**ep.record.to_dict(), "decision_ms_batched": ms} for ep in episodes]
 
 
-def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], cases: str = "seeds") -> list[dict[str, Any]]:
+def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int],
+              cases: str = "seeds") -> list[dict[str, Any]]:
     """Records of ``spec`` on ``seeds`` in lock step, in this process (one torch thread): the unit
     of work a worker process or a Ray task runs."""
     import torch

@@ -68,9 +68,10 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
       shipped), or with ``untrained`` fresh weights drawn from ``seed`` (for trying tools out).
 
     ``observation_space``: the Dict space of the env the policy will act in (any human count);
-    None keeps the policy's own. ``config``: the env settings of ORCA or of an untrained policy (default: the
-    benchmark's; ORCA's default: the benchmark's with continuous actions). ``settings``: ``depth`` / ``width`` of a planning policy. Raises ValueError for an
-    unknown name or a bad setting and FileNotFoundError for a missing file or checkpoint.
+    None keeps the policy's own. ``config``: the env settings of ORCA or of an untrained policy
+    (default: the benchmark's; ORCA's default: the benchmark's with continuous actions).
+    ``settings``: ``depth`` / ``width`` of a planning policy. Raises ValueError for an unknown name
+    or a bad setting and FileNotFoundError for a missing file or checkpoint.
     """
     import rgl_agent
 
@@ -83,7 +84,8 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
     if is_path:
         if source_str.endswith(".safetensors") or os.sep in source_str or Path(source_str).exists():
             if seed is not None:
-                raise ValueError(f"a training seed ({seed}) applies to shipped checkpoints, not to the file {source_str}")
+                raise ValueError(f"a training seed ({seed}) applies to shipped checkpoints, "
+                                 f"not to the file {source_str}")
             if untrained:
                 raise ValueError(f"untrained applies to a method name, not to the file {source_str}")
             path = Path(source_str)

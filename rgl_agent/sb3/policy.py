@@ -95,8 +95,9 @@ def load_sb3_policy(path: str | os.PathLike, algo: str | None = None, device: st
 def save_sb3_weights(model: Any, config: Any, path: str | os.PathLike) -> None:
     """The model's policy weights as safetensors with its ``SB3TrainConfig`` in the metadata: a
     file that loads without unpickling anything (:func:`load_sb3_weights`)."""
-    from crowdnav_env.atomic import atomic_write
     from safetensors.torch import save
+
+    from crowdnav_env.atomic import atomic_write
 
     tensors: dict[str, Any] = {}
     aliases: dict[str, str] = {}  # SB3 shares one features extractor between actor and critic

@@ -98,7 +98,8 @@ class SB3TrainConfig:
         if not (isinstance(self.bc_lr, (int, float)) and self.bc_lr > 0):
             raise ValueError(f"bc_lr must be a number > 0, got {self.bc_lr!r}")
         if self.eval_episodes > len(crowdnav_env.benchmark_seeds("val")):
-            raise ValueError(f"eval_episodes must be <= {len(crowdnav_env.benchmark_seeds('val'))}, got {self.eval_episodes}")
+            raise ValueError(f"eval_episodes must be <= {len(crowdnav_env.benchmark_seeds('val'))}, "
+                             f"got {self.eval_episodes}")
         if self.resolved_action_type == "discrete" and self.algo == "sac":
             raise ValueError("sac needs continuous actions; action_type='discrete' is invalid with algo='sac'")
         if self.resolved_action_type == "continuous" and self.algo == "dqn":
@@ -125,7 +126,8 @@ class SB3TrainConfig:
         """The settings plus what they resolve to (every hyperparameter the model is built with)."""
         return {
             **dataclasses.asdict(self),
-            "resolved": {"action_type": self.resolved_action_type, "gamma": self.gamma, "algo_kwargs": algo_kwargs(self)},
+            "resolved": {"action_type": self.resolved_action_type, "gamma": self.gamma,
+                         "algo_kwargs": algo_kwargs(self)},
         }
 
 
@@ -208,7 +210,8 @@ class _ProgressLog:
 
     def write(self, row: dict[str, Any]) -> None:
         with open(self.path, "a", newline="") as f:
-            csv.DictWriter(f, _PROGRESS_FIELDS).writerow({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+            csv.DictWriter(f, _PROGRESS_FIELDS).writerow({k: f"{v:.6g}" if isinstance(v, float) else v
+                                                          for k, v in row.items()})
 
 
 def _read_json(path: Path) -> Any:

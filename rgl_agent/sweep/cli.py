@@ -79,7 +79,8 @@ def grid_from_args(args: argparse.Namespace) -> SweepGrid:
         settings.update(_parse_set(args.set))
         data["settings"] = settings
     ev = dict(data.get("eval") or {})
-    for key, value in (("split", args.eval_split), ("episodes", args.eval_episodes), ("checkpoint", args.eval_checkpoint)):
+    for key, value in (("split", args.eval_split), ("episodes", args.eval_episodes),
+                       ("checkpoint", args.eval_checkpoint)):
         if value is not None:
             ev[key] = value
     data["eval"] = ev

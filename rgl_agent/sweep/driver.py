@@ -71,8 +71,9 @@ def run_sweep(grid: SweepGrid, out: str | Path, stage: str = "both", *, cpus_per
             if on_event:
                 on_event("eval", f"evaluating {len(finished)} trial(s)")
             results = evaluate_trials(finished, folders, grid.eval,
-                                      lambda specs, env, seeds: [r for e in evaluate_specs(specs, env, seeds, backend="ray")
-                                                                 for r in e.records])
+                                      lambda specs, env, seeds: [
+                                          r for e in evaluate_specs(specs, env, seeds, backend="ray")
+                                          for r in e.records])
             meta = default_meta(command, time.perf_counter() - t0, _ray_cpus())
             report["table"] = write_table(out, results, grid.eval, meta)
             for t in finished:

@@ -53,7 +53,8 @@ def evaluate_trials(trials: list[Trial], folders: dict[str, Path], settings: Eva
     seeds = crowdnav_env.benchmark_seeds(settings.split)
     if settings.episodes is not None:
         if settings.episodes > len(seeds):
-            raise ValueError(f"eval episodes must be <= {len(seeds)} for split {settings.split!r}, got {settings.episodes}")
+            raise ValueError(f"eval episodes must be <= {len(seeds)} for split {settings.split!r}, "
+                             f"got {settings.episodes}")
         seeds = seeds[: settings.episodes]
     groups: dict[str, list[Trial]] = defaultdict(list)
     for t in trials:

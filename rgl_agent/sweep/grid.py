@@ -189,7 +189,8 @@ class SweepGrid:
                 raise GridError(f"seeds must be integers >= 0, got {s!r}")
         raw = d.get("settings", {}) or {}
         if not isinstance(raw, Mapping):
-            raise GridError(f"settings must be a mapping of setting -> value or list of values, got {type(raw).__name__}")
+            raise GridError("settings must be a mapping of setting -> value or list of values, "
+                            f"got {type(raw).__name__}")
         flat: dict[str, Any] = {}
         for key, value in raw.items():
             if key == "env":

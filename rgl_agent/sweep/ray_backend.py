@@ -7,7 +7,7 @@ grid) never imports it; without Ray installed they raise an ImportError that nam
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any

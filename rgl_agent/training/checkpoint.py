@@ -36,6 +36,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        raise ValueError(f"{path}: refused: the training checkpoint holds objects other than tensors and plain data ({e})") from e
+        raise ValueError(f"{path}: refused: the training checkpoint holds objects other than tensors "
+                         f"and plain data ({e})") from e
     except Exception as e:  # garbage bytes surface as almost any error type inside torch.load
         raise ValueError(f"{path}: corrupt or truncated training checkpoint ({e}); delete it to restart the run") from e

@@ -47,7 +47,8 @@ def collect_round(policy, envs: Sequence, spec: RoundSpec) -> list:
 
     rng = np.random.default_rng(list(spec.rng_key))
     with torch.no_grad():
-        return run_episodes(envs[: len(spec.seeds)], list(spec.seeds), planner_chooser(policy, list(spec.epsilons), rng))
+        return run_episodes(envs[: len(spec.seeds)], list(spec.seeds),
+                            planner_chooser(policy, list(spec.epsilons), rng))
 
 
 def _worker(conn, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int) -> None:

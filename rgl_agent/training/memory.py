@@ -15,7 +15,8 @@ import torch
 
 __all__ = ["ReplayMemory", "td_targets"]
 
-FIELDS = ("robot", "humans", "mask", "reward", "done", "next_robot", "next_humans", "next_mask", "mc_value", "next_value")
+FIELDS = ("robot", "humans", "mask", "reward", "done", "next_robot", "next_humans", "next_mask", "mc_value",
+          "next_value")
 
 
 def td_targets(reward: torch.Tensor, next_value: torch.Tensor, done: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -81,7 +82,8 @@ class ReplayMemory:
 
     def load_state_dict(self, d: dict) -> None:
         if int(d["capacity"]) != self.capacity or int(d["slots"]) != self.slots:
-            raise ValueError(f"memory shape mismatch: checkpoint ({d['capacity']}, {d['slots']}) vs ({self.capacity}, {self.slots})")
+            raise ValueError(f"memory shape mismatch: checkpoint ({d['capacity']}, {d['slots']}) "
+                             f"vs ({self.capacity}, {self.slots})")
         s = int(d["size"])
         for k in FIELDS:
             getattr(self, k)[:s] = d[k]

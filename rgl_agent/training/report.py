@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from crowdnav_env.atomic import atomic_write
 
 __all__ = ["evaluate_file", "plot_run", "ship_run", "main"]
@@ -186,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.cmd == "evaluate":
         r = evaluate_file(a.policy, a.split, a.margin, a.workers)
         atomic_write(a.out, json.dumps(r, indent=2) + "\n")
-        print(json.dumps({k: r[k] for k in ("method", "success", "collision", "timeout", "extra_time", "avg_return", "max_diff", "wall_s")}))
+        print(json.dumps({k: r[k] for k in ("method", "success", "collision", "timeout", "extra_time", "avg_return",
+                                            "max_diff", "wall_s")}))
     elif a.cmd == "plot":
         plot_run(Path(a.run_dir), Path(a.out), a.title)
     else:

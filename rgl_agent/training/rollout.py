@@ -10,8 +10,16 @@ from crowdnav_env import CrowdNavConfig, metrics
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.metrics import return_upper_bound
 
-from ..rollout import (Episode, discounted_returns, greedy_chooser, make_envs, orca_chooser, planner_chooser,
-                       run_episodes, stack_observations)
+from ..rollout import (
+    Episode,
+    discounted_returns,
+    greedy_chooser,
+    make_envs,
+    orca_chooser,
+    planner_chooser,
+    run_episodes,
+    stack_observations,
+)
 
 __all__ = ["Episode", "run_episodes", "summarize", "make_envs", "stack_observations", "orca_chooser",
            "planner_chooser", "greedy_chooser", "discounted_returns", "evaluate", "UPPER_BOUND_RETURN"]

@@ -107,7 +107,8 @@ class RunFolder:
                     f"{out} holds a run with other settings {diff} (old, new); pass overwrite=True "
                     "(--overwrite) to replace it or choose another folder")
         else:
-            raise RunFolderError(f"{out} exists and is not a run folder; pass overwrite=True (--overwrite) or choose another")
+            raise RunFolderError(f"{out} exists and is not a run folder; "
+                                 "pass overwrite=True (--overwrite) or choose another")
 
     @property
     def checkpoint_path(self) -> Path:

@@ -104,7 +104,8 @@ class Trainer:
         self.out = None if out_dir is None else Path(out_dir)
         self.folder = None if self.out is None else RunFolder(self.out, config, overwrite)
         folder = self.folder
-        self.imitation = Imitation(config, self.memory, self.updater, None if folder is None else (folder.episodes, folder.il),
+        self.imitation = Imitation(config, self.memory, self.updater,
+                                   None if folder is None else (folder.episodes, folder.il),
                                    self._bar, self._checkpoint)
         self.validation = Validation(config, self.policy, folder)
         self.reinforcement = Reinforcement(config, self.policy, self.envs, self.memory, self.updater, policy_kwargs,

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
 from crowdnav_env import ENV_IDS, CrowdNavConfig
 from crowdnav_env.atomic import atomic_write
 from crowdnav_env.gym_env import CrowdNavEnv
@@ -75,7 +76,8 @@ def load_for_render(method: str, checkpoint: str | None = None, untrained: bool 
             policy = resolve_policy(method, seed=train_seed)
         except FileNotFoundError as exc:
             which = f"{method!r}" + ("" if train_seed is None else f" (training seed {train_seed})")
-            raise CheckpointError(f"no shipped checkpoint for {which}: {exc}; pass --checkpoint PATH or --untrained") from exc
+            raise CheckpointError(f"no shipped checkpoint for {which}: {exc}; "
+                                  "pass --checkpoint PATH or --untrained") from exc
     config = policy.config.replace(**scenario) if scenario else policy.config
     return policy, make_env_for(config)
 
@@ -132,7 +134,8 @@ def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0
         raise ValueError(f"a value heatmap needs a planning policy; {policy.method!r} has no action values")
     episode = run_episode(env, policy, seed, explain=False, max_steps=step)
     if len(episode.scenes) <= step:
-        raise ValueError(f"the episode from seed {seed} ended after {len(episode.scenes) - 1} steps, before step {step}")
+        raise ValueError(f"the episode from seed {seed} ended after {len(episode.scenes) - 1} steps, "
+                         f"before step {step}")
     obs, scene = episode.observations[step], episode.scenes[step]
     explanation = Explanation.from_explain(policy.explain(obs))
     if depths:
@@ -143,7 +146,8 @@ def render_heatmap(policy, env, seed: int | None, out: str | Path, step: int = 0
     else:
         if values not in VALUE_KINDS:
             raise ValueError(f"values must be one of {VALUE_KINDS}, got {values!r}")
-        v = explanation.planned_values if values == "planned" and explanation.planned_values is not None else explanation.action_values
+        v = (explanation.planned_values if values == "planned" and explanation.planned_values is not None
+             else explanation.action_values)
         heatmaps = [(f"{policy.method} (d = {policy.depth}, w = {policy.width})", v, explanation.action)]
     fig, _ = decision_figure(scene, explanation, env.unwrapped.config, heatmaps, size=size, shared_scale=shared_scale,
                              zoom=zoom)
@@ -173,9 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kind", choices=KINDS, default=None,
                    help="video, trajectory or heatmap (default: video for .mp4/.gif, else trajectory)")
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--checkpoint", default=None, help="a policy file saved by policy.save (instead of the shipped one)")
+    src.add_argument("--checkpoint", default=None,
+                     help="a policy file saved by policy.save (instead of the shipped one)")
     src.add_argument("--untrained", action="store_true", help="untrained weights (to try the tool; not a real policy)")
-    p.add_argument("--train-seed", type=int_at_least(0), default=None, help="which shipped checkpoint (load_pretrained's seed)")
+    p.add_argument("--train-seed", type=int_at_least(0), default=None,
+                   help="which shipped checkpoint (load_pretrained's seed)")
     p.add_argument("--env", default=None, choices=list(ENV_IDS), help="scenario (default: the policy's own)")
     p.add_argument("--size", type=int_at_least(64), default=480, help="frame height in pixels (videos)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default 1 / time_step)")
@@ -186,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-overlays", action="store_true", help="the scene only")
     p.add_argument("--every", type=int_at_least(1), default=4, help="trajectory: draw positions every this many steps")
     p.add_argument("--step", type=int_at_least(0), default=0, help="heatmap: the decision at this step of the episode")
-    p.add_argument("--depths", type=int_at_least(1), nargs="+", default=None, help="heatmap: one heatmap per planning depth, e.g. 1 2")
+    p.add_argument("--depths", type=int_at_least(1), nargs="+", default=None,
+                   help="heatmap: one heatmap per planning depth, e.g. 1 2")
     p.add_argument("--max-steps", type=int_at_least(1), default=None, help="stop the episode after this many steps")
     return p
 
@@ -205,13 +212,15 @@ def _body(argv: Sequence[str] | None) -> int:
         raise CLIError(str(exc)) from None
     try:
         if kind == "heatmap":
-            written = render_heatmap(policy, env, args.seed, out, step=args.step, depths=args.depths, values=args.values)
+            written = render_heatmap(policy, env, args.seed, out, step=args.step, depths=args.depths,
+                                     values=args.values)
         else:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
-                written = render_episode(policy, env, args.seed, out, kind, size=args.size, overlays=not args.no_overlays,
-                                         values=args.values, every=args.every, max_steps=args.max_steps, fps=args.fps,
-                                         gif_fallback=True, relation_key=args.relation)
+                written = render_episode(policy, env, args.seed, out, kind, size=args.size,
+                                         overlays=not args.no_overlays, values=args.values, every=args.every,
+                                         max_steps=args.max_steps, fps=args.fps, gif_fallback=True,
+                                         relation_key=args.relation)
             for w in caught:
                 print(f"crowdnav-render: warning: {w.message}", file=sys.stderr)
     except ImportError as exc:  # a missing optional dependency names its extra

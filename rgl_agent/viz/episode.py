@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.render import Scene, require_matplotlib, scene_extent
 
@@ -132,14 +133,16 @@ def plot_trajectory(episode: Episode, config: CrowdNavConfig, every: int = 4, si
         alpha = 0.35 + 0.65 * (t / max(last, 1))
         for n, j in enumerate(index):
             c = HUMAN_COLORS[int(j) % len(HUMAN_COLORS)]
-            ax.add_patch(Circle(s.human_position[n], s.human_radius[n], facecolor="none", edgecolor=c, alpha=alpha, lw=1.2))
+            ax.add_patch(Circle(s.human_position[n], s.human_radius[n], facecolor="none", edgecolor=c, alpha=alpha,
+                                lw=1.2))
             ax.text(*s.human_position[n], f"{s.time:.1f}", fontsize=6, ha="center", va="center", color=c, clip_on=True)
         ax.add_patch(Circle(s.robot_position[0], s.robot_radius[0], facecolor="gold", edgecolor="black", alpha=alpha,
                             zorder=4))
         ax.text(*s.robot_position[0], f"{s.time:.1f}", fontsize=6, ha="center", va="center", zorder=5, clip_on=True)
     ax.plot(*scenes[0].robot_goal[0], marker="*", color="red", markersize=14, zorder=5)
     t_end = scenes[-1].time
-    ax.set_title(title or f"seed {episode.seed}: {episode.outcome} at t = {t_end:.2f} s (labels: time in s)", fontsize=9)
+    ax.set_title(title or f"seed {episode.seed}: {episode.outcome} at t = {t_end:.2f} s (labels: time in s)",
+                 fontsize=9)
     if path is not None:
         fig.savefig(path)
     return fig

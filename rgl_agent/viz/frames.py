@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.render import Scene, draw_scene, figure_to_array, require_matplotlib, scene_extent
 

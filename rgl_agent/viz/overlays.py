@@ -17,7 +17,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from crowdnav_env.kinematics import N_ACTIONS, N_HEADINGS, N_SPEEDS, action_table, action_to_velocity, heading_samples, speed_samples
+
+from crowdnav_env.kinematics import (
+    N_ACTIONS,
+    N_HEADINGS,
+    N_SPEEDS,
+    action_table,
+    action_to_velocity,
+    heading_samples,
+    speed_samples,
+)
 from crowdnav_env.render import Scene
 
 __all__ = [
@@ -81,8 +90,10 @@ class Explanation:
         return cls(
             action=int(row("action")),
             action_values=np.asarray(row("action_values"), dtype=np.float64),
-            planned_values=None if row("planned_values") is None else np.asarray(row("planned_values"), dtype=np.float64),
-            plan_actions=np.asarray(row("plan_actions") if row("plan_actions") is not None else [int(row("action"))]).astype(np.int64),
+            planned_values=(None if row("planned_values") is None
+                            else np.asarray(row("planned_values"), dtype=np.float64)),
+            plan_actions=np.asarray(row("plan_actions") if row("plan_actions") is not None
+                                    else [int(row("action"))]).astype(np.int64),
             predicted_humans=row("predicted_humans"),
             relation=row("relation"),
             attention=row("attention"),
@@ -92,7 +103,8 @@ class Explanation:
 
 
 # ---------------------------------------------------------------------- relation graph
-def relation_edges(relation: np.ndarray, human_index: np.ndarray, human_pairs: bool = True) -> list[tuple[int, int, float]]:
+def relation_edges(relation: np.ndarray, human_index: np.ndarray,
+                   human_pairs: bool = True) -> list[tuple[int, int, float]]:
     """Edges (node i, node j, strength) of a relation matrix A (N+1, N+1) between the robot
     (node 0) and the real humans (nodes ``human_index + 1``): robot edges with strength
     A[0, j] (the robot's row, what its value is computed from), then, with ``human_pairs``,
@@ -189,8 +201,8 @@ def draw_predictions(ax, scene: Scene, predicted_humans: np.ndarray | None, robo
             ax.plot(path[:, 0], path[:, 1], ls="--", lw=0.8, color=PREDICTION_COLOR, zorder=2)
             for k in range(d):
                 scale = 1.0 - 0.25 * (k + 1) / d
-                ax.add_patch(Circle(path[k + 1], r * scale, facecolor=PREDICTION_COLOR, alpha=0.35 - 0.15 * k / max(d, 1),
-                                    edgecolor=PREDICTION_COLOR, lw=0.6, zorder=2))
+                ax.add_patch(Circle(path[k + 1], r * scale, facecolor=PREDICTION_COLOR,
+                                    alpha=0.35 - 0.15 * k / max(d, 1), edgecolor=PREDICTION_COLOR, lw=0.6, zorder=2))
     if robot_plan is not None and len(robot_plan):
         path = np.concatenate([scene.robot_position[:1], np.asarray(robot_plan)])
         ax.plot(path[:, 0], path[:, 1], ls=":", marker="o", markersize=3, lw=1.2, color=PLAN_COLOR, zorder=3)
@@ -259,7 +271,8 @@ def value_heatmap(ax, values: np.ndarray, chosen: int | None = None, kinematics:
     circle = np.linspace(0, 2 * math.pi, 97)
     stop_color = cm(norm(v[0])) if np.isfinite(v[0]) else "white"
     (stop,) = ax.fill(circle, np.ones_like(circle), color=stop_color, edgecolor="grey", lw=0.5)
-    ax.text(0, 0, "stop", ha="center", va="center", fontsize=6, color="white" if np.isfinite(v[0]) and norm(v[0]) < 0.5 else "black")
+    ax.text(0, 0, "stop", ha="center", va="center", fontsize=6,
+            color="white" if np.isfinite(v[0]) and norm(v[0]) < 0.5 else "black")
     ax.set_ylim(0, N_SPEEDS + 1)
     ax.set_yticks(np.arange(N_SPEEDS) + 1.5)
     ax.set_yticklabels([f"{s:.2f}" for s in speed_samples(v_pref)], fontsize=6)

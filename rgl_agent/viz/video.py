@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Iterable
 
 import numpy as np
+
 from crowdnav_env.atomic import atomic_path
 from crowdnav_env.optional import require
 
@@ -47,7 +48,8 @@ def has_mp4_encoder() -> bool:
     return True
 
 
-def save_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = 4.0, gif_fallback: bool = False) -> Path:
+def save_video(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = 4.0,
+               gif_fallback: bool = False) -> Path:
     """Write RGB frames (H, W, 3) uint8 to ``path`` (.mp4 or .gif) and return the path written.
 
     MP4 needs imageio-ffmpeg; without it this raises ImportError naming the ``video`` extra,
