@@ -77,7 +77,8 @@ def orca_settings() -> st.SearchStrategy:
 
 BAD_ORCA = st.one_of(
     st.sampled_from([{"horizon": 5.0}, "orca", 5, None, {"max_neighbors": 0}, {"max_neighbors": 2.0}]),
-    st.builds(lambda k, v: {k: v}, st.sampled_from(["neighbor_dist", "time_horizon", "time_horizon_obst"]), BAD_NUMBERS),
+    st.builds(lambda k, v: {k: v}, st.sampled_from(["neighbor_dist", "time_horizon", "time_horizon_obst"]),
+              BAD_NUMBERS),
     st.builds(lambda v: {"radius_margin": v}, BAD_NONNEG),
 )
 
@@ -141,7 +142,8 @@ def env_settings(draw, *, robot_num: bool = False) -> dict:
 def assert_finite_obs(obs: dict, space, where: str) -> None:
     assert set(obs) == set(space.spaces) and {"robot", "humans", "mask"} <= set(obs), where
     for k, v in obs.items():
-        assert isinstance(v, np.ndarray) and v.dtype == np.float32, f"{where}: obs[{k!r}] is {type(v)} {getattr(v, 'dtype', '')}"
+        assert isinstance(v, np.ndarray) and v.dtype == np.float32, (
+            f"{where}: obs[{k!r}] is {type(v)} {getattr(v, 'dtype', '')}")
         assert np.all(np.isfinite(v)), f"{where}: non-finite obs[{k!r}] = {v}"
     if not space.contains(obs):
         bad = {

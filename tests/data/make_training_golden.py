@@ -126,7 +126,8 @@ def run_all() -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--check", action="store_true", help="compare a fresh run with the golden file instead of writing it")
+    p.add_argument("--check", action="store_true",
+                   help="compare a fresh run with the golden file instead of writing it")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     got = json.loads(json.dumps(run_all()))  # what the file would hold (tuples as lists, floats as JSON reads them)

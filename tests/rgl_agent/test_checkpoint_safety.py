@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import REPO
 from safetensors import safe_open
 from safetensors.torch import save_file
 
@@ -34,7 +35,6 @@ import rgl_agent
 from crowdnav_env.gym_env import CrowdNavEnv
 from rgl_agent import PolicyFileError, load_policy
 from rgl_agent.policies import MPRGLMultistepPolicy, MPRGLOnestepPolicy, ORCAPolicy
-from conftest import REPO
 
 META_KEY = "rgl_agent"
 
@@ -122,7 +122,8 @@ def test_missing_file_names_it(tmp_path):
 def test_truncated_file(saved, cut, no_unpickling):
     data = saved.read_bytes()
     off = data_offset(saved)
-    n = {"empty": 0, "mid-header": off // 2, "header-end": off, "mid-data": (off + len(data)) // 2, "last-byte": len(data) - 1}.get(cut, cut)
+    n = {"empty": 0, "mid-header": off // 2, "header-end": off, "mid-data": (off + len(data)) // 2,
+         "last-byte": len(data) - 1}.get(cut, cut)
     saved.write_bytes(data[:n])
     assert_load_error(saved, "corrupt or truncated")
 
@@ -217,8 +218,10 @@ def test_other_method_is_refused_by_a_subclass(tmp_path):
         (lambda m: m.pop("config"), ["lacks", "config"]),
         (lambda m: m.pop("observation_layout"), ["lacks", "observation_layout"]),
         (lambda m: m["observation_layout"].update(robot=["px", "py"]), ["observation layout mismatch", "'robot'"]),
-        (lambda m: m["observation_layout"].update(humans=["px", "py", "vx", "vy"]), ["observation layout mismatch", "'humans'"]),
-        (lambda m: m["observation_layout"].update(frame="robot-centric"), ["observation layout mismatch", "'frame'", "robot-centric"]),
+        (lambda m: m["observation_layout"].update(humans=["px", "py", "vx", "vy"]),
+         ["observation layout mismatch", "'humans'"]),
+        (lambda m: m["observation_layout"].update(frame="robot-centric"),
+         ["observation layout mismatch", "'frame'", "robot-centric"]),
         (lambda m: m["config"].update(human_radius=-1.0), ["invalid config", "human_radius"]),
         (lambda m: m["config"].update(humn_num=5), ["invalid config", "humn_num"]),
         (lambda m: m.update(config=[1, 2]), ["config"]),
@@ -322,7 +325,8 @@ def test_sigkill_during_repeated_saves_never_leaves_a_broken_file(tmp_path):
         import sys, rgl_agent
         from crowdnav_env.gym_env import CrowdNavEnv
         env = CrowdNavEnv()
-        ps = [rgl_agent.make_policy("mp-rgl-multistep", env.observation_space, env.action_space, seed=s) for s in (1, 2)]
+        ps = [rgl_agent.make_policy("mp-rgl-multistep", env.observation_space, env.action_space, seed=s)
+              for s in (1, 2)]
         ps[0].save({str(path)!r})
         print("ready", flush=True)
         i = 0

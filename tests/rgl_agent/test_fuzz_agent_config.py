@@ -15,13 +15,12 @@ import math
 
 import numpy as np
 import pytest
+from fuzz_support import FUZZ, Budget
 from hypothesis import event, given
 from hypothesis import strategies as st
 
 import rgl_agent
 from crowdnav_env.gym_env import CrowdNavEnv
-
-from fuzz_support import FUZZ, Budget
 
 PLANNING = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
 BAD_DEPTH = st.sampled_from([0, -1, 1.5, 2.0, "2", True, float("nan"), np.int64(2), [2]])
@@ -56,7 +55,8 @@ def agent_setup(draw) -> tuple[str, dict, dict]:
             # (a depth > 1 without a width keeps the class default, all 81 actions for the linear
             # methods: see test_a_planning_tree_too_large_to_search_is_refused_naming_depth_and_width)
             if depth > 1 or draw(st.booleans()):
-                kwargs["width"] = draw(st.integers(1, 9 if depth <= 2 else 3) | (st.none() if depth == 1 else st.just(2)))
+                kwargs["width"] = draw(st.integers(1, 9 if depth <= 2 else 3)
+                                       | (st.none() if depth == 1 else st.just(2)))
         if draw(st.integers(0, 3)) == 0:
             kwargs["mask_terminal"] = draw(st.booleans())
     elif draw(st.booleans()):

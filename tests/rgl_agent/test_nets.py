@@ -31,20 +31,20 @@ def _nets():
 
 def test_layer_sizes_follow_the_reference():
     g = RelationalGraph(9, 5)
-    assert [l.out_features for l in g.f_r if isinstance(l, torch.nn.Linear)] == [64, 32]
-    assert [l.out_features for l in g.f_h if isinstance(l, torch.nn.Linear)] == [64, 32]
+    assert [layer.out_features for layer in g.f_r if isinstance(layer, torch.nn.Linear)] == [64, 32]
+    assert [layer.out_features for layer in g.f_h if isinstance(layer, torch.nn.Linear)] == [64, 32]
     assert g.w_a.shape == (32, 32) and len(g.w) == 2 and all(w.shape == (32, 32) for w in g.w)
     v = MPRGLValueNetwork()
-    assert [l.out_features for l in v.head if isinstance(l, torch.nn.Linear)] == [32, 100, 100, 1]
+    assert [layer.out_features for layer in v.head if isinstance(layer, torch.nn.Linear)] == [32, 100, 100, 1]
     p = MotionNetwork()
-    assert [l.out_features for l in p.head if isinstance(l, torch.nn.Linear)] == [64, 5]
+    assert [layer.out_features for layer in p.head if isinstance(layer, torch.nn.Linear)] == [64, 5]
     s = SARLValueNetwork()
     assert s.mlp1[0].in_features == 13 + 48
-    assert [l.out_features for l in s.mlp1 if isinstance(l, torch.nn.Linear)] == [150, 100]
-    assert [l.out_features for l in s.mlp2 if isinstance(l, torch.nn.Linear)] == [100, 50]
-    assert [l.out_features for l in s.attention if isinstance(l, torch.nn.Linear)] == [100, 100, 1]
+    assert [layer.out_features for layer in s.mlp1 if isinstance(layer, torch.nn.Linear)] == [150, 100]
+    assert [layer.out_features for layer in s.mlp2 if isinstance(layer, torch.nn.Linear)] == [100, 50]
+    assert [layer.out_features for layer in s.attention if isinstance(layer, torch.nn.Linear)] == [100, 100, 1]
     assert s.mlp3[0].in_features == 6 + 50
-    assert [l.out_features for l in s.mlp3 if isinstance(l, torch.nn.Linear)] == [150, 100, 100, 1]
+    assert [layer.out_features for layer in s.mlp3 if isinstance(layer, torch.nn.Linear)] == [150, 100, 100, 1]
     assert isinstance(mlp(3, [4, 5], last_relu=True)[-1], torch.nn.ReLU)
 
 

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+
 from crowdnav_env import CrowdNavConfig, benchmark_seeds
 from crowdnav_env.metrics import return_upper_bound, summarize
-
 from rgl_agent import load_pretrained
 from rgl_agent.evaluation import PolicySpec, evaluate, evaluate_specs, resolve_policy
 
@@ -102,7 +102,8 @@ def test_a_shipped_checkpoint_evaluates_at_any_crowd_size(human_num):
 
 
 def test_evaluate_specs_returns_one_evaluation_per_spec_in_order():
-    specs = [PolicySpec("script", factory=straight_line, label="a"), PolicySpec("orca", env_overrides={"action_type": "continuous"})]
+    specs = [PolicySpec("script", factory=straight_line, label="a"),
+             PolicySpec("orca", env_overrides={"action_type": "continuous"})]
     a, b = evaluate_specs(specs, {"human_num": 2}, [1000, 1001, 1002], workers=1)
     assert [r["method"] for r in a.records] == ["a"] * 3 and [r["method"] for r in b.records] == ["orca"] * 3
 
@@ -154,7 +155,8 @@ def test_resolve_policy_reads_names_files_and_seeds(tmp_path):
     ({"source": "sarl"}, ValueError, r"unknown method 'sarl'"),
     ({"source": "orca", "seed": 1}, ValueError, r"orca has no training seeds"),
     ({"source": "rgl-linear", "seed": 99}, FileNotFoundError, r"seed 99"),
-    ({"source": "rgl-linear", "seed": 0, "depth": 2, "colour": 1}, ValueError, r"unknown policy setting\(s\) \['colour'\]"),
+    ({"source": "rgl-linear", "seed": 0, "depth": 2, "colour": 1}, ValueError,
+     r"unknown policy setting\(s\) \['colour'\]"),
     ({"source": "orca", "depth": 2}, ValueError, r"does not plan"),
     ({"source": "no/such/file.safetensors"}, FileNotFoundError, r"no/such/file.safetensors does not exist"),
 ])
@@ -186,7 +188,6 @@ def test_legacy_cases_run_the_original_codes_own_initial_states():
 
     from crowdnav_env.gym_env import CrowdNavEnv
     from crowdnav_env.legacy import legacy_resets
-
     from rgl_agent.evaluation import case_seeds
     from rgl_agent.rollout import greedy_chooser
 

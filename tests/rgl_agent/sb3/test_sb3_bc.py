@@ -47,7 +47,8 @@ def test_continuous_labels_are_the_orca_velocity_over_v_pref_and_returns_discoun
 
 @pytest.mark.parametrize(("algo", "action_type"), [(PPO, "discrete"), (DQN, "discrete"), (SAC, "continuous")])
 def test_pretraining_raises_the_likelihood_of_the_demonstrated_actions(algo, action_type):
-    make = lambda: gym.make("CrowdCircle-v0", action_type=action_type)
+    def make():
+        return gym.make("CrowdCircle-v0", action_type=action_type)
     demos = collect_demonstrations(make, 4, seed=2, gamma=GAMMA)
     kwargs = {"n_steps": 16, "batch_size": 16} if algo is PPO else {"buffer_size": 100}
     model = algo("MultiInputPolicy", make(), seed=0, device="cpu",

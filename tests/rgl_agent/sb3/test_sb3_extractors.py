@@ -66,7 +66,8 @@ def test_sb3_builds_learns_and_predicts_valid_actions_with_extractor(extractor, 
                  **kwargs)
     model.learn(32)
     action, _ = model.predict(_obs(env), deterministic=True)
-    assert env.action_space.contains(action.astype(env.action_space.dtype) if action_type == "continuous" else int(action))
+    assert env.action_space.contains(action.astype(env.action_space.dtype) if action_type == "continuous"
+                                     else int(action))
 
 
 @pytest.mark.parametrize("extractor", EXTRACTORS, ids=lambda c: c.__name__)

@@ -51,8 +51,8 @@ def test_the_shipped_ppo_rgl_acts_at_any_crowd_size(no_unpickling):
 
 
 def test_a_file_without_the_sb3_metadata_is_refused(tmp_path):
-    from safetensors.torch import save_file
     import torch
+    from safetensors.torch import save_file
 
     save_file({"w": torch.zeros(2)}, str(tmp_path / "x.safetensors"))
     with pytest.raises(ValueError, match="not an SB3 weights file"):

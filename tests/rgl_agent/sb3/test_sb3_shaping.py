@@ -51,7 +51,8 @@ def test_discounted_shaping_over_an_episode_telescopes_to_minus_the_start_potent
         total += GAMMA**t * info["reward_terms"]["progress"]
         t += 1
         done = terminated or truncated
-    phi_t = 0.0 if terminated else -scale * math.hypot(obs["robot"][5] - obs["robot"][0], obs["robot"][6] - obs["robot"][1])
+    phi_t = 0.0 if terminated else -scale * math.hypot(obs["robot"][5] - obs["robot"][0],
+                                                       obs["robot"][6] - obs["robot"][1])
     assert total == pytest.approx(GAMMA**t * phi_t - phi0, abs=1e-9)
 
 

@@ -39,7 +39,8 @@ def test_a_tiny_run_writes_every_file(tmp_path):
     assert saved["resolved"]["algo_kwargs"]["n_steps"] == 64 and saved["resolved"]["algo_kwargs"]["ent_coef"] == 0.01
     assert [int(r["timesteps"]) for r in _rows(tmp_path / "progress.csv")] == [128, 256, 384, 512]
     ev = json.loads((tmp_path / "eval.json").read_text())
-    assert json.dumps(ev) == json.dumps(result) and ev["seeds"] == crowdnav_env.benchmark_seeds("val")[:3] and ev["num_timesteps"] == 512
+    assert (json.dumps(ev) == json.dumps(result) and ev["seeds"] == crowdnav_env.benchmark_seeds("val")[:3]
+            and ev["num_timesteps"] == 512)
     s = ev["summary"]
     assert s["episodes"] == 3 and s["success"] + s["collision"] + s["timeout"] == pytest.approx(1.0)
     assert json.dumps(train(config, tmp_path)) == json.dumps(result)  # a finished run is not redone

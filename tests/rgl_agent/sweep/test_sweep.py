@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 
 from rgl_agent.sweep import DONE_MARKER, GridError, SweepGrid, run_sweep
 from rgl_agent.sweep.cli import build_parser, grid_from_args, main
@@ -17,7 +18,6 @@ from rgl_agent.sweep.grid import load_grid_file
 from rgl_agent.sweep.trial import train_run_folder
 from rgl_agent.training.config import TrainConfig
 from rgl_agent.training.trainer import Trainer
-from conftest import REPO
 
 ROOT = REPO
 
@@ -177,7 +177,8 @@ def test_gathered_table_equals_the_table_of_the_same_trials_trained_and_evaluate
     specs = []
     for t in grid.trials():
         Trainer(t.config, tmp_path / t.name, progress=False).learn()
-        assert (tmp_path / t.name / "final.safetensors").read_bytes() == (out / t.name / "final.safetensors").read_bytes()
+        assert ((tmp_path / t.name / "final.safetensors").read_bytes()
+                == (out / t.name / "final.safetensors").read_bytes())
         specs.append(PolicySpec(t.method, label=t.label, checkpoint=str(tmp_path / t.name / "best.safetensors"),
                                 train_seed=t.seed))
     env_kwargs = report["table"]["tables"][0]["meta"]["env_kwargs"]
@@ -269,7 +270,8 @@ def test_ray_evaluation_equals_local_evaluation_record_for_record(sweep_2x2):
     env_kwargs = {"human_num": 5, "time_limit": 8.0}
     seeds = crowdnav_env.benchmark_seeds("val")[:30]  # two chunks of the runner (25 + 5)
     done = []
-    on_ray = [r for e in evaluate_specs(specs, env_kwargs, seeds, backend="ray", progress=done.append) for r in e.records]
+    on_ray = [r for e in evaluate_specs(specs, env_kwargs, seeds, backend="ray", progress=done.append)
+              for r in e.records]
     local = [r for e in evaluate_specs(specs, env_kwargs, seeds, workers=1) for r in e.records]
     assert sorted(done) == [5, 5, 25, 25]
     strip = [{k: v for k, v in r.items() if k != "decision_ms_batched"} for r in on_ray]

@@ -37,7 +37,8 @@ ARGS = [
 ]
 RUN_TIMEOUT_S = 240
 # Fields of an episode row that do not depend on wall time.
-STABLE = ("phase", "episode", "seed", "epsilon", "event", "steps", "return_t0", "avg_return", "kept", "value_loss", "motion_loss")
+STABLE = ("phase", "episode", "seed", "epsilon", "event", "steps", "return_t0", "avg_return", "kept", "value_loss",
+          "motion_loss")
 
 
 def _cmd(out: Path) -> list[str]:
@@ -69,7 +70,8 @@ def _checkpoint_state(out: Path) -> dict | None:
 def _kill_after_first_rl_checkpoint(out: Path) -> tuple[dict, int]:
     """Start a run, SIGKILL it once a checkpoint in the RL stage exists; returns the last
     checkpoint's state and the number of RL episode rows logged when it died."""
-    proc = subprocess.Popen(_cmd(out), env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(_cmd(out), env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
     try:
         t0 = time.monotonic()
         while True:
@@ -77,7 +79,8 @@ def _kill_after_first_rl_checkpoint(out: Path) -> tuple[dict, int]:
             if st is not None and st["stage"] == "rl" and st["rl_episodes"] >= CHECKPOINT_INTERVAL:
                 break
             if proc.poll() is not None:
-                pytest.fail(f"the run ended (rc {proc.returncode}) before it could be killed: {proc.stderr.read().decode()[-2000:]}")
+                pytest.fail(f"the run ended (rc {proc.returncode}) before it could be killed: "
+                            f"{proc.stderr.read().decode()[-2000:]}")
             assert time.monotonic() - t0 < RUN_TIMEOUT_S, "no RL checkpoint appeared"
             time.sleep(0.02)
         os.kill(proc.pid, signal.SIGKILL)

@@ -154,7 +154,8 @@ def test_graph_init_normal_redraws_only_the_relation_weights(method):
                        progress=False)
 
     default, normal, again = trainer("xavier"), trainer("normal"), trainer("normal")
-    nets = lambda t: [n for n in (t.value_net, t.motion_net) if n is not None]
+    def nets(t):
+        return [n for n in (t.value_net, t.motion_net) if n is not None]
     assert len(nets(normal)) == (2 if method.startswith("mp-rgl") else 1)
     for d, n, a in zip(nets(default), nets(normal), nets(again)):
         for p in (d.graph.w_a, *d.graph.w):
@@ -204,7 +205,8 @@ def test_tiny_run_writes_checkpoint_and_resume_equals_uninterrupted(tmp_path):
     assert resumed.state["rl_episodes"] == 6
     # same seed and settings: the interrupted + resumed run is the uninterrupted run
     assert losses(part / "episodes.csv") == losses(tmp_path / "full" / "episodes.csv")
-    for a, b in zip(resumed.policy.state_dict().values(), Trainer.load(tmp_path / "full", progress=False).policy.state_dict().values()):
+    for a, b in zip(resumed.policy.state_dict().values(),
+                    Trainer.load(tmp_path / "full", progress=False).policy.state_dict().values()):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     v = rows(part / "val.csv")
     assert [r["rl_episode"] for r in v] == ["0", "2", "4", "6"]
@@ -253,7 +255,8 @@ def test_two_runs_with_one_seed_give_the_same_first_losses(tmp_path):
         Trainer(cfg, tmp_path / name, progress=False).learn()
     la, lb = losses(tmp_path / "a" / "episodes.csv"), losses(tmp_path / "b" / "episodes.csv")
     assert la == lb and any(r[2] for r in la)
-    assert [r["value_loss"] for r in rows(tmp_path / "a" / "il.csv")] == [r["value_loss"] for r in rows(tmp_path / "b" / "il.csv")]
+    assert ([r["value_loss"] for r in rows(tmp_path / "a" / "il.csv")]
+            == [r["value_loss"] for r in rows(tmp_path / "b" / "il.csv")])
     Trainer(cfg.replace(seed=4), tmp_path / "c", progress=False).learn()
     assert losses(tmp_path / "c" / "episodes.csv") != la
 
@@ -271,13 +274,15 @@ def test_cli_runs_without_prompts(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- learning
 def test_imitation_learning_beats_a_random_policy():
-    cfg = TrainConfig(method="mp-rgl-onestep", seed=0, il_episodes=40, il_epochs=30, rl_episodes=0, val_episodes=0, num_envs=8)
+    cfg = TrainConfig(method="mp-rgl-onestep", seed=0, il_episodes=40, il_epochs=30, rl_episodes=0, val_episodes=0,
+                      num_envs=8)
     tr = Trainer(cfg, None, progress=False).learn()
     seeds = benchmark_seeds("val")[:20]
     il = evaluate(tr.policy, seeds, cfg.env, num_envs=20)
     rng = np.random.default_rng(0)
-    rand = summarize(run_episodes(make_envs(cfg.env, 20), seeds, lambda s, b: [int(a) for a in rng.integers(0, 81, len(s))],
-                                  keep_obs=False), cfg.env)
+    rand = summarize(run_episodes(make_envs(cfg.env, 20), seeds,
+                                  lambda s, b: [int(a) for a in rng.integers(0, 81, len(s))], keep_obs=False),
+                     cfg.env)
     assert il["success"] >= rand["success"] + 0.2
     assert il["avg_return"] > rand["avg_return"] + 0.05
 
@@ -381,7 +386,8 @@ def test_fused_update_equals_the_eager_one(tmp_path, method, value_frame):
     torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(torch.stack(ma), torch.stack(mb), rtol=1e-5, atol=1e-7)
     sa, sb = a.policy.state_dict(), b.policy.state_dict()
-    assert any(not torch.equal(x, y) for x, y in zip(sa.values(), Trainer(cfg, None, progress=False).policy.state_dict().values()))
+    assert any(not torch.equal(x, y)
+               for x, y in zip(sa.values(), Trainer(cfg, None, progress=False).policy.state_dict().values()))
     for k in sa:
         torch.testing.assert_close(sa[k], sb[k], rtol=1e-4, atol=1e-5)
     a.save(tmp_path / "p.safetensors")
@@ -400,8 +406,8 @@ def test_async_collection_is_seeded_and_its_first_round_equals_inline_collection
     logs = []
     for name, c in (("a", cfg), ("b", cfg), ("inline", cfg.replace(async_collection=False))):
         Trainer(c, tmp_path / name, progress=False).learn()
-        logs.append([(r["episode"], r["seed"], r["steps"], r["value_loss"]) for r in rows(tmp_path / name / "episodes.csv")
-                     if r["phase"] == "rl"])
+        logs.append([(r["episode"], r["seed"], r["steps"], r["value_loss"])
+                     for r in rows(tmp_path / name / "episodes.csv") if r["phase"] == "rl"])
     a, b, inline = logs
     assert a == b and len(a) == 6
     assert a[:2] == inline[:2]  # num_envs = 2: round 0

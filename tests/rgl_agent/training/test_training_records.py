@@ -7,11 +7,11 @@ from __future__ import annotations
 import csv
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import DATA
 
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.atomic import temporary_name
@@ -23,7 +23,6 @@ from rgl_agent.training.rollout import Episode
 from rgl_agent.training.run_folder import EPISODE_FIELDS, CSVLog, RunFolder
 from rgl_agent.training.trainer import EPISODE_FIELDS as TRAINER_EPISODE_FIELDS
 from rgl_agent.training.trainer import IL_FIELDS, VAL_FIELDS
-from conftest import DATA
 
 MAIN_CHECKPOINT = DATA / "run_stopped_mid_rl" / "last.pt"
 

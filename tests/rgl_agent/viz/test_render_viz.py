@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import runpy
 import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
+
+from conftest import REPO
 
 from crowdnav_env.kinematics import N_ACTIONS, N_HEADINGS, N_SPEEDS, heading_samples  # noqa: E402
 from crowdnav_env.render import Scene, SceneRenderer, require_matplotlib  # noqa: E402
@@ -30,7 +31,6 @@ from rgl_agent.viz import (  # noqa: E402
     value_heatmap,
 )
 from rgl_agent.viz.cli import main as render_main  # noqa: E402
-from conftest import REPO
 
 ROOT = REPO
 SIZE = 160
