@@ -72,7 +72,7 @@ def observations(human_num: int, n: int, seed: int = 0) -> list[dict[str, np.nda
 def load(name: str, human_num: int):
     cfg = crowdnav_env.CrowdNavConfig(human_num=human_num)
     space = make_observation_space(cfg, observation_slots(human_num, 1))
-    return rgl_agent.load_pretrained(name, seed=0, observation_space=space)
+    return rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0, observation_space=space)
 
 
 def alternate(fns: dict[str, Callable[[], Any]], calls: int, rounds: int) -> dict[str, list[float]]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
+import numpy as np
 import torch
 
 from .nets import MotionNetwork
@@ -53,6 +54,31 @@ class RobotKinematics:
         rest = robot[:, None, 4:8].expand(m, k, 4)
         return torch.cat([pos, vel, rest, theta[..., None]], dim=-1), vel
 
+    def step_numpy(self, robot: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` on float32 NumPy arrays (the single-observation search): the same
+        operations in the same order, so holonomic results equal the torch ones bit for bit
+        (unicycle: up to the last bit of cos / sin)."""
+        theta = robot[:, 8:9]  # (M, 1)
+        k = actions.shape[0]
+        if self.kinematics == "holonomic":
+            v_pref = robot[:, 7:8]
+            speed = np.sqrt(actions[:, 0] ** 2 + actions[:, 1] ** 2)[None, :]  # (1, K)
+            scale = np.where(speed > v_pref, v_pref / np.maximum(speed, np.float32(1e-12)), np.float32(1.0))
+            vel = actions[None, :, :] * scale[..., None]
+            new_theta = np.broadcast_to(theta, (robot.shape[0], k))
+        else:
+            new_theta = np.remainder(theta + actions[None, :, 1], np.float32(2.0 * math.pi))
+            speed = actions[None, :, 0]
+            vel = np.stack([speed * np.cos(new_theta), speed * np.sin(new_theta)], axis=-1)
+        m = vel.shape[0]
+        out = np.empty((m, k, robot.shape[1]), dtype=np.float32)
+        np.multiply(vel, self.time_step, out=out[..., 0:2])
+        out[..., 0:2] += robot[:, None, 0:2]
+        out[..., 2:4] = vel
+        out[..., 4:8] = robot[:, None, 4:8]
+        out[..., 8] = new_theta
+        return out, vel
+
 
 class TransitionModel(ABC):
     """Robot kinematics plus a model of the humans' next states.
@@ -75,6 +101,10 @@ class TransitionModel(ABC):
     def step_robot(self, robot: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """See :meth:`RobotKinematics.step`."""
         return self.robot.step(robot, actions)
+
+    def step_robot_numpy(self, robot: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`RobotKinematics.step_numpy`."""
+        return self.robot.step_numpy(robot, actions)
 
 
 class LinearModel(TransitionModel):

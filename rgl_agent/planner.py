@@ -31,7 +31,9 @@ from crowdnav_env.geometry import min_boundary_distance
 from crowdnav_env.reward import RewardFunction
 
 from .lean import lean_motion, lean_value, node_padding
+from .lean_numpy import numpy_motion, numpy_value
 from .models import LearnedModel, TransitionModel
+from .numpy_search import NumpySearch
 
 __all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
 
@@ -132,6 +134,8 @@ class Planner:
         self._calls = 0
         self._lean_for: tuple[object, object] | None = None  # the modules the lean evaluators were built for
         self._lean = (None, None)
+        self._numpy_for: tuple[object, object] | None = None  # the modules the NumPy search was built for
+        self._numpy: NumpySearch | None = None
 
     @property
     def n_actions(self) -> int:
@@ -203,6 +207,31 @@ class Planner:
             self._lean = (lean_value(self.value_net), lean_motion(motion_net))
             self._lean_for = key
         return self._lean
+
+    def _numpy_search(self) -> NumpySearch | None:
+        """The NumPy single-observation search for the current modules, or None where
+        :mod:`rgl_agent.lean_numpy` has no kernel for them (rebuilt when a module changes)."""
+        motion_net = self.model.network if isinstance(self.model, LearnedModel) else None
+        if self._numpy_for is None or self._numpy_for[0] is not self.value_net or self._numpy_for[1] is not motion_net:
+            value, motion = numpy_value(self.value_net), numpy_motion(motion_net)
+            self._numpy = None
+            if value is not None and motion is not None:
+                self._numpy = NumpySearch(value, motion, self.model.robot, self.reward_fn, self.actions.numpy(),
+                                          self.gamma_step, self.mask_terminal, self.chunk_graphs)
+            self._numpy_for = (self.value_net, motion_net)
+        return self._numpy
+
+    def _plan_numpy(self, search: NumpySearch, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                    d: int, w: int) -> PlanResult:
+        """One observation (B = 1, CPU) through :class:`~rgl_agent.numpy_search.NumpySearch`."""
+        search.mask_terminal = self.mask_terminal
+        action, score, planned, path_a, path_h, calls = search.plan(
+            robot[0].detach().numpy(), humans[0].detach().numpy(), mask[0].detach().numpy(), d, w)
+        self._calls = calls
+        return PlanResult(
+            torch.tensor([action]), torch.from_numpy(score[None].copy()), torch.from_numpy(planned[None].copy()),
+            torch.from_numpy(np.asarray(path_a, dtype=np.int64)[None]), torch.from_numpy(path_h[None].copy()), calls,
+        )
 
     def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
         """:meth:`expand` through the lean kernels; call under ``torch.inference_mode()``."""
@@ -325,6 +354,10 @@ class Planner:
             raise TypeError(f"reference must be True or False, got {reference!r}")
         if reference:
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
+        if robot.shape[0] == 1 and robot.device.type == "cpu":
+            search = self._numpy_search()
+            if search is not None:
+                return self._plan_numpy(search, robot.float(), humans.float(), mask.float(), d, w)
         with torch.inference_mode():
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean)
 

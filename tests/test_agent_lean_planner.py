@@ -26,7 +26,7 @@ def recorded_states() -> dict[str, np.ndarray]:
     shipped methods, stacked into one batch."""
     obs_list = []
     for name in PRETRAINED_NAMES:
-        policy = rgl_agent.load_pretrained(name, seed=0)
+        policy = rgl_agent.load_pretrained(name, seed=None if name == "orca" else 0)
         action_type = "continuous" if name == "orca" else "discrete"
         env = gym.make("CrowdCircle-v0", action_type=action_type)
         for seed in EPISODE_SEEDS:

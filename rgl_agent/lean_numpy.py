@@ -1,0 +1,255 @@
+"""NumPy float32 kernels of MP-RGL's f_V and f_P for one observation's search tree.
+
+A single decision of MP-RGL-Multistep evaluates 243 successor states with 5 humans. At that size
+torch's per-op dispatch (5-10 us) costs more than the arithmetic, while a NumPy ufunc or a small
+BLAS product costs 1-3 us. These kernels compute the same function as the modules' own
+``forward`` (:mod:`rgl_agent.nets`) on NumPy views of the modules' parameters, for the shape one
+observation's search produces: M nodes, each with K robot states that share the node's N humans
+(K candidate successors for f_V; the w selected children of a parent for f_P).
+
+Three things make them cheap besides NumPy's lower per-op cost:
+
+- only real humans are passed (the caller drops padded slots; a masked softmax over real columns
+  equals the plain softmax over the real humans), so there is no mask arithmetic;
+- of the relation matrix A = row-softmax(X W_a X^T), X = [x_r; X_h], only the robot's row and
+  column depend on the robot state. A human row i is [l_i0(k), L_hh[i, :]] with L_hh shared by
+  the node's K states, so its softmax is written as exp(L_hh[i] - max_i) (once per node) times a
+  per-state factor: A_ij(k) = g_ik B_ij and every product A_h H over the human columns becomes
+  one shared product B H scaled per state;
+- the tiny axes (N + 1 <= 21 nodes) are kept out of the innermost position wherever a reduction
+  runs over them (NumPy reduces a short innermost axis slowly), e.g. the logits of the robot row
+  are held as (M, N, K).
+
+The arithmetic is float32 throughout, in another order than torch's, so values agree with the
+modules to float32 rounding (about 1e-6), not bit for bit.
+
+Parameters are read through NumPy views that share the tensors' memory: in-place updates
+(optimiser steps, ``load_state_dict``) are seen without a copy. A view is rebuilt when a
+parameter's storage moves (``param.data = ...``, as the fused trainer does):
+:meth:`NumpyKernel.refresh` compares the parameters' data pointers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from .lean import mlp_layers
+from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
+
+__all__ = ["NumpyKernel", "NumpyMLP", "NumpyMPRGLValue", "NumpyMotion", "numpy_motion", "numpy_value"]
+
+_NEG_INF = np.float32(-np.inf)
+
+
+class NumpyMLP:
+    """An :func:`~rgl_agent.nets.mlp` on NumPy rows: ``x @ W^T + b`` and an in-place ReLU per layer.
+
+    ``bind()`` (re)reads the NumPy views of the layers' parameters; call it whenever the
+    parameters' storage may have moved (see :class:`NumpyKernel`)."""
+
+    __slots__ = ("layers", "linears")
+
+    def __init__(self, seq: nn.Sequential) -> None:
+        self.linears = mlp_layers(seq)
+        self.layers: list[tuple[np.ndarray, np.ndarray, bool]] = []
+        self.bind()
+
+    def bind(self) -> None:
+        self.layers = [(lin.weight.detach().numpy().T, lin.bias.detach().numpy(), relu) for lin, relu in self.linears]
+
+    def parameters(self) -> list[torch.Tensor]:
+        return [p for lin, _ in self.linears for p in (lin.weight, lin.bias)]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """x (..., in) -> (..., out); the leading axes are flattened into one matrix product."""
+        lead = x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])
+        for wt, b, relu in self.layers:
+            x = x @ wt
+            x += b
+            if relu:
+                np.maximum(x, 0.0, out=x)
+        return x.reshape(*lead, x.shape[-1])
+
+
+def _check_cpu_float32(module: nn.Module) -> bool:
+    return all(p.device.type == "cpu" and p.dtype == torch.float32 for p in module.parameters())
+
+
+class _Graph:
+    """The parts of a two-layer :class:`~rgl_agent.nets.RelationalGraph` shared by f_V and f_P."""
+
+    __slots__ = ("f_h", "f_r", "graph", "w0", "w1", "wa")
+
+    def __init__(self, graph: RelationalGraph) -> None:
+        if graph.num_layers != 2:
+            raise ValueError(f"the NumPy relational graph has 2 layers, got {graph.num_layers}")
+        self.graph = graph
+        self.f_r, self.f_h = NumpyMLP(graph.f_r), NumpyMLP(graph.f_h)
+        self.bind()
+
+    def bind(self) -> None:
+        self.f_r.bind()
+        self.f_h.bind()
+        g = self.graph
+        self.wa, self.w0, self.w1 = (p.detach().numpy() for p in (g.w_a, g.w[0], g.w[1]))
+
+    def parameters(self) -> list[torch.Tensor]:
+        g = self.graph
+        return self.f_r.parameters() + self.f_h.parameters() + [g.w_a, g.w[0], g.w[1]]
+
+    def layer1(self, robot: np.ndarray, humans: np.ndarray):
+        """Embeddings, relation matrix and first GCN layer of M nodes with K robot states each.
+
+        robot (M, K, 9), humans (M, N, 5), all humans real. Returns
+
+        - xr (M, K, D), xh (M, N, D): the node features;
+        - the robot's row of A: a00 (M, K, 1) and a0h (M, N, K, 1) (column j = human j);
+        - the human rows of A in factored form: ai0 (M, N, K, 1) = A_i0(k), g (M, N, K, 1) and
+          b (M, N, N) with A_ij(k) = g_ik b_ij for the human columns j;
+        - h0 (M, K, D), hh (M, N, K, D): H1 = relu(A X W(0)) + X, robot row and human rows.
+        """
+        m, k, _ = robot.shape
+        n = humans.shape[1]
+        xr = self.f_r(robot)  # (M, K, D)
+        xh = self.f_h(humans)  # (M, N, D)
+        xra = xr @ self.wa  # (M, K, D): x_r W_a
+        pha = xh @ self.wa  # (M, N, D): x_h W_a
+        xrt = xr.transpose(0, 2, 1)  # (M, D, K)
+        l00 = np.einsum("mkd,mkd->mk", xra, xr)[:, None, :]  # (M, 1, K): x_r W_a x_r
+        l0h = xh @ xra.transpose(0, 2, 1)  # (M, N, K): x_r W_a x_h
+        lh0 = pha @ xrt  # (M, N, K): x_h W_a x_r
+        lhh = pha @ xh.transpose(0, 2, 1)  # (M, N, N): x_h W_a x_h, shared by the K states
+        # robot row: softmax over [l00, l0h] along the node axis (axis 1 here)
+        top = np.maximum(l00, l0h.max(axis=1, keepdims=True, initial=_NEG_INF))
+        e00 = np.exp(l00 - top)
+        e0h = np.exp(l0h - top)
+        s = e0h.sum(axis=1, keepdims=True)
+        s += e00
+        a00 = (e00 / s).transpose(0, 2, 1)  # (M, K, 1)
+        a0h = (e0h / s)[..., None]  # (M, N, K, 1)
+        # human rows: [l_i0(k), lhh[i, :]]; exp(lhh - its row max) once per node
+        hmax = lhh.max(axis=2, keepdims=True, initial=_NEG_INF)  # (M, N, 1)
+        b = np.exp(lhh - hmax)  # (M, N, N)
+        sb = b.sum(axis=2, keepdims=True)  # (M, N, 1)
+        top_h = np.maximum(lh0, hmax)  # (M, N, K)
+        e0 = np.exp(lh0 - top_h)
+        c = np.exp(hmax - top_h)  # rescales the shared row to this state's max
+        den = sb * c
+        den += e0
+        ai0 = (e0 / den)[..., None]  # (M, N, K, 1)
+        g = (c / den)[..., None]  # (M, N, K, 1)
+        # layer 1: relu(A X W(0)) + X
+        pr = xr @ self.w0  # (M, K, D)
+        ph = xh @ self.w0  # (M, N, D)
+        h0 = (a0h[..., 0].transpose(0, 2, 1) @ ph)  # (M, K, D): human columns of the robot row
+        h0 += a00 * pr
+        np.maximum(h0, 0.0, out=h0)
+        h0 += xr
+        q = (b @ ph)[:, :, None, :]  # (M, N, 1, D): shared B (X_h W(0))
+        hh = ai0 * pr[:, None, :, :]
+        hh += g * q  # (M, N, K, D)
+        np.maximum(hh, 0.0, out=hh)
+        hh += xh[:, :, None, :]
+        return xr, xh, a00, a0h, ai0, g, b, h0, hh, (m, k, n)
+
+
+class NumpyKernel:
+    """Base of the NumPy evaluators: holds the module, rebinds the views when storage moves."""
+
+    __slots__ = ("_ptrs", "_params", "module")
+
+    def __init__(self, module: nn.Module, params: list[torch.Tensor]) -> None:
+        self.module = module
+        self._params = params
+        self._ptrs = self._pointers()
+
+    def _pointers(self) -> tuple[int, ...]:
+        return tuple(p.data_ptr() for p in self._params)
+
+    def refresh(self) -> None:
+        """Rebind the NumPy views if any parameter's storage moved since the last bind."""
+        ptrs = self._pointers()
+        if ptrs != self._ptrs:
+            self._bind()
+            self._ptrs = ptrs
+
+    def _bind(self) -> None:
+        raise NotImplementedError
+
+
+class NumpyMPRGLValue(NumpyKernel):
+    """MP-RGL's f_V (:class:`~rgl_agent.nets.MPRGLValueNetwork`) on M nodes x K robot states."""
+
+    __slots__ = ("graph", "head")
+
+    def __init__(self, net: MPRGLValueNetwork) -> None:
+        self.graph = _Graph(net.graph)
+        self.head = NumpyMLP(net.head)
+        super().__init__(net, self.graph.parameters() + self.head.parameters())
+
+    def _bind(self) -> None:
+        self.graph.bind()
+        self.head.bind()
+
+    def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K)."""
+        g = self.graph
+        _, _, a00, a0h, _, _, _, h0, hh, _ = g.layer1(robot, humans)
+        # layer 2, robot row only: relu(A[0] H1 W(1)) + H1[0]
+        agg = (a0h * hh).sum(axis=1)  # (M, K, D)
+        agg += a00 * h0
+        r = agg @ g.w1
+        np.maximum(r, 0.0, out=r)
+        r += h0
+        return self.head(r)[..., 0]
+
+
+class NumpyMotion(NumpyKernel):
+    """MP-RGL's f_P (:class:`~rgl_agent.nets.MotionNetwork`) for K robot states per node that
+    share the node's humans (the w children of a search node)."""
+
+    __slots__ = ("graph", "head")
+
+    def __init__(self, net: MotionNetwork) -> None:
+        self.graph = _Graph(net.graph)
+        self.head = NumpyMLP(net.head)
+        super().__init__(net, self.graph.parameters() + self.head.parameters())
+
+    def _bind(self) -> None:
+        self.graph.bind()
+        self.head.bind()
+
+    def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> the humans' next states
+        (M, K, N, 5) predicted from each of the K robot states."""
+        g = self.graph
+        _, _, _, _, ai0, gi, b, h0, hh, (m, k, n) = g.layer1(robot, humans)
+        if n == 0:
+            return np.empty((m, k, 0, humans.shape[-1]), dtype=np.float32)
+        # layer 2, human rows: A_i0(k) H1_0(k) + g_ik sum_j b_ij H1_j(k)
+        z = (b @ hh.reshape(m, n, k * hh.shape[-1])).reshape(hh.shape)  # (M, N, K, D)
+        z *= gi
+        z += ai0 * h0[:, None, :, :]
+        h2 = z.reshape(-1, z.shape[-1]) @ g.w1
+        np.maximum(h2, 0.0, out=h2)
+        h2 = h2.reshape(hh.shape)
+        h2 += hh
+        return self.head(h2).transpose(0, 2, 1, 3)  # (M, K, N, 5)
+
+
+def numpy_value(net: nn.Module) -> NumpyMPRGLValue | None:
+    """The NumPy evaluator of a value network, or None when there is none for its type or its
+    parameters are not float32 on the CPU."""
+    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2 and _check_cpu_float32(net):
+        return NumpyMPRGLValue(net)
+    return None
+
+
+def numpy_motion(net: nn.Module | None) -> NumpyMotion | None:
+    """The NumPy evaluator of a motion network, or None (see :func:`numpy_value`)."""
+    if type(net) is MotionNetwork and net.graph.num_layers == 2 and _check_cpu_float32(net):
+        return NumpyMotion(net)
+    return None

@@ -1,0 +1,186 @@
+"""The planner's d-step search for one observation, in NumPy float32 (MP-RGL's networks).
+
+The same search as :class:`rgl_agent.planner.Planner` (see its module docstring for the
+equations), laid out for one observation, where every tensor op would cost more than its
+arithmetic:
+
+- padded human slots are dropped once (they change no value, no prediction of a real human and
+  no reward), so the kernels of :mod:`rgl_agent.lean_numpy` never mask;
+- the w children of a search node share the node's predicted humans, so their own predictions
+  (f_P from each child's robot state) are one kernel call over (parent, w children) that embeds
+  those humans once;
+- the rewards' closest-approach geometry is laid out (M, N, K) so that the min over the humans
+  runs over a leading axis.
+
+It makes the same network calls as the planner's other paths (one motion call and the chunked
+value calls per level), so ``forward_calls`` is the same number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_env.geometry import min_boundary_distance
+from crowdnav_env.reward import RewardFunction
+
+from .lean_numpy import NumpyMotion, NumpyMPRGLValue
+from .models import RobotKinematics
+
+__all__ = ["NumpyExpansion", "NumpySearch"]
+
+
+@dataclass
+class NumpyExpansion:
+    """One-step look-ahead of M nodes over K actions (NumPy; see :class:`rgl_agent.planner.Expansion`).
+
+    reward, values, score (M, K) float32; done (M, K) bool; next_robot (M, K, 9)."""
+
+    reward: np.ndarray
+    done: np.ndarray
+    values: np.ndarray
+    score: np.ndarray
+    next_robot: np.ndarray
+
+
+class NumpySearch:
+    """d-step search of one observation with the NumPy kernels of f_V and f_P.
+
+    value, motion: the kernels (parameters read at each :meth:`plan`); kinematics, reward_fn,
+    actions (K, 2), gamma_step, mask_terminal, chunk_graphs: as the owning
+    :class:`~rgl_agent.planner.Planner`'s."""
+
+    def __init__(self, value: NumpyMPRGLValue, motion: NumpyMotion, kinematics: RobotKinematics,
+                 reward_fn: RewardFunction, actions: np.ndarray, gamma_step: float, mask_terminal: bool,
+                 chunk_graphs: int) -> None:
+        self.value, self.motion = value, motion
+        self.kinematics = kinematics
+        self.reward_fn = reward_fn
+        self.actions = np.ascontiguousarray(actions, dtype=np.float32)
+        self.gamma_step = float(gamma_step)
+        self.mask_terminal = mask_terminal
+        self.chunk_graphs = int(chunk_graphs)
+        self.calls = 0
+
+    # ------------------------------------------------------------------ one step
+    def _values(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """V of robot (M, K, 9) sharing humans (M, N, 5) per node, chunked by node as the planner."""
+        m, k = robot.shape[:2]
+        step = max(1, self.chunk_graphs // max(k, 1))
+        if m <= step:
+            self.calls += 1
+            return self.value(robot, humans)
+        parts = []
+        for i in range(0, m, step):
+            self.calls += 1
+            parts.append(self.value(robot[i : i + step], humans[i : i + step]))
+        return np.concatenate(parts, axis=0)
+
+    def _predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """Next humans (M, K, N, 5) of K robot states per node sharing the node's humans (M, N, 5)."""
+        self.calls += 1
+        return self.motion(robot, humans)
+
+    def rewards(self, robot: np.ndarray, humans: np.ndarray, next_humans: np.ndarray,
+                vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """R_hat (M, K) float32 and the predicted terminal flags (M, K) of M nodes: robot (M, 9),
+        humans (M, N, 5) at the node, next_humans (M, N, 5), vel (M, K, 2)."""
+        dt = self.kinematics.time_step
+        if humans.shape[1]:
+            d = min_boundary_distance(
+                robot[:, None, None, 0:2], vel[:, None, :, :], robot[:, None, None, 4],
+                humans[:, :, None, 0:2], next_humans[:, :, None, 2:4], humans[:, :, None, 4],
+                dt,
+            )  # (M, N, K)
+            min_dist = d.min(axis=1)
+        else:
+            min_dist = np.full(vel.shape[:2], np.inf, dtype=np.float32)
+        gap = robot[:, None, 0:2] + vel * dt - robot[:, None, 5:7]
+        reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
+        reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
+        return reward, (min_dist < 0.0) | reached
+
+    def expand(self, robot: np.ndarray, humans: np.ndarray, next_humans: np.ndarray) -> NumpyExpansion:
+        """One-step look-ahead of M nodes, robot (M, 9), humans (M, N, 5), given their predicted
+        humans (M, N, 5)."""
+        next_robot, vel = self.kinematics.step_numpy(robot, self.actions)
+        reward, done = self.rewards(robot, humans, next_humans, vel)
+        values = self._values(next_robot, next_humans)
+        score = reward + self.gamma_step * self._bootstrap(values, done)
+        return NumpyExpansion(reward, done, values, score, next_robot)
+
+    def _bootstrap(self, values: np.ndarray, done: np.ndarray) -> np.ndarray:
+        return np.where(done, np.float32(0.0), values) if self.mask_terminal else values
+
+    @staticmethod
+    def _top(score: np.ndarray, w: int) -> np.ndarray:
+        """Indices (M, w) of the w best scores per row, best first."""
+        return np.argsort(-score, axis=1, kind="stable")[:, :w]
+
+    # ------------------------------------------------------------------ search
+    def _value_d(self, e: NumpyExpansion, next_humans: np.ndarray, top: np.ndarray, d: int, w: int):
+        """V^d of the children ``top`` (M, w) of M expanded nodes whose predicted humans are
+        ``next_humans`` (M, N, 5). Returns V^d (M * w,), the predicted humans (M * w, d - 1, N, 5)
+        and the actions (M * w, d - 1) along each child's best continuation."""
+        m = top.shape[0]
+        rows = np.arange(m)[:, None]
+        c_robot = e.next_robot[rows, top]  # (M, w, 9)
+        v1 = e.values[rows, top].reshape(-1)  # (M * w,)
+        n = next_humans.shape[1]
+        c_next = self._predict(c_robot, next_humans).reshape(m * w, n, -1)  # the children's predicted humans
+        c_humans = np.repeat(next_humans, w, axis=0)  # (M * w, N, 5): the humans at each child
+        c = self.expand(c_robot.reshape(m * w, -1), c_humans, c_next)
+        if d == 2:  # the max over the top-w one-step scores is the max over all of them
+            idx = c.score.argmax(axis=1)
+            best = c.score[np.arange(m * w), idx]
+            return v1 / d + (d - 1) / d * best, c_next[:, None], idx[:, None]
+        c_top = self._top(c.score, w)  # (M * w, w)
+        vd, ph, pa = self._value_d(c, c_next, c_top, d - 1, w)
+        vd = vd.reshape(m * w, w)
+        crow = np.arange(m * w)[:, None]
+        q = c.reward[crow, c_top] + self.gamma_step * self._bootstrap(vd, c.done[crow, c_top])
+        j = q.argmax(axis=1)
+        cr = np.arange(m * w)
+        best = q[cr, j]
+        path_h = np.concatenate([c_next[:, None], ph.reshape(m * w, w, *ph.shape[1:])[cr, j]], axis=1)
+        path_a = np.concatenate([c_top[cr, j][:, None], pa.reshape(m * w, w, -1)[cr, j]], axis=1)
+        return v1 / d + (d - 1) / d * best, path_h, path_a
+
+    def plan(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, d: int, w: int):
+        """Search one observation: robot (9,), humans (N, 5), mask (N,) float32.
+
+        Returns (action, action_values (K,), planned_values (K,), plan_actions (d,),
+        predicted_humans (d, N, 5), forward calls): the fields of
+        :class:`~rgl_agent.planner.PlanResult` without the batch axis. Padded slots of
+        ``predicted_humans`` keep their observed rows, as f_P returns them."""
+        self.calls = 0
+        self.value.refresh()
+        self.motion.refresh()
+        real = mask > 0.5
+        all_real = bool(real.all())
+        h = (humans if all_real else humans[real])[None]  # (1, N_real, 5)
+        r = robot[None]  # (1, 9)
+        nh = self._predict(r[:, None, :], h)[:, 0]  # (1, N_real, 5)
+        e = self.expand(r, h, nh)
+        score = e.score[0]
+        if d == 1:
+            action = int(score.argmax())
+            planned = score
+            path_h, path_a = nh, np.array([action])
+        else:
+            top = self._top(e.score, w)  # (1, w)
+            vd, ph, pa = self._value_d(e, nh, top, d, w)
+            q = e.reward[0, top[0]] + self.gamma_step * self._bootstrap(vd, e.done[0, top[0]])
+            j = int(q.argmax())
+            action = int(top[0, j])
+            planned = np.full_like(score, np.nan)
+            planned[top[0]] = q
+            path_h = np.concatenate([nh, ph[j]], axis=0)  # (d, N_real, 5)
+            path_a = np.concatenate([[action], pa[j]])
+        if not all_real:
+            full = np.broadcast_to(humans, (path_h.shape[0], *humans.shape)).copy()
+            full[:, real] = path_h
+            path_h = full
+        return action, score, planned, path_a, path_h, self.calls
+
