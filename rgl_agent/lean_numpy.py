@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from .lean import mlp_layers
@@ -41,23 +42,33 @@ from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
 __all__ = ["NumpyKernel", "NumpyMLP", "NumpyMPRGLValue", "NumpyMotion", "numpy_motion", "numpy_value"]
 
 _NEG_INF = np.float32(-np.inf)
+#: Matrix products above this many multiply-adds (rows x in x out) go through torch: OpenBLAS
+#: (NumPy's BLAS) runs a product on several threads above 65536 x 4 of them.
+BLAS_THREAD_MNK = 65536 * 4
 
 
 class NumpyMLP:
     """An :func:`~rgl_agent.nets.mlp` on NumPy rows: ``x @ W^T + b`` and an in-place ReLU per layer.
 
-    ``bind()`` (re)reads the NumPy views of the layers' parameters; call it whenever the
-    parameters' storage may have moved (see :class:`NumpyKernel`)."""
+    A layer whose product exceeds :data:`BLAS_THREAD_MNK` multiply-adds runs as ``F.linear`` on
+    torch views of the same memory instead: NumPy's OpenBLAS would run it on every core whatever
+    ``torch.set_num_threads`` says (on a busy machine a thread pool that waits for a core costs
+    milliseconds), while torch's product follows torch's thread setting. ``bind()`` (re)reads the
+    views of the layers' parameters; call it whenever their storage may have moved (see
+    :class:`NumpyKernel`)."""
 
     __slots__ = ("layers", "linears")
 
     def __init__(self, seq: nn.Sequential) -> None:
         self.linears = mlp_layers(seq)
-        self.layers: list[tuple[np.ndarray, np.ndarray, bool]] = []
+        self.layers: list[tuple[np.ndarray, np.ndarray, bool, torch.Tensor, torch.Tensor]] = []
         self.bind()
 
     def bind(self) -> None:
-        self.layers = [(lin.weight.detach().numpy().T, lin.bias.detach().numpy(), relu) for lin, relu in self.linears]
+        self.layers = []
+        for lin, relu in self.linears:
+            w, b = lin.weight.detach(), lin.bias.detach()
+            self.layers.append((w.numpy().T, b.numpy(), relu, w, b))
 
     def parameters(self) -> list[torch.Tensor]:
         return [p for lin, _ in self.linears for p in (lin.weight, lin.bias)]
@@ -66,7 +77,13 @@ class NumpyMLP:
         """x (..., in) -> (..., out); the leading axes are flattened into one matrix product."""
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        for wt, b, relu in self.layers:
+        for wt, b, relu, w_t, b_t in self.layers:
+            if x.shape[0] * wt.size > BLAS_THREAD_MNK:
+                y = F.linear(torch.from_numpy(x), w_t, b_t)
+                if relu:
+                    y.relu_()
+                x = y.numpy()
+                continue
             x = x @ wt
             x += b
             if relu:
@@ -100,27 +117,23 @@ class _Graph:
         g = self.graph
         return self.f_r.parameters() + self.f_h.parameters() + [g.w_a, g.w[0], g.w[1]]
 
-    def layer1(self, robot: np.ndarray, humans: np.ndarray):
-        """Embeddings, relation matrix and first GCN layer of M nodes with K robot states each.
+    def relation(self, robot: np.ndarray, humans: np.ndarray):
+        """Embeddings and relation matrix of M nodes with K robot states each.
 
         robot (M, K, 9), humans (M, N, 5), all humans real. Returns
 
         - xr (M, K, D), xh (M, N, D): the node features;
-        - the robot's row of A: a00 (M, K, 1) and a0h (M, N, K, 1) (column j = human j);
-        - the human rows of A in factored form: ai0 (M, N, K, 1) = A_i0(k), g (M, N, K, 1) and
-          b (M, N, N) with A_ij(k) = g_ik b_ij for the human columns j;
-        - h0 (M, K, D), hh (M, N, K, D): H1 = relu(A X W(0)) + X, robot row and human rows.
+        - the robot's row of A: a00 (M, K, 1) and a0h (M, N, K) (entry j, k: column j + 1);
+        - the human rows of A in factored form: ai0 (M, N, K) = A_i0(k), and g (M, N, K),
+          b (M, N, N) with A_ij(k) = g_ik b_ij for the human columns j.
         """
-        m, k, _ = robot.shape
-        n = humans.shape[1]
         xr = self.f_r(robot)  # (M, K, D)
         xh = self.f_h(humans)  # (M, N, D)
         xra = xr @ self.wa  # (M, K, D): x_r W_a
         pha = xh @ self.wa  # (M, N, D): x_h W_a
-        xrt = xr.transpose(0, 2, 1)  # (M, D, K)
         l00 = np.einsum("mkd,mkd->mk", xra, xr)[:, None, :]  # (M, 1, K): x_r W_a x_r
         l0h = xh @ xra.transpose(0, 2, 1)  # (M, N, K): x_r W_a x_h
-        lh0 = pha @ xrt  # (M, N, K): x_h W_a x_r
+        lh0 = pha @ xr.transpose(0, 2, 1)  # (M, N, K): x_h W_a x_r
         lhh = pha @ xh.transpose(0, 2, 1)  # (M, N, N): x_h W_a x_h, shared by the K states
         # robot row: softmax over [l00, l0h] along the node axis (axis 1 here)
         top = np.maximum(l00, l0h.max(axis=1, keepdims=True, initial=_NEG_INF))
@@ -129,7 +142,7 @@ class _Graph:
         s = e0h.sum(axis=1, keepdims=True)
         s += e00
         a00 = (e00 / s).transpose(0, 2, 1)  # (M, K, 1)
-        a0h = (e0h / s)[..., None]  # (M, N, K, 1)
+        a0h = e0h / s  # (M, N, K)
         # human rows: [l_i0(k), lhh[i, :]]; exp(lhh - its row max) once per node
         hmax = lhh.max(axis=2, keepdims=True, initial=_NEG_INF)  # (M, N, 1)
         b = np.exp(lhh - hmax)  # (M, N, N)
@@ -139,21 +152,7 @@ class _Graph:
         c = np.exp(hmax - top_h)  # rescales the shared row to this state's max
         den = sb * c
         den += e0
-        ai0 = (e0 / den)[..., None]  # (M, N, K, 1)
-        g = (c / den)[..., None]  # (M, N, K, 1)
-        # layer 1: relu(A X W(0)) + X
-        pr = xr @ self.w0  # (M, K, D)
-        ph = xh @ self.w0  # (M, N, D)
-        h0 = (a0h[..., 0].transpose(0, 2, 1) @ ph)  # (M, K, D): human columns of the robot row
-        h0 += a00 * pr
-        np.maximum(h0, 0.0, out=h0)
-        h0 += xr
-        q = (b @ ph)[:, :, None, :]  # (M, N, 1, D): shared B (X_h W(0))
-        hh = ai0 * pr[:, None, :, :]
-        hh += g * q  # (M, N, K, D)
-        np.maximum(hh, 0.0, out=hh)
-        hh += xh[:, :, None, :]
-        return xr, xh, a00, a0h, ai0, g, b, h0, hh, (m, k, n)
+        return xr, xh, a00, a0h, e0 / den, c / den, b
 
 
 class NumpyKernel:
@@ -195,11 +194,28 @@ class NumpyMPRGLValue(NumpyKernel):
         self.head.bind()
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K)."""
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K).
+
+        Only the robot row of the last layer is needed: relu(A[0] H1 W(1)) + H1[0] with
+        H1 = relu(A X W(0)) + X. Its human part sum_i A_0i H1_i is computed without H1's human
+        rows: A_0i >= 0 moves inside the ReLU, A_0i relu(A_i0 p_r + g_i q_i) = relu(alpha_i p_r
+        + beta_i q_i), and sum_i A_0i x_h,i is one product."""
         g = self.graph
-        _, _, a00, a0h, _, _, _, h0, hh, _ = g.layer1(robot, humans)
-        # layer 2, robot row only: relu(A[0] H1 W(1)) + H1[0]
-        agg = (a0h * hh).sum(axis=1)  # (M, K, D)
+        xr, xh, a00, a0h, ai0, gi, b = g.relation(robot, humans)
+        d = xr.shape[-1]
+        pr = xr @ g.w0  # (M, K, D): x_r W(0)
+        ph = xh @ g.w0  # (M, N, D): X_h W(0)
+        both = a0h.transpose(0, 2, 1) @ np.concatenate([ph, xh], axis=2)  # (M, K, 2D)
+        h0 = both[..., :d]
+        h0 += a00 * pr
+        np.maximum(h0, 0.0, out=h0)
+        h0 += xr  # H1[0] (M, K, D)
+        q = (b @ ph)[:, :, None, :]  # (M, N, 1, D): sum_j b_ij x_h,j W(0)
+        z = (a0h * ai0)[..., None] * pr[:, None, :, :]
+        z += (a0h * gi)[..., None] * q  # (M, N, K, D)
+        np.maximum(z, 0.0, out=z)
+        agg = z.sum(axis=1)  # (M, K, D)
+        agg += both[..., d:]
         agg += a00 * h0
         r = agg @ g.w1
         np.maximum(r, 0.0, out=r)
@@ -226,9 +242,23 @@ class NumpyMotion(NumpyKernel):
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> the humans' next states
         (M, K, N, 5) predicted from each of the K robot states."""
         g = self.graph
-        _, _, _, _, ai0, gi, b, h0, hh, (m, k, n) = g.layer1(robot, humans)
+        m, k, _ = robot.shape
+        n = humans.shape[1]
         if n == 0:
             return np.empty((m, k, 0, humans.shape[-1]), dtype=np.float32)
+        xr, xh, a00, a0h, ai0, gi, b = g.relation(robot, humans)
+        ai0, gi = ai0[..., None], gi[..., None]  # (M, N, K, 1)
+        # layer 1, all rows: relu(A X W(0)) + X
+        pr = xr @ g.w0
+        ph = xh @ g.w0
+        h0 = a0h.transpose(0, 2, 1) @ ph
+        h0 += a00 * pr
+        np.maximum(h0, 0.0, out=h0)
+        h0 += xr  # (M, K, D)
+        hh = ai0 * pr[:, None, :, :]
+        hh += gi * (b @ ph)[:, :, None, :]
+        np.maximum(hh, 0.0, out=hh)
+        hh += xh[:, :, None, :]  # (M, N, K, D)
         # layer 2, human rows: A_i0(k) H1_0(k) + g_ik sum_j b_ij H1_j(k)
         z = (b @ hh.reshape(m, n, k * hh.shape[-1])).reshape(hh.shape)  # (M, N, K, D)
         z *= gi
