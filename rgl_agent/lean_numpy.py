@@ -91,6 +91,17 @@ class NumpyMLP:
         return x.reshape(*lead, x.shape[-1])
 
 
+def _matmul(x: np.ndarray, w: np.ndarray, w_t: torch.Tensor) -> np.ndarray:
+    """x (..., D) @ w (D, D') as one matrix product, through torch (``w_t``, the same memory)
+    above :data:`BLAS_THREAD_MNK`."""
+    rows = x.reshape(-1, x.shape[-1])
+    if x.size * w.shape[1] > BLAS_THREAD_MNK:
+        out = torch.mm(torch.from_numpy(rows), w_t).numpy()
+    else:
+        out = rows @ w
+    return out.reshape(*x.shape[:-1], w.shape[1])
+
+
 def _check_cpu_float32(module: nn.Module) -> bool:
     return all(p.device.type == "cpu" and p.dtype == torch.float32 for p in module.parameters())
 
@@ -98,7 +109,7 @@ def _check_cpu_float32(module: nn.Module) -> bool:
 class _Graph:
     """The parts of a two-layer :class:`~rgl_agent.nets.RelationalGraph` shared by f_V and f_P."""
 
-    __slots__ = ("f_h", "f_r", "graph", "w0", "w1", "wa")
+    __slots__ = ("f_h", "f_r", "graph", "t0", "t1", "ta", "w0", "w1", "wa")
 
     def __init__(self, graph: RelationalGraph) -> None:
         if graph.num_layers != 2:
@@ -111,7 +122,17 @@ class _Graph:
         self.f_r.bind()
         self.f_h.bind()
         g = self.graph
-        self.wa, self.w0, self.w1 = (p.detach().numpy() for p in (g.w_a, g.w[0], g.w[1]))
+        self.ta, self.t0, self.t1 = (p.detach() for p in (g.w_a, g.w[0], g.w[1]))
+        self.wa, self.w0, self.w1 = (t.numpy() for t in (self.ta, self.t0, self.t1))
+
+    def wa_(self, x: np.ndarray) -> np.ndarray:
+        return _matmul(x, self.wa, self.ta)
+
+    def w0_(self, x: np.ndarray) -> np.ndarray:
+        return _matmul(x, self.w0, self.t0)
+
+    def w1_(self, x: np.ndarray) -> np.ndarray:
+        return _matmul(x, self.w1, self.t1)
 
     def parameters(self) -> list[torch.Tensor]:
         g = self.graph
@@ -129,8 +150,8 @@ class _Graph:
         """
         xr = self.f_r(robot)  # (M, K, D)
         xh = self.f_h(humans)  # (M, N, D)
-        xra = xr @ self.wa  # (M, K, D): x_r W_a
-        pha = xh @ self.wa  # (M, N, D): x_h W_a
+        xra = self.wa_(xr)  # (M, K, D): x_r W_a
+        pha = self.wa_(xh)  # (M, N, D): x_h W_a
         l00 = np.einsum("mkd,mkd->mk", xra, xr)[:, None, :]  # (M, 1, K): x_r W_a x_r
         l0h = xh @ xra.transpose(0, 2, 1)  # (M, N, K): x_r W_a x_h
         lh0 = pha @ xr.transpose(0, 2, 1)  # (M, N, K): x_h W_a x_r
@@ -158,22 +179,28 @@ class _Graph:
 class NumpyKernel:
     """Base of the NumPy evaluators: holds the module, rebinds the views when storage moves."""
 
-    __slots__ = ("_ptrs", "_params", "module")
+    __slots__ = ("_ptrs", "_params", "module", "usable")
 
     def __init__(self, module: nn.Module, params: list[torch.Tensor]) -> None:
         self.module = module
         self._params = params
         self._ptrs = self._pointers()
+        self.usable = True
 
     def _pointers(self) -> tuple[int, ...]:
         return tuple(p.data_ptr() for p in self._params)
 
-    def refresh(self) -> None:
-        """Rebind the NumPy views if any parameter's storage moved since the last bind."""
+    def refresh(self) -> bool:
+        """Rebind the NumPy views if any parameter's storage moved since the last bind (an
+        optimiser's ``param.data = ...``, ``module.to(...)``). Returns whether the kernel can
+        run: False once a parameter is no longer float32 on the CPU."""
         ptrs = self._pointers()
         if ptrs != self._ptrs:
-            self._bind()
             self._ptrs = ptrs
+            self.usable = all(p.device.type == "cpu" and p.dtype == torch.float32 for p in self._params)
+            if self.usable:
+                self._bind()
+        return self.usable
 
     def _bind(self) -> None:
         raise NotImplementedError
@@ -203,8 +230,8 @@ class NumpyMPRGLValue(NumpyKernel):
         g = self.graph
         xr, xh, a00, a0h, ai0, gi, b = g.relation(robot, humans)
         d = xr.shape[-1]
-        pr = xr @ g.w0  # (M, K, D): x_r W(0)
-        ph = xh @ g.w0  # (M, N, D): X_h W(0)
+        pr = g.w0_(xr)  # (M, K, D): x_r W(0)
+        ph = g.w0_(xh)  # (M, N, D): X_h W(0)
         both = a0h.transpose(0, 2, 1) @ np.concatenate([ph, xh], axis=2)  # (M, K, 2D)
         h0 = both[..., :d]
         h0 += a00 * pr
@@ -217,7 +244,7 @@ class NumpyMPRGLValue(NumpyKernel):
         agg = z.sum(axis=1)  # (M, K, D)
         agg += both[..., d:]
         agg += a00 * h0
-        r = agg @ g.w1
+        r = g.w1_(agg)
         np.maximum(r, 0.0, out=r)
         r += h0
         return self.head(r)[..., 0]
@@ -225,7 +252,10 @@ class NumpyMPRGLValue(NumpyKernel):
 
 class NumpyMotion(NumpyKernel):
     """MP-RGL's f_P (:class:`~rgl_agent.nets.MotionNetwork`) for K robot states per node that
-    share the node's humans (the w children of a search node)."""
+    share the node's humans (the w children of a search node).
+
+    K is small here (1 at the root, w below), so the graphs are evaluated whole, (M K) relation
+    matrices of (N + 1) x (N + 1): fewer NumPy calls than the factored form of f_V, where K = 81."""
 
     __slots__ = ("graph", "head")
 
@@ -246,28 +276,23 @@ class NumpyMotion(NumpyKernel):
         n = humans.shape[1]
         if n == 0:
             return np.empty((m, k, 0, humans.shape[-1]), dtype=np.float32)
-        xr, xh, a00, a0h, ai0, gi, b = g.relation(robot, humans)
-        ai0, gi = ai0[..., None], gi[..., None]  # (M, N, K, 1)
-        # layer 1, all rows: relu(A X W(0)) + X
-        pr = xr @ g.w0
-        ph = xh @ g.w0
-        h0 = a0h.transpose(0, 2, 1) @ ph
-        h0 += a00 * pr
-        np.maximum(h0, 0.0, out=h0)
-        h0 += xr  # (M, K, D)
-        hh = ai0 * pr[:, None, :, :]
-        hh += gi * (b @ ph)[:, :, None, :]
-        np.maximum(hh, 0.0, out=hh)
-        hh += xh[:, :, None, :]  # (M, N, K, D)
-        # layer 2, human rows: A_i0(k) H1_0(k) + g_ik sum_j b_ij H1_j(k)
-        z = (b @ hh.reshape(m, n, k * hh.shape[-1])).reshape(hh.shape)  # (M, N, K, D)
-        z *= gi
-        z += ai0 * h0[:, None, :, :]
-        h2 = z.reshape(-1, z.shape[-1]) @ g.w1
+        xr = g.f_r(robot)  # (M, K, D)
+        xh = g.f_h(humans)  # (M, N, D)
+        x = np.empty((m, k, n + 1, xr.shape[-1]), dtype=np.float32)  # X of each of the M * K graphs
+        x[:, :, 0] = xr
+        x[:, :, 1:] = xh[:, None]
+        x = x.reshape(m * k, n + 1, -1)
+        a = g.wa_(x) @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
+        a -= a.max(axis=2, keepdims=True)
+        np.exp(a, out=a)
+        a /= a.sum(axis=2, keepdims=True)
+        h1 = a @ g.w0_(x)
+        np.maximum(h1, 0.0, out=h1)
+        h1 += x  # H1 (MK, N + 1, D)
+        h2 = a[:, 1:] @ g.w1_(h1)  # the last layer's human rows only
         np.maximum(h2, 0.0, out=h2)
-        h2 = h2.reshape(hh.shape)
-        h2 += hh
-        return self.head(h2).transpose(0, 2, 1, 3)  # (M, K, N, 5)
+        h2 += h1[:, 1:]
+        return self.head(h2).reshape(m, k, n, -1)
 
 
 def numpy_value(net: nn.Module) -> NumpyMPRGLValue | None:

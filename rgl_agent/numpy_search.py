@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_env.geometry import min_boundary_distance
+from crowdnav_env.geometry import min_center_distance
 from crowdnav_env.reward import RewardFunction
 
 from .lean_numpy import NumpyMotion, NumpyMPRGLValue
@@ -62,6 +62,7 @@ class NumpySearch:
         self.mask_terminal = mask_terminal
         self.chunk_graphs = int(chunk_graphs)
         self.calls = 0
+        self._table: tuple | None = None  # (v_pref, velocities, their displacements, velocities component first)
 
     # ------------------------------------------------------------------ one step
     def _values(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
@@ -82,21 +83,48 @@ class NumpySearch:
         self.calls += 1
         return self.motion(robot, humans)
 
-    def rewards(self, robot: np.ndarray, humans: np.ndarray, next_humans: np.ndarray,
-                vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step_robot(self, robot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Successors of M robot states (M, 9) for every action: (next robot (M, K, 9), the
+        velocities component first (2, M or 1, K)).
+
+        Holonomic velocities depend on the action and v_pref only, so they are computed once per
+        v_pref (by :meth:`~rgl_agent.models.RobotKinematics.step_numpy`, whose position update
+        p + v dt this repeats with the same operations)."""
+        if self.kinematics.kinematics != "holonomic":
+            next_robot, vel = self.kinematics.step_numpy(robot, self.actions)
+            return next_robot, vel.transpose(2, 0, 1)
+        v_pref = float(robot[0, 7])
+        if self._table is None or self._table[0] != v_pref:
+            _, vel = self.kinematics.step_numpy(robot[:1], self.actions)  # (1, K, 2)
+            self._table = (v_pref, vel, vel * self.kinematics.time_step, np.ascontiguousarray(vel.transpose(2, 0, 1)))
+        _, vel, step, vel_t = self._table
+        out = np.empty((robot.shape[0], vel.shape[1], robot.shape[1]), dtype=np.float32)
+        np.add(robot[:, None, 0:2], step, out=out[..., 0:2])
+        out[..., 2:4] = vel
+        out[..., 4:] = robot[:, None, 4:]  # radius, goal, v_pref, heading
+        return out, vel_t
+
+    def rewards(self, robot: np.ndarray, humans: np.ndarray, next_humans: np.ndarray, next_robot: np.ndarray,
+                vel_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """R_hat (M, K) float32 and the predicted terminal flags (M, K) of M nodes: robot (M, 9),
-        humans (M, N, 5) at the node, next_humans (M, N, 5), vel (M, K, 2)."""
+        humans (M, N, 5) at the node, next_humans (M, N, 5), next_robot (M, K, 9), vel_t the
+        robot's velocities (2, M or 1, K).
+
+        The closest approach of the robot and each human is
+        :func:`crowdnav_env.geometry.min_center_distance` on relative positions and velocities
+        held component first ((2, M, N, K) memory, passed as (M, N, K, 2) views), so each of its
+        steps runs on contiguous (M, N, K) arrays."""
         dt = self.kinematics.time_step
         if humans.shape[1]:
-            d = min_boundary_distance(
-                robot[:, None, None, 0:2], vel[:, None, :, :], robot[:, None, None, 4],
-                humans[:, :, None, 0:2], next_humans[:, :, None, 2:4], humans[:, :, None, 4],
-                dt,
-            )  # (M, N, K)
+            rel_pos = humans[..., 0:2].transpose(2, 0, 1)[..., None] - robot[:, 0:2].T[:, :, None, None]  # (2, M, N, 1)
+            rel_vel = next_humans[..., 2:4].transpose(2, 0, 1)[..., None] - vel_t[:, :, None, :]  # (2, M, N, K)
+            d = min_center_distance(rel_pos.transpose(1, 2, 3, 0), rel_vel.transpose(1, 2, 3, 0), dt)  # (M, N, K)
+            d -= robot[:, None, 4:5]
+            d -= humans[:, :, 4:5]
             min_dist = d.min(axis=1)
         else:
-            min_dist = np.full(vel.shape[:2], np.inf, dtype=np.float32)
-        gap = robot[:, None, 0:2] + vel * dt - robot[:, None, 5:7]
+            min_dist = np.full(next_robot.shape[:2], np.inf, dtype=np.float32)
+        gap = next_robot[..., 0:2] - robot[:, None, 5:7]  # the end position p + v dt minus the goal
         reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
         reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
         return reward, (min_dist < 0.0) | reached
@@ -104,8 +132,8 @@ class NumpySearch:
     def expand(self, robot: np.ndarray, humans: np.ndarray, next_humans: np.ndarray) -> NumpyExpansion:
         """One-step look-ahead of M nodes, robot (M, 9), humans (M, N, 5), given their predicted
         humans (M, N, 5)."""
-        next_robot, vel = self.kinematics.step_numpy(robot, self.actions)
-        reward, done = self.rewards(robot, humans, next_humans, vel)
+        next_robot, vel_t = self.step_robot(robot)
+        reward, done = self.rewards(robot, humans, next_humans, next_robot, vel_t)
         values = self._values(next_robot, next_humans)
         score = reward + self.gamma_step * self._bootstrap(values, done)
         return NumpyExpansion(reward, done, values, score, next_robot)
@@ -147,6 +175,11 @@ class NumpySearch:
         path_a = np.concatenate([c_top[cr, j][:, None], pa.reshape(m * w, w, -1)[cr, j]], axis=1)
         return v1 / d + (d - 1) / d * best, path_h, path_a
 
+    def ready(self) -> bool:
+        """Whether both kernels can run on their modules' current parameters (rebinding the
+        parameter views if their storage moved); call before :meth:`plan`."""
+        return self.value.refresh() & self.motion.refresh()
+
     def plan(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, d: int, w: int):
         """Search one observation: robot (9,), humans (N, 5), mask (N,) float32.
 
@@ -155,8 +188,6 @@ class NumpySearch:
         :class:`~rgl_agent.planner.PlanResult` without the batch axis. Padded slots of
         ``predicted_humans`` keep their observed rows, as f_P returns them."""
         self.calls = 0
-        self.value.refresh()
-        self.motion.refresh()
         real = mask > 0.5
         all_real = bool(real.all())
         h = (humans if all_real else humans[real])[None]  # (1, N_real, 5)

@@ -221,17 +221,26 @@ class Planner:
             self._numpy_for = (self.value_net, motion_net)
         return self._numpy
 
-    def _plan_numpy(self, search: NumpySearch, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
-                    d: int, w: int) -> PlanResult:
-        """One observation (B = 1, CPU) through :class:`~rgl_agent.numpy_search.NumpySearch`."""
+    def _plan_numpy(self, search: NumpySearch, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
+                    d: int, w: int):
+        """One observation, robot (9,), humans (N, 5), mask (N,) float32 arrays, through
+        :class:`~rgl_agent.numpy_search.NumpySearch` (see :meth:`NumpySearch.plan`)."""
         search.mask_terminal = self.mask_terminal
-        action, score, planned, path_a, path_h, calls = search.plan(
-            robot[0].detach().numpy(), humans[0].detach().numpy(), mask[0].detach().numpy(), d, w)
-        self._calls = calls
-        return PlanResult(
-            torch.tensor([action]), torch.from_numpy(score[None].copy()), torch.from_numpy(planned[None].copy()),
-            torch.from_numpy(np.asarray(path_a, dtype=np.int64)[None]), torch.from_numpy(path_h[None].copy()), calls,
-        )
+        out = search.plan(robot, humans, mask, d, w)
+        self._calls = out[-1]
+        return out
+
+    def plan_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> int | None:
+        """The action index for one observation, robot (9,), humans (N, 5), mask (N,) float32
+        NumPy arrays, with the planner's depth and width, through the NumPy search; None where it
+        does not apply (reference planner, no NumPy kernels for these networks), so that the
+        caller goes through :meth:`plan`. The policies' ``predict`` uses it to skip the tensors."""
+        if self.reference:
+            return None
+        search = self._numpy_search()
+        if search is None or not search.ready():
+            return None
+        return self._plan_numpy(search, robot, humans, mask, self.depth, self.width)[0]
 
     def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
         """:meth:`expand` through the lean kernels; call under ``torch.inference_mode()``."""
@@ -356,8 +365,14 @@ class Planner:
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
         if robot.shape[0] == 1 and robot.device.type == "cpu":
             search = self._numpy_search()
-            if search is not None:
-                return self._plan_numpy(search, robot.float(), humans.float(), mask.float(), d, w)
+            if search is not None and search.ready():
+                arrays = (t.detach().float()[0].numpy() for t in (robot, humans, mask))
+                action, score, planned, path_a, path_h, calls = self._plan_numpy(search, *arrays, d, w)
+                return PlanResult(
+                    torch.tensor([action]), torch.from_numpy(score[None].copy()),
+                    torch.from_numpy(planned[None].copy()), torch.from_numpy(np.asarray(path_a, dtype=np.int64)[None]),
+                    torch.from_numpy(path_h[None].copy()), calls,
+                )
         with torch.inference_mode():
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean)
 

@@ -162,6 +162,11 @@ class CrowdNavPolicy(BasePolicy):
                 raise ValueError(f"observation[{k!r}] has shape {a.shape}; expected {shape} or (n_envs, *{shape})")
         if self.training:
             self.set_training_mode(False)
+        fast = None if vectorized else self._predict_one(arrays["robot"], arrays["humans"], arrays["mask"])
+        if fast is not None:
+            if isinstance(self.action_space, spaces.Box):
+                fast = np.clip(fast, self.action_space.low, self.action_space.high)
+            return fast, state
         with torch.no_grad():
             actions = self._predict({k: torch.from_numpy(a) for k, a in arrays.items()}, deterministic)
         actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))
@@ -170,6 +175,12 @@ class CrowdNavPolicy(BasePolicy):
         if not vectorized:
             actions = actions.squeeze(axis=0)
         return actions, state
+
+    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+        """The env action for one observation (float32 arrays robot (9,), humans (N, 5), mask
+        (N,)) computed without torch tensors, or None (the default) to go through
+        :meth:`_predict`. Must equal what :meth:`_predict` returns for the batch of one."""
+        return None
 
     def _to_env_actions(self, index: torch.Tensor) -> torch.Tensor:
         """Action indices (B,) -> what the action space expects: (B,) indices or (B, 2) actions."""
@@ -394,6 +405,13 @@ class PlanningPolicy(CrowdNavPolicy):
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         robot, humans, mask = self.observation_tensors(observation)
         return self._to_env_actions(self.planner.plan(robot, humans, mask).action)
+
+    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+        """The planner's NumPy search where it has one (see :meth:`Planner.plan_one`)."""
+        index = self.planner.plan_one(robot, humans, mask)
+        if index is None:
+            return None
+        return np.array(index, dtype=np.int64) if self.discrete else self._command_table_t[index].numpy().copy()
 
     def explain(self, observation: dict[str, Any]) -> dict[str, Any]:
         """What a visualisation needs about the decision for ``observation`` (batched, B first):
