@@ -138,42 +138,47 @@ class _Graph:
         g = self.graph
         return self.f_r.parameters() + self.f_h.parameters() + [g.w_a, g.w[0], g.w[1]]
 
-    def relation(self, robot: np.ndarray, humans: np.ndarray):
-        """Embeddings and relation matrix of M nodes with K robot states each.
+    def embed(self, robot: np.ndarray, humans: np.ndarray):
+        """Node features of M nodes with K robot states each: robot (M, K, 9), humans (M, N, 5)
+        -> xr (M, K, D), xh (M, N, D) and their products with [W_a | W(0)], ur (M, K, 2D) and
+        uh (M, N, 2D) (one matrix product each; the stacked weight is a fresh copy per call)."""
+        xr = self.f_r(robot)
+        xh = self.f_h(humans)
+        w = np.concatenate([self.wa, self.w0], axis=1)
+        wt = torch.from_numpy(w)
+        return xr, xh, _matmul(xr, w, wt), _matmul(xh, w, wt)
 
-        robot (M, K, 9), humans (M, N, 5), all humans real. Returns
+    def relation(self, xr: np.ndarray, xh: np.ndarray, xra: np.ndarray, pha: np.ndarray):
+        """The relation matrix A of M nodes with K robot states each, all humans real, from the
+        features xr (M, K, D), xh (M, N, D) and their products with W_a, xra and pha. Returns
 
-        - xr (M, K, D), xh (M, N, D): the node features;
-        - the robot's row of A: a00 (M, K, 1) and a0h (M, N, K) (entry j, k: column j + 1);
-        - the human rows of A in factored form: ai0 (M, N, K) = A_i0(k), and g (M, N, K),
-          b (M, N, N) with A_ij(k) = g_ik b_ij for the human columns j.
+        - a0 (M, N + 1, K): the robot's row of A (a0[:, j, k]: column j for robot state k);
+        - the human rows in factored form, e0, c, den (M, N, K) and b (M, N, N): A_i0(k) =
+          e0_ik / den_ik and A_ij(k) = b_ij c_ik / den_ik for the human columns j.
         """
-        xr = self.f_r(robot)  # (M, K, D)
-        xh = self.f_h(humans)  # (M, N, D)
-        xra = self.wa_(xr)  # (M, K, D): x_r W_a
-        pha = self.wa_(xh)  # (M, N, D): x_h W_a
-        l00 = np.einsum("mkd,mkd->mk", xra, xr)[:, None, :]  # (M, 1, K): x_r W_a x_r
-        l0h = xh @ xra.transpose(0, 2, 1)  # (M, N, K): x_r W_a x_h
-        lh0 = pha @ xr.transpose(0, 2, 1)  # (M, N, K): x_h W_a x_r
-        lhh = pha @ xh.transpose(0, 2, 1)  # (M, N, N): x_h W_a x_h, shared by the K states
-        # robot row: softmax over [l00, l0h] along the node axis (axis 1 here)
-        top = np.maximum(l00, l0h.max(axis=1, keepdims=True, initial=_NEG_INF))
-        e00 = np.exp(l00 - top)
-        e0h = np.exp(l0h - top)
-        s = e0h.sum(axis=1, keepdims=True)
-        s += e00
-        a00 = (e00 / s).transpose(0, 2, 1)  # (M, K, 1)
-        a0h = e0h / s  # (M, N, K)
-        # human rows: [l_i0(k), lhh[i, :]]; exp(lhh - its row max) once per node
-        hmax = lhh.max(axis=2, keepdims=True, initial=_NEG_INF)  # (M, N, 1)
-        b = np.exp(lhh - hmax)  # (M, N, N)
-        sb = b.sum(axis=2, keepdims=True)  # (M, N, 1)
-        top_h = np.maximum(lh0, hmax)  # (M, N, K)
-        e0 = np.exp(lh0 - top_h)
-        c = np.exp(hmax - top_h)  # rescales the shared row to this state's max
-        den = sb * c
+        m, k, _ = xr.shape
+        n = xh.shape[1]
+        # robot row: softmax over [x_r W_a x_r, x_r W_a x_h] along the node axis (axis 1 here)
+        a0 = np.empty((m, n + 1, k), dtype=np.float32)
+        a0[:, 0] = np.einsum("mkd,mkd->mk", xra, xr)  # (einsum's out= on this strided slice is slow)
+        np.matmul(xh, xra.transpose(0, 2, 1), out=a0[:, 1:])
+        a0 -= a0.max(axis=1, keepdims=True)
+        np.exp(a0, out=a0)
+        a0 /= a0.sum(axis=1, keepdims=True)
+        # human rows: [x_h,i W_a x_r, x_h,i W_a x_h]; exp(lhh - its row max) once per node
+        e0 = pha @ xr.transpose(0, 2, 1)  # (M, N, K): x_h W_a x_r
+        b = pha @ xh.transpose(0, 2, 1)  # (M, N, N): x_h W_a x_h, shared by the K states
+        hmax = b.max(axis=2, keepdims=True, initial=_NEG_INF)  # (M, N, 1)
+        b -= hmax
+        np.exp(b, out=b)
+        c = np.maximum(e0, hmax)  # (M, N, K): the row max for each state
+        e0 -= c
+        np.exp(e0, out=e0)
+        np.subtract(hmax, c, out=c)
+        np.exp(c, out=c)  # rescales the shared row to this state's max
+        den = b.sum(axis=2, keepdims=True) * c
         den += e0
-        return xr, xh, a00, a0h, e0 / den, c / den, b
+        return a0, e0, c, den, b
 
 
 class NumpyKernel:
@@ -228,18 +233,20 @@ class NumpyMPRGLValue(NumpyKernel):
         rows: A_0i >= 0 moves inside the ReLU, A_0i relu(A_i0 p_r + g_i q_i) = relu(alpha_i p_r
         + beta_i q_i), and sum_i A_0i x_h,i is one product."""
         g = self.graph
-        xr, xh, a00, a0h, ai0, gi, b = g.relation(robot, humans)
+        xr, xh, ur, uh = g.embed(robot, humans)
         d = xr.shape[-1]
-        pr = g.w0_(xr)  # (M, K, D): x_r W(0)
-        ph = g.w0_(xh)  # (M, N, D): X_h W(0)
+        a0, e0, c, den, b = g.relation(xr, xh, ur[..., :d], uh[..., :d])
+        pr, ph = ur[..., d:], uh[..., d:]  # x_r W(0) (M, K, D), X_h W(0) (M, N, D)
+        a00, a0h = a0[:, 0, :, None], a0[:, 1:]  # (M, K, 1), (M, N, K)
         both = a0h.transpose(0, 2, 1) @ np.concatenate([ph, xh], axis=2)  # (M, K, 2D)
         h0 = both[..., :d]
         h0 += a00 * pr
         np.maximum(h0, 0.0, out=h0)
         h0 += xr  # H1[0] (M, K, D)
         q = (b @ ph)[:, :, None, :]  # (M, N, 1, D): sum_j b_ij x_h,j W(0)
-        z = (a0h * ai0)[..., None] * pr[:, None, :, :]
-        z += (a0h * gi)[..., None] * q  # (M, N, K, D)
+        inv = a0h / den
+        z = (e0 * inv)[..., None] * pr[:, None, :, :]  # alpha_ik p_r,k
+        z += (c * inv)[..., None] * q  # + beta_ik q_i, (M, N, K, D)
         np.maximum(z, 0.0, out=z)
         agg = z.sum(axis=1)  # (M, K, D)
         agg += both[..., d:]
@@ -282,11 +289,14 @@ class NumpyMotion(NumpyKernel):
         x[:, :, 0] = xr
         x[:, :, 1:] = xh[:, None]
         x = x.reshape(m * k, n + 1, -1)
-        a = g.wa_(x) @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
+        w = np.concatenate([g.wa, g.w0], axis=1)
+        u = _matmul(x, w, torch.from_numpy(w))  # X [W_a | W(0)]
+        d = xr.shape[-1]
+        a = u[..., :d] @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
         a -= a.max(axis=2, keepdims=True)
         np.exp(a, out=a)
         a /= a.sum(axis=2, keepdims=True)
-        h1 = a @ g.w0_(x)
+        h1 = a @ u[..., d:]
         np.maximum(h1, 0.0, out=h1)
         h1 += x  # H1 (MK, N + 1, D)
         h2 = a[:, 1:] @ g.w1_(h1)  # the last layer's human rows only
