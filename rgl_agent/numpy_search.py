@@ -156,7 +156,7 @@ class NumpySearch:
         c_robot = e.next_robot[rows, top]  # (M, w, 9)
         v1 = e.values[rows, top].reshape(-1)  # (M * w,)
         n = next_humans.shape[1]
-        c_next = self._predict(c_robot, next_humans).reshape(m * w, n, -1)  # the children's predicted humans
+        c_next = self._predict(c_robot, next_humans).reshape(m * w, n, next_humans.shape[2])  # children's next humans
         c_humans = np.repeat(next_humans, w, axis=0)  # (M * w, N, 5): the humans at each child
         c = self.expand(c_robot.reshape(m * w, -1), c_humans, c_next)
         if d == 2:  # the max over the top-w one-step scores is the max over all of them
