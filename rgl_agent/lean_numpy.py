@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from .lean import mlp_layers
@@ -42,33 +41,30 @@ from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
 __all__ = ["NumpyKernel", "NumpyMLP", "NumpyMPRGLValue", "NumpyMotion", "numpy_motion", "numpy_value"]
 
 _NEG_INF = np.float32(-np.inf)
-#: Matrix products above this many multiply-adds (rows x in x out) go through torch: OpenBLAS
-#: (NumPy's BLAS) runs a product on several threads above 65536 x 4 of them.
+#: Largest matrix product (rows x in x out multiply-adds) that OpenBLAS, NumPy's BLAS, runs on one
+#: thread; larger products here are split into row blocks of at most this size. OpenBLAS would
+#: otherwise run them on every core whatever ``torch.set_num_threads`` says, and on a busy machine
+#: a thread pool that waits for a core costs milliseconds (measured: median decision 50 ms instead
+#: of 1.3 ms at load 9 on 2 cores); the blocks also beat torch's product on these shapes.
 BLAS_THREAD_MNK = 65536 * 4
 
 
 class NumpyMLP:
-    """An :func:`~rgl_agent.nets.mlp` on NumPy rows: ``x @ W^T + b`` and an in-place ReLU per layer.
+    """An :func:`~rgl_agent.nets.mlp` on NumPy rows: ``x @ W^T + b`` and an in-place ReLU per layer,
+    the products in row blocks that OpenBLAS runs on one thread (see :data:`BLAS_THREAD_MNK`).
 
-    A layer whose product exceeds :data:`BLAS_THREAD_MNK` multiply-adds runs as ``F.linear`` on
-    torch views of the same memory instead: NumPy's OpenBLAS would run it on every core whatever
-    ``torch.set_num_threads`` says (on a busy machine a thread pool that waits for a core costs
-    milliseconds), while torch's product follows torch's thread setting. ``bind()`` (re)reads the
-    views of the layers' parameters; call it whenever their storage may have moved (see
-    :class:`NumpyKernel`)."""
+    ``bind()`` (re)reads the views of the layers' parameters; call it whenever their storage may
+    have moved (see :class:`NumpyKernel`)."""
 
     __slots__ = ("layers", "linears")
 
     def __init__(self, seq: nn.Sequential) -> None:
         self.linears = mlp_layers(seq)
-        self.layers: list[tuple[np.ndarray, np.ndarray, bool, torch.Tensor, torch.Tensor]] = []
+        self.layers: list[tuple[np.ndarray, np.ndarray, bool]] = []
         self.bind()
 
     def bind(self) -> None:
-        self.layers = []
-        for lin, relu in self.linears:
-            w, b = lin.weight.detach(), lin.bias.detach()
-            self.layers.append((w.numpy().T, b.numpy(), relu, w, b))
+        self.layers = [(lin.weight.detach().numpy().T, lin.bias.detach().numpy(), relu) for lin, relu in self.linears]
 
     def parameters(self) -> list[torch.Tensor]:
         return [p for lin, _ in self.linears for p in (lin.weight, lin.bias)]
@@ -77,29 +73,28 @@ class NumpyMLP:
         """x (..., in) -> (..., out); the leading axes are flattened into one matrix product."""
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        for wt, b, relu, w_t, b_t in self.layers:
-            if x.shape[0] * wt.size > BLAS_THREAD_MNK:
-                y = F.linear(torch.from_numpy(x), w_t, b_t)
-                if relu:
-                    y.relu_()
-                x = y.numpy()
-                continue
-            x = x @ wt
+        for wt, b, relu in self.layers:
+            x = _rows_matmul(x, wt)
             x += b
             if relu:
                 np.maximum(x, 0.0, out=x)
         return x.reshape(*lead, x.shape[-1])
 
 
-def _matmul(x: np.ndarray, w: np.ndarray, w_t: torch.Tensor) -> np.ndarray:
-    """x (..., D) @ w (D, D') as one matrix product, through torch (``w_t``, the same memory)
-    above :data:`BLAS_THREAD_MNK`."""
-    rows = x.reshape(-1, x.shape[-1])
-    if x.size * w.shape[1] > BLAS_THREAD_MNK:
-        out = torch.mm(torch.from_numpy(rows), w_t).numpy()
-    else:
-        out = rows @ w
-    return out.reshape(*x.shape[:-1], w.shape[1])
+def _matmul(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """x (..., D) @ w (D, D') as one matrix product over the flattened leading axes."""
+    return _rows_matmul(x.reshape(-1, x.shape[-1]), w).reshape(*x.shape[:-1], w.shape[1])
+
+
+def _rows_matmul(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """x (R, D) @ w (D, D') in row blocks of at most BLAS_THREAD_MNK multiply-adds each."""
+    rows = max(1, BLAS_THREAD_MNK // w.size)
+    if x.shape[0] <= rows:
+        return x @ w
+    out = np.empty((x.shape[0], w.shape[1]), dtype=np.float32)
+    for i in range(0, x.shape[0], rows):
+        np.matmul(x[i : i + rows], w, out=out[i : i + rows])
+    return out
 
 
 def _check_cpu_float32(module: nn.Module) -> bool:
@@ -109,7 +104,7 @@ def _check_cpu_float32(module: nn.Module) -> bool:
 class _Graph:
     """The parts of a two-layer :class:`~rgl_agent.nets.RelationalGraph` shared by f_V and f_P."""
 
-    __slots__ = ("f_h", "f_r", "graph", "t0", "t1", "ta", "w0", "w1", "wa")
+    __slots__ = ("f_h", "f_r", "graph", "w0", "w1", "wa")
 
     def __init__(self, graph: RelationalGraph) -> None:
         if graph.num_layers != 2:
@@ -122,17 +117,7 @@ class _Graph:
         self.f_r.bind()
         self.f_h.bind()
         g = self.graph
-        self.ta, self.t0, self.t1 = (p.detach() for p in (g.w_a, g.w[0], g.w[1]))
-        self.wa, self.w0, self.w1 = (t.numpy() for t in (self.ta, self.t0, self.t1))
-
-    def wa_(self, x: np.ndarray) -> np.ndarray:
-        return _matmul(x, self.wa, self.ta)
-
-    def w0_(self, x: np.ndarray) -> np.ndarray:
-        return _matmul(x, self.w0, self.t0)
-
-    def w1_(self, x: np.ndarray) -> np.ndarray:
-        return _matmul(x, self.w1, self.t1)
+        self.wa, self.w0, self.w1 = (p.detach().numpy() for p in (g.w_a, g.w[0], g.w[1]))
 
     def parameters(self) -> list[torch.Tensor]:
         g = self.graph
@@ -145,8 +130,7 @@ class _Graph:
         xr = self.f_r(robot)
         xh = self.f_h(humans)
         w = np.concatenate([self.wa, self.w0], axis=1)
-        wt = torch.from_numpy(w)
-        return xr, xh, _matmul(xr, w, wt), _matmul(xh, w, wt)
+        return xr, xh, _matmul(xr, w), _matmul(xh, w)
 
     def relation(self, xr: np.ndarray, xh: np.ndarray, xra: np.ndarray, pha: np.ndarray):
         """The relation matrix A of M nodes with K robot states each, all humans real, from the
@@ -251,7 +235,7 @@ class NumpyMPRGLValue(NumpyKernel):
         agg = z.sum(axis=1)  # (M, K, D)
         agg += both[..., d:]
         agg += a00 * h0
-        r = g.w1_(agg)
+        r = _matmul(agg, g.w1)
         np.maximum(r, 0.0, out=r)
         r += h0
         return self.head(r)[..., 0]
@@ -290,7 +274,7 @@ class NumpyMotion(NumpyKernel):
         x[:, :, 1:] = xh[:, None]
         x = x.reshape(m * k, n + 1, -1)
         w = np.concatenate([g.wa, g.w0], axis=1)
-        u = _matmul(x, w, torch.from_numpy(w))  # X [W_a | W(0)]
+        u = _matmul(x, w)  # X [W_a | W(0)]
         d = xr.shape[-1]
         a = u[..., :d] @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
         a -= a.max(axis=2, keepdims=True)
@@ -299,7 +283,7 @@ class NumpyMotion(NumpyKernel):
         h1 = a @ u[..., d:]
         np.maximum(h1, 0.0, out=h1)
         h1 += x  # H1 (MK, N + 1, D)
-        h2 = a[:, 1:] @ g.w1_(h1)  # the last layer's human rows only
+        h2 = a[:, 1:] @ _matmul(h1, g.w1)  # the last layer's human rows only
         np.maximum(h2, 0.0, out=h2)
         h2 += h1[:, 1:]
         return self.head(h2).reshape(m, k, n, -1)

@@ -228,10 +228,10 @@ def test_numpy_kernels_equal_the_modules_forward(init, n):
     torch.testing.assert_close(torch.from_numpy(got_m), want_m, rtol=0, atol=1e-5)
 
 
-def test_numpy_mlp_routes_large_products_through_torch_with_the_same_result():
+def test_numpy_mlp_splits_large_products_into_row_blocks_with_the_same_result():
     torch.manual_seed(1)
     seq = mlp(32, [100, 100, 1])
-    x = torch.randn(300, 32)  # 300 x 100 x 100 multiply-adds: above OpenBLAS's threading bound
+    x = torch.randn(300, 32)  # 300 x 100 x 100 multiply-adds: 12 row blocks under OpenBLAS's threading bound
     with torch.no_grad():
         torch.testing.assert_close(torch.from_numpy(NumpyMLP(seq)(x.numpy())), seq(x), rtol=0, atol=1e-5)
         torch.testing.assert_close(torch.from_numpy(NumpyMLP(seq)(x[:2].numpy())), seq(x[:2]), rtol=0, atol=1e-5)
