@@ -23,10 +23,12 @@ Three things make them cheap besides NumPy's lower per-op cost:
 The arithmetic is float32 throughout, in another order than torch's, so values agree with the
 modules to float32 rounding (about 1e-6), not bit for bit.
 
-Parameters are read through NumPy views that share the tensors' memory: in-place updates
-(optimiser steps, ``load_state_dict``) are seen without a copy. A view is rebuilt when a
-parameter's storage moves (``param.data = ...``, as the fused trainer does):
-:meth:`NumpyKernel.refresh` compares the parameters' data pointers.
+Parameters are read through NumPy views that share the tensors' memory, so in-place updates
+(optimiser steps, ``load_state_dict``) are seen; the MLP weights are also copied into contiguous
+W^T arrays, which :meth:`NumpyKernel.refresh` renews (the planner calls it once per search, so
+every decision reads the weights as they are then). The views are rebuilt when a parameter's
+storage moves (``param.data = ...``, as the fused trainer does): ``refresh`` compares the
+parameters' data pointers.
 """
 
 from __future__ import annotations
@@ -53,18 +55,28 @@ class NumpyMLP:
     """An :func:`~rgl_agent.nets.mlp` on NumPy rows: ``x @ W^T + b`` and an in-place ReLU per layer,
     the products in row blocks that OpenBLAS runs on one thread (see :data:`BLAS_THREAD_MNK`).
 
-    ``bind()`` (re)reads the views of the layers' parameters; call it whenever their storage may
-    have moved (see :class:`NumpyKernel`)."""
+    The products read contiguous copies of W^T (about 10% faster than the transposed views):
+    :meth:`sync` refreshes them from the parameters and must run whenever the weights may have
+    changed (:meth:`NumpyKernel.refresh` does, once per search). ``bind()`` (re)reads the views of
+    the parameters; call it whenever their storage may have moved."""
 
-    __slots__ = ("layers", "linears")
+    __slots__ = ("layers", "linears", "views")
 
     def __init__(self, seq: nn.Sequential) -> None:
         self.linears = mlp_layers(seq)
+        self.views: list[np.ndarray] = []
         self.layers: list[tuple[np.ndarray, np.ndarray, bool]] = []
         self.bind()
 
     def bind(self) -> None:
-        self.layers = [(lin.weight.detach().numpy().T, lin.bias.detach().numpy(), relu) for lin, relu in self.linears]
+        self.views = [lin.weight.detach().numpy().T for lin, _ in self.linears]
+        self.layers = [(np.ascontiguousarray(wt), lin.bias.detach().numpy(), relu)
+                       for wt, (lin, relu) in zip(self.views, self.linears)]
+
+    def sync(self) -> None:
+        """Copy the current weights into the contiguous W^T the products read."""
+        for view, (wt, _, _) in zip(self.views, self.layers):
+            np.copyto(wt, view)
 
     def parameters(self) -> list[torch.Tensor]:
         return [p for lin, _ in self.linears for p in (lin.weight, lin.bias)]
@@ -180,18 +192,25 @@ class NumpyKernel:
         return tuple(p.data_ptr() for p in self._params)
 
     def refresh(self) -> bool:
-        """Rebind the NumPy views if any parameter's storage moved since the last bind (an
-        optimiser's ``param.data = ...``, ``module.to(...)``). Returns whether the kernel can
-        run: False once a parameter is no longer float32 on the CPU."""
+        """Read the parameters' current values: rebind the NumPy views if any parameter's storage
+        moved since the last bind (an optimiser's ``param.data = ...``, ``module.to(...)``), then
+        copy the MLP weights (:meth:`NumpyMLP.sync`). Returns whether the kernel can run: False
+        once a parameter is no longer float32 on the CPU."""
         ptrs = self._pointers()
         if ptrs != self._ptrs:
             self._ptrs = ptrs
             self.usable = all(p.device.type == "cpu" and p.dtype == torch.float32 for p in self._params)
             if self.usable:
                 self._bind()
+        if self.usable:
+            for mlp in self._mlps():
+                mlp.sync()
         return self.usable
 
     def _bind(self) -> None:
+        raise NotImplementedError
+
+    def _mlps(self) -> tuple[NumpyMLP, ...]:
         raise NotImplementedError
 
 
@@ -208,6 +227,9 @@ class NumpyMPRGLValue(NumpyKernel):
     def _bind(self) -> None:
         self.graph.bind()
         self.head.bind()
+
+    def _mlps(self) -> tuple[NumpyMLP, ...]:
+        return self.graph.f_r, self.graph.f_h, self.head
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K).
@@ -258,6 +280,9 @@ class NumpyMotion(NumpyKernel):
     def _bind(self) -> None:
         self.graph.bind()
         self.head.bind()
+
+    def _mlps(self) -> tuple[NumpyMLP, ...]:
+        return self.graph.f_r, self.graph.f_h, self.head
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> the humans' next states
