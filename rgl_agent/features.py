@@ -13,7 +13,10 @@ human's local map.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
+
+from crowdnav_env.geometry import array_namespace
 
 __all__ = [
     "SELF_DIM",
@@ -46,32 +49,36 @@ def robot_frame_features(
     The frame has its origin at the robot and its x axis from the robot to its goal
     (rot = atan2(gy - py, gx - px)).
 
-    robot: (B, 9). humans: (B, N, 5). unicycle: theta feature is theta - rot (else 0).
+    robot: (B, 9). humans: (B, N, 5). unicycle: theta feature is theta - rot (else 0). Torch
+    tensors, or float32 NumPy arrays (the planner's single-observation search; the same
+    arithmetic, NumPy's atan2 / cos / sin).
     Returns ``self_feats`` (B, 6) = dg, v_pref, theta, radius, vx', vy' and ``human_feats``
     (B, N, 7) = px1', py1', vx1', vy1', radius1, da (centre distance, m), radius_sum (m).
     """
+    xp = array_namespace(robot)
+    atan2 = torch.atan2 if xp is torch else np.arctan2
     px, py, vx, vy, r = robot[:, 0], robot[:, 1], robot[:, 2], robot[:, 3], robot[:, 4]
     dx, dy = robot[:, 5] - px, robot[:, 6] - py
-    rot = torch.atan2(dy, dx)
-    c, s = torch.cos(rot), torch.sin(rot)
-    dg = torch.sqrt(dx * dx + dy * dy)
-    theta = robot[:, 8] - rot if unicycle else torch.zeros_like(dg)
-    self_feats = torch.stack([dg, robot[:, 7], theta, r, vx * c + vy * s, vy * c - vx * s], dim=-1)
+    rot = atan2(dy, dx)
+    c, s = xp.cos(rot), xp.sin(rot)
+    dg = xp.sqrt(dx * dx + dy * dy)
+    theta = robot[:, 8] - rot if unicycle else xp.zeros_like(dg)
+    self_feats = xp.stack([dg, robot[:, 7], theta, r, vx * c + vy * s, vy * c - vx * s], -1)
 
     c, s = c[:, None], s[:, None]
     hx, hy = humans[..., 0] - px[:, None], humans[..., 1] - py[:, None]
     hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
-    human_feats = torch.stack(
+    human_feats = xp.stack(
         [
             hx * c + hy * s,
             hy * c - hx * s,
             hvx * c + hvy * s,
             hvy * c - hvx * s,
             hr,
-            torch.sqrt(hx * hx + hy * hy),
+            xp.sqrt(hx * hx + hy * hy),
             hr + r[:, None],
         ],
-        dim=-1,
+        -1,
     )
     return self_feats, human_feats
 

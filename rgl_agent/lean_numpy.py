@@ -37,10 +37,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from .features import HUMAN_DIM, SELF_DIM, robot_frame_features
 from .lean import mlp_layers
-from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
+from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork
 
-__all__ = ["NumpyKernel", "NumpyMLP", "NumpyMPRGLValue", "NumpyMotion", "numpy_motion", "numpy_value"]
+__all__ = ["NumpyKernel", "NumpyMLP", "NumpyMPRGLValue", "NumpyMotion", "NumpyRGLLinearValue", "numpy_motion",
+           "numpy_value"]
 
 _NEG_INF = np.float32(-np.inf)
 #: Largest matrix product (rows x in x out multiply-adds) that OpenBLAS, NumPy's BLAS, runs on one
@@ -314,11 +316,59 @@ class NumpyMotion(NumpyKernel):
         return self.head(h2).reshape(m, k, n, -1)
 
 
-def numpy_value(net: nn.Module) -> NumpyMPRGLValue | None:
+class NumpyRGLLinearValue(NumpyKernel):
+    """RGL-Linear's value network (:class:`~rgl_agent.nets.RGLLinearValueNetwork`) on M nodes x K
+    robot states. Its human features are robot-centric, so no node is shared between the states:
+    each of the M K graphs is evaluated whole ((N + 1) x (N + 1) relation matrices)."""
+
+    __slots__ = ("graph", "head")
+
+    def __init__(self, net: RGLLinearValueNetwork) -> None:
+        self.graph = _Graph(net.graph)
+        self.head = NumpyMLP(net.head)
+        super().__init__(net, self.graph.parameters() + self.head.parameters())
+
+    def _bind(self) -> None:
+        self.graph.bind()
+        self.head.bind()
+
+    def _mlps(self) -> tuple[NumpyMLP, ...]:
+        return self.graph.f_r, self.graph.f_h, self.head
+
+    def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K)."""
+        g = self.graph
+        m, k, _ = robot.shape
+        n = humans.shape[1]
+        hs = np.broadcast_to(humans[:, None], (m, k, n, humans.shape[-1])).reshape(m * k, n, humans.shape[-1])
+        self_f, human_f = robot_frame_features(robot.reshape(m * k, -1), hs, self.module.unicycle)
+        d = g.wa.shape[0]
+        x = np.empty((m * k, n + 1, d), dtype=np.float32)
+        x[:, 0] = g.f_r(self_f.reshape(m * k, SELF_DIM))
+        x[:, 1:] = g.f_h(human_f.reshape(m * k, n, HUMAN_DIM))
+        u = _matmul(x, np.concatenate([g.wa, g.w0], axis=1))  # X [W_a | W(0)]
+        a = u[..., :d] @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
+        a -= a.max(axis=2, keepdims=True)
+        np.exp(a, out=a)
+        a /= a.sum(axis=2, keepdims=True)
+        h1 = a @ u[..., d:]
+        np.maximum(h1, 0.0, out=h1)
+        h1 += x  # H1 (MK, N + 1, D)
+        r = _matmul((a[:, :1] @ h1)[:, 0], g.w1)  # the last layer's robot row only
+        np.maximum(r, 0.0, out=r)
+        r += h1[:, 0]
+        return self.head(r).reshape(m, k)
+
+
+def numpy_value(net: nn.Module) -> NumpyMPRGLValue | NumpyRGLLinearValue | None:
     """The NumPy evaluator of a value network, or None when there is none for its type or its
     parameters are not float32 on the CPU."""
-    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2 and _check_cpu_float32(net):
+    if not isinstance(net, nn.Module) or not _check_cpu_float32(net):
+        return None
+    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
         return NumpyMPRGLValue(net)
+    if type(net) is RGLLinearValueNetwork and net.graph.num_layers == 2:
+        return NumpyRGLLinearValue(net)
     return None
 
 

@@ -1,4 +1,4 @@
-"""The planner's d-step search for one observation, in NumPy float32 (MP-RGL's networks).
+"""The planner's d-step search for one observation, in NumPy float32 (MP-RGL, RGL-Linear).
 
 The same search as :class:`rgl_agent.planner.Planner` (see its module docstring for the
 equations), laid out for one observation, where every tensor op would cost more than its
@@ -25,7 +25,7 @@ import numpy as np
 from crowdnav_env.geometry import min_center_distance
 from crowdnav_env.reward import RewardFunction
 
-from .lean_numpy import NumpyMotion, NumpyMPRGLValue
+from .lean_numpy import NumpyKernel, NumpyMotion
 from .models import RobotKinematics
 
 __all__ = ["NumpyExpansion", "NumpySearch"]
@@ -45,13 +45,14 @@ class NumpyExpansion:
 
 
 class NumpySearch:
-    """d-step search of one observation with the NumPy kernels of f_V and f_P.
+    """d-step search of one observation with NumPy kernels of the value and motion networks.
 
-    value, motion: the kernels (parameters read at each :meth:`plan`); kinematics, reward_fn,
-    actions (K, 2), gamma_step, mask_terminal, chunk_graphs: as the owning
-    :class:`~rgl_agent.planner.Planner`'s."""
+    value: the value kernel; motion: f_P's kernel, or None for the linear human model (p' = p +
+    v dt, v' = v: :class:`~rgl_agent.models.LinearModel`). Their parameters are read at each
+    :meth:`ready`. kinematics, reward_fn, actions (K, 2), gamma_step, mask_terminal,
+    chunk_graphs: as the owning :class:`~rgl_agent.planner.Planner`'s."""
 
-    def __init__(self, value: NumpyMPRGLValue, motion: NumpyMotion, kinematics: RobotKinematics,
+    def __init__(self, value: NumpyKernel, motion: NumpyMotion | None, kinematics: RobotKinematics,
                  reward_fn: RewardFunction, actions: np.ndarray, gamma_step: float, mask_terminal: bool,
                  chunk_graphs: int) -> None:
         self.value, self.motion = value, motion
@@ -80,8 +81,17 @@ class NumpySearch:
 
     def _predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """Next humans (M, K, N, 5) of K robot states per node sharing the node's humans (M, N, 5)."""
+        if self.motion is None:
+            nxt = self._linear(humans)
+            return np.broadcast_to(nxt[:, None], (robot.shape[0], robot.shape[1], *nxt.shape[1:]))
         self.calls += 1
         return self.motion(robot, humans)
+
+    def _linear(self, humans: np.ndarray) -> np.ndarray:
+        """The linear model's next humans (..., N, 5), the same operations as LinearModel's."""
+        out = humans.copy()
+        out[..., 0:2] += humans[..., 2:4] * self.kinematics.time_step
+        return out
 
     def step_robot(self, robot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Successors of M robot states (M, 9) for every action: (next robot (M, K, 9), the
@@ -178,7 +188,7 @@ class NumpySearch:
     def ready(self) -> bool:
         """Whether both kernels can run on their modules' current parameters (rebinding the
         parameter views if their storage moved); call before :meth:`plan`."""
-        return self.value.refresh() & self.motion.refresh()
+        return self.value.refresh() & (self.motion is None or self.motion.refresh())
 
     def plan(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, d: int, w: int):
         """Search one observation: robot (9,), humans (N, 5), mask (N,) float32.
@@ -209,8 +219,13 @@ class NumpySearch:
             planned[top[0]] = q
             path_h = np.concatenate([nh, ph[j]], axis=0)  # (d, N_real, 5)
             path_a = np.concatenate([[action], pa[j]])
-        if not all_real:
-            full = np.broadcast_to(humans, (path_h.shape[0], *humans.shape)).copy()
+        if not all_real:  # padded slots: what the model does with them (f_P keeps them, linear moves them)
+            full = np.empty((path_h.shape[0], *humans.shape), dtype=np.float32)
+            slots = humans
+            for step in range(path_h.shape[0]):
+                if self.motion is None:
+                    slots = self._linear(slots)
+                full[step] = slots
             full[:, real] = path_h
             path_h = full
         return action, score, planned, path_a, path_h, self.calls

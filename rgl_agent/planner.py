@@ -32,7 +32,7 @@ from crowdnav_env.reward import RewardFunction
 
 from .lean import lean_motion, lean_value, node_padding
 from .lean_numpy import numpy_motion, numpy_value
-from .models import LearnedModel, TransitionModel
+from .models import LearnedModel, LinearModel, TransitionModel
 from .numpy_search import NumpySearch
 
 __all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
@@ -214,8 +214,9 @@ class Planner:
         motion_net = self.model.network if isinstance(self.model, LearnedModel) else None
         if self._numpy_for is None or self._numpy_for[0] is not self.value_net or self._numpy_for[1] is not motion_net:
             value, motion = numpy_value(self.value_net), numpy_motion(motion_net)
+            linear = type(self.model) is LinearModel
             self._numpy = None
-            if value is not None and motion is not None:
+            if value is not None and (motion is not None or linear):
                 self._numpy = NumpySearch(value, motion, self.model.robot, self.reward_fn, self.actions.numpy(),
                                           self.gamma_step, self.mask_terminal, self.chunk_graphs)
             self._numpy_for = (self.value_net, motion_net)

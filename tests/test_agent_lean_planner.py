@@ -16,11 +16,12 @@ import rgl_agent
 from rgl_agent.lean import LeanMLP, mlp_layers, node_padding
 from rgl_agent.lean_numpy import NumpyMLP, numpy_motion, numpy_value
 from rgl_agent.models import RobotKinematics
-from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, mlp
+from rgl_agent.nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, mlp
 from rgl_agent.pretrained import PRETRAINED_NAMES
 
 PLANNERS = [n for n in PRETRAINED_NAMES if n != "orca"]
 MP_RGL = ["mp-rgl-onestep", "mp-rgl-multistep"]
+NUMPY_SEARCH = ["rgl-linear", *MP_RGL]  # the methods whose single-observation plans run in NumPy
 EPISODE_SEEDS = (0, 1)
 MAX_STEPS = 30
 
@@ -149,12 +150,12 @@ def _singles(states, step):
     return [{k: v[i] for k, v in states.items()} for i in range(0, states["robot"].shape[0], step)]
 
 
-def test_only_mp_rgl_planners_have_the_numpy_search(policies):
+def test_rgl_linear_and_mp_rgl_planners_have_the_numpy_search(policies):
     for name, policy in policies.items():
-        assert (policy.planner._numpy_search() is not None) == (name in MP_RGL), name
+        assert (policy.planner._numpy_search() is not None) == (name in NUMPY_SEARCH), name
 
 
-@pytest.mark.parametrize("name", MP_RGL)
+@pytest.mark.parametrize("name", NUMPY_SEARCH)
 def test_numpy_single_observation_plans_equal_reference_with_padded_slots(name, policies, recorded_states):
     padded = {k: v[::5].copy() for k, v in recorded_states.items()}
     padded["mask"][:, 2:] = 0.0
@@ -163,7 +164,7 @@ def test_numpy_single_observation_plans_equal_reference_with_padded_slots(name, 
         _assert_same(*_both(policies[name], one))
 
 
-@pytest.mark.parametrize("name", MP_RGL)
+@pytest.mark.parametrize("name", NUMPY_SEARCH)
 def test_numpy_single_observation_plans_equal_reference_with_no_real_human(name, policies, recorded_states):
     for one in _singles({k: v[:3].copy() for k, v in recorded_states.items()}, 1):
         one["mask"][:] = 0.0
@@ -171,13 +172,13 @@ def test_numpy_single_observation_plans_equal_reference_with_no_real_human(name,
         _assert_same(*_both(policies[name], one, depth=3, width=2))
 
 
-@pytest.mark.parametrize("name", MP_RGL)
+@pytest.mark.parametrize("name", NUMPY_SEARCH)
 def test_numpy_single_observation_deeper_and_wider_searches_equal_reference(name, policies, recorded_states):
     for one in _singles(recorded_states, 23):
         _assert_same(*_both(policies[name], one, depth=3, width=3))
         lean, ref = _both(policies[name], one, depth=2, width=81)  # 6561 states at level 1: chunked value calls
         _assert_same(lean, ref)
-        assert lean.forward_calls == policies[name].planner.calls_per_decision(2, 81) > 4
+        assert lean.forward_calls == policies[name].planner.calls_per_decision(2, 81) > 3
 
 
 def test_numpy_search_follows_in_place_updates_and_moved_parameter_storage(recorded_states):
@@ -226,6 +227,19 @@ def test_numpy_kernels_equal_the_modules_forward(init, n):
     assert got_v.shape == (2, 6) and got_m.shape == (2, 6, n, 5)
     torch.testing.assert_close(torch.from_numpy(got_v), want_v, rtol=0, atol=1e-5)
     torch.testing.assert_close(torch.from_numpy(got_m), want_m, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("unicycle", [False, True])
+@pytest.mark.parametrize("n", [0, 1, 5])
+def test_numpy_rgl_linear_kernel_equals_the_module_forward(unicycle, n):
+    torch.manual_seed(10 + n)
+    value = RGLLinearValueNetwork(unicycle=unicycle)
+    robot, humans = 2.0 * torch.randn(2, 6, 9), 2.0 * torch.randn(2, max(n, 1), 5)
+    mask = torch.ones(2, max(n, 1)) if n else torch.zeros(2, 1)
+    with torch.no_grad():
+        want = value(robot, humans, mask)
+    got = numpy_value(value)(robot.numpy(), humans.numpy()[:, :n])
+    torch.testing.assert_close(torch.from_numpy(got), want, rtol=0, atol=1e-5)
 
 
 def test_numpy_mlp_splits_large_products_into_row_blocks_with_the_same_result():
