@@ -171,8 +171,7 @@ class NumpySearch:
         c = self.expand(c_robot.reshape(m * w, -1), c_humans, c_next)
         if d == 2:  # the max over the top-w one-step scores is the max over all of them
             idx = c.score.argmax(axis=1)
-            best = c.score[np.arange(m * w), idx]
-            return v1 / d + (d - 1) / d * best, c_next[:, None], idx[:, None]
+            return v1 / d + (d - 1) / d * c.score.max(axis=1), c_next[:, None], idx[:, None]
         c_top = self._top(c.score, w)  # (M * w, w)
         vd, ph, pa = self._value_d(c, c_next, c_top, d - 1, w)
         vd = vd.reshape(m * w, w)
@@ -215,10 +214,12 @@ class NumpySearch:
             q = e.reward[0, top[0]] + self.gamma_step * self._bootstrap(vd, e.done[0, top[0]])
             j = int(q.argmax())
             action = int(top[0, j])
-            planned = np.full_like(score, np.nan)
+            planned = np.full(score.shape, np.nan, dtype=np.float32)
             planned[top[0]] = q
             path_h = np.concatenate([nh, ph[j]], axis=0)  # (d, N_real, 5)
-            path_a = np.concatenate([[action], pa[j]])
+            path_a = np.empty(d, dtype=np.int64)
+            path_a[0] = action
+            path_a[1:] = pa[j]
         if not all_real:  # padded slots: what the model does with them (f_P keeps them, linear moves them)
             full = np.empty((path_h.shape[0], *humans.shape), dtype=np.float32)
             slots = humans
