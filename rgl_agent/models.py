@@ -102,10 +102,6 @@ class TransitionModel(ABC):
         """See :meth:`RobotKinematics.step`."""
         return self.robot.step(robot, actions)
 
-    def step_robot_numpy(self, robot: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """See :meth:`RobotKinematics.step_numpy`."""
-        return self.robot.step_numpy(robot, actions)
-
 
 class LinearModel(TransitionModel):
     """Humans keep their velocity: p' = p + v * dt, v' = v (LM-SARL-Linear, RGL-Linear)."""

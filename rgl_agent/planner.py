@@ -41,6 +41,10 @@ __all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
 #: Largest search tree accepted: successor states evaluated per observation and decision,
 #: n_actions * (1 + w + ... + w^(d-1)) (Multistep d=2, w=2: 243; d=3 with all 81 actions: 538,083).
 MAX_TREE_STATES = 100_000
+#: Largest (nodes x actions x humans) geometry the lean torch path computes in NumPy: below it
+#: NumPy's lower per-op cost wins, above it torch's faster broadcasting loops do (measured on CPU:
+#: 55 against 131 us at 405 elements, 234 against 236 us at 6480, 425 against 339 us at 12960).
+NUMPY_REWARD_MAX = 4096
 
 
 @dataclass
@@ -98,8 +102,11 @@ class Planner:
     the intermediates stay in cache). ``forward_calls`` counts the calls actually made.
     reference: search with the modules' own ``forward`` under ``torch.no_grad`` (the original,
     unoptimised path; the tests and the speed benchmark compare against it) instead of the lean
-    kernels of :mod:`rgl_agent.lean` under ``torch.inference_mode``. Both give the same actions;
-    values agree to float32 rounding. Can be overridden per call of :meth:`plan`.
+    paths: one observation on the CPU with MP-RGL's or RGL-Linear's networks goes through the
+    NumPy float32 search of :mod:`rgl_agent.numpy_search` (torch's per-op cost exceeds the
+    arithmetic at that size), everything else through the lean torch kernels of
+    :mod:`rgl_agent.lean` under ``torch.inference_mode``. All paths give the same actions; values
+    agree to float32 rounding. Can be overridden per call of :meth:`plan`.
     """
 
     def __init__(
@@ -252,7 +259,7 @@ class Planner:
         else:
             next_humans = self.model.predict_humans(robot, humans, mask)
         next_robot, vel = self.model.step_robot(robot, self.actions)
-        if robot.device.type == "cpu":
+        if robot.device.type == "cpu" and vel.shape[0] * vel.shape[1] * humans.shape[1] <= NUMPY_REWARD_MAX:
             reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None)
         else:
             reward, done = self.rewards(robot, humans, mask, next_humans, vel)
