@@ -1,24 +1,28 @@
-"""NumPy float32 kernels of MP-RGL's f_V and f_P for one observation's search tree.
+"""NumPy float32 kernels of the relational-graph value and motion networks for one observation's
+search tree (MP-RGL's f_V and f_P, RGL-Linear's value network).
 
 A single decision of MP-RGL-Multistep evaluates 243 successor states with 5 humans. At that size
 torch's per-op dispatch (5-10 us) costs more than the arithmetic, while a NumPy ufunc or a small
 BLAS product costs 1-3 us. These kernels compute the same function as the modules' own
 ``forward`` (:mod:`rgl_agent.nets`) on NumPy views of the modules' parameters, for the shape one
 observation's search produces: M nodes, each with K robot states that share the node's N humans
-(K candidate successors for f_V; the w selected children of a parent for f_P).
+(K candidate successors for a value network; the w selected children of a parent for f_P).
 
-Three things make them cheap besides NumPy's lower per-op cost:
+What makes them cheap besides NumPy's lower per-op cost:
 
 - only real humans are passed (the caller drops padded slots; a masked softmax over real columns
   equals the plain softmax over the real humans), so there is no mask arithmetic;
-- of the relation matrix A = row-softmax(X W_a X^T), X = [x_r; X_h], only the robot's row and
-  column depend on the robot state. A human row i is [l_i0(k), L_hh[i, :]] with L_hh shared by
-  the node's K states, so its softmax is written as exp(L_hh[i] - max_i) (once per node) times a
-  per-state factor: A_ij(k) = g_ik B_ij and every product A_h H over the human columns becomes
-  one shared product B H scaled per state;
-- the tiny axes (N + 1 <= 21 nodes) are kept out of the innermost position wherever a reduction
-  runs over them (NumPy reduces a short innermost axis slowly), e.g. the logits of the robot row
-  are held as (M, N, K).
+- f_V (K = 81): of the relation matrix A = row-softmax(X W_a X^T), X = [x_r; X_h], only the
+  robot's row and column depend on the robot state. A human row i is [l_i0(k), L_hh[i, :]] with
+  L_hh shared by the node's K states, so its softmax is exp(L_hh[i] - max_i) (once per node)
+  times a per-state factor, A_ij(k) = b_ij c_ik / den_ik, and every product of A's human columns
+  with node features becomes one shared product scaled per state. The reductions over the node
+  axis run over a leading axis (NumPy reduces a short innermost axis slowly): the robot's row of
+  A is held as (M, N + 1, K);
+- f_P (K = 1 or w) and RGL-Linear (robot-centric human features, nothing shared) evaluate their
+  small graphs whole, which takes fewer NumPy calls;
+- products larger than OpenBLAS's one-thread bound are split into row blocks
+  (:data:`BLAS_THREAD_MNK`).
 
 The arithmetic is float32 throughout, in another order than torch's, so values agree with the
 modules to float32 rounding (about 1e-6), not bit for bit.
