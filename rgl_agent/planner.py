@@ -31,7 +31,9 @@ from crowdnav_env.geometry import min_boundary_distance
 from crowdnav_env.reward import RewardFunction
 
 from .lean import lean_motion, lean_value, node_padding
-from .models import LearnedModel, TransitionModel
+from .lean_numpy import numpy_motion, numpy_value
+from .models import LearnedModel, LinearModel, TransitionModel
+from .numpy_search import NumpySearch
 
 __all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
 
@@ -39,6 +41,10 @@ __all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
 #: Largest search tree accepted: successor states evaluated per observation and decision,
 #: n_actions * (1 + w + ... + w^(d-1)) (Multistep d=2, w=2: 243; d=3 with all 81 actions: 538,083).
 MAX_TREE_STATES = 100_000
+#: Largest (nodes x actions x humans) geometry the lean torch path computes in NumPy: below it
+#: NumPy's lower per-op cost wins, above it torch's faster broadcasting loops do (measured on CPU:
+#: 55 against 131 us at 405 elements, 234 against 236 us at 6480, 425 against 339 us at 12960).
+NUMPY_REWARD_MAX = 4096
 
 
 @dataclass
@@ -96,8 +102,11 @@ class Planner:
     the intermediates stay in cache). ``forward_calls`` counts the calls actually made.
     reference: search with the modules' own ``forward`` under ``torch.no_grad`` (the original,
     unoptimised path; the tests and the speed benchmark compare against it) instead of the lean
-    kernels of :mod:`rgl_agent.lean` under ``torch.inference_mode``. Both give the same actions;
-    values agree to float32 rounding. Can be overridden per call of :meth:`plan`.
+    paths: one observation on the CPU with MP-RGL's or RGL-Linear's networks goes through the
+    NumPy float32 search of :mod:`rgl_agent.numpy_search` (torch's per-op cost exceeds the
+    arithmetic at that size), everything else through the lean torch kernels of
+    :mod:`rgl_agent.lean` under ``torch.inference_mode``. All paths give the same actions; values
+    agree to float32 rounding. Can be overridden per call of :meth:`plan`.
     """
 
     def __init__(
@@ -132,6 +141,8 @@ class Planner:
         self._calls = 0
         self._lean_for: tuple[object, object] | None = None  # the modules the lean evaluators were built for
         self._lean = (None, None)
+        self._numpy_for: tuple[object, object] | None = None  # the modules the NumPy search was built for
+        self._numpy: NumpySearch | None = None
 
     @property
     def n_actions(self) -> int:
@@ -204,6 +215,41 @@ class Planner:
             self._lean_for = key
         return self._lean
 
+    def _numpy_search(self) -> NumpySearch | None:
+        """The NumPy single-observation search for the current modules, or None where
+        :mod:`rgl_agent.lean_numpy` has no kernel for them (rebuilt when a module changes)."""
+        motion_net = self.model.network if isinstance(self.model, LearnedModel) else None
+        if self._numpy_for is None or self._numpy_for[0] is not self.value_net or self._numpy_for[1] is not motion_net:
+            value, motion = numpy_value(self.value_net), numpy_motion(motion_net)
+            linear = type(self.model) is LinearModel
+            self._numpy = None
+            if value is not None and (motion is not None or linear):
+                self._numpy = NumpySearch(value, motion, self.model.robot, self.reward_fn, self.actions.numpy(),
+                                          self.gamma_step, self.mask_terminal, self.chunk_graphs)
+            self._numpy_for = (self.value_net, motion_net)
+        return self._numpy
+
+    def _plan_numpy(self, search: NumpySearch, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
+                    d: int, w: int):
+        """One observation, robot (9,), humans (N, 5), mask (N,) float32 arrays, through
+        :class:`~rgl_agent.numpy_search.NumpySearch` (see :meth:`NumpySearch.plan`)."""
+        search.mask_terminal = self.mask_terminal
+        out = search.plan(robot, humans, mask, d, w)
+        self._calls = out[-1]
+        return out
+
+    def plan_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> int | None:
+        """The action index for one observation, robot (9,), humans (N, 5), mask (N,) float32
+        NumPy arrays, with the planner's depth and width, through the NumPy search; None where it
+        does not apply (reference planner, no NumPy kernels for these networks), so that the
+        caller goes through :meth:`plan`. The policies' ``predict`` uses it to skip the tensors."""
+        if self.reference:
+            return None
+        search = self._numpy_search()
+        if search is None or not search.ready():
+            return None
+        return self._plan_numpy(search, robot, humans, mask, self.depth, self.width)[0]
+
     def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
         """:meth:`expand` through the lean kernels; call under ``torch.inference_mode()``."""
         value, motion = self._lean_evaluators()
@@ -213,7 +259,7 @@ class Planner:
         else:
             next_humans = self.model.predict_humans(robot, humans, mask)
         next_robot, vel = self.model.step_robot(robot, self.actions)
-        if robot.device.type == "cpu":
+        if robot.device.type == "cpu" and vel.shape[0] * vel.shape[1] * humans.shape[1] <= NUMPY_REWARD_MAX:
             reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None)
         else:
             reward, done = self.rewards(robot, humans, mask, next_humans, vel)
@@ -325,6 +371,16 @@ class Planner:
             raise TypeError(f"reference must be True or False, got {reference!r}")
         if reference:
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
+        if robot.shape[0] == 1 and robot.device.type == "cpu":
+            search = self._numpy_search()
+            if search is not None and search.ready():
+                arrays = (t.detach().float()[0].numpy() for t in (robot, humans, mask))
+                action, score, planned, path_a, path_h, calls = self._plan_numpy(search, *arrays, d, w)
+                return PlanResult(
+                    torch.tensor([action]), torch.from_numpy(score[None].copy()),
+                    torch.from_numpy(planned[None].copy()), torch.from_numpy(np.asarray(path_a, dtype=np.int64)[None]),
+                    torch.from_numpy(path_h[None].copy()), calls,
+                )
         with torch.inference_mode():
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean)
 
