@@ -192,8 +192,8 @@ class CrowdNavConfig:
     action_type: ``"discrete"`` (the 81 actions) or ``"continuous"`` (a velocity box).
     robot_radius, robot_v_pref, human_radius, human_v_pref: agent sizes and preferred speeds.
     gamma: discount per second; the per-step discount is gamma ** (time_step * robot_v_pref).
-    spawn_max_attempts: candidate positions tried per agent before the scene is drawn again (at
-        most 20 times, then a ConfigError).
+    spawn_max_attempts: candidate positions tried per agent before the scene is drawn again (up
+        to 200 times per reset; crowds too dense to place are refused at construction).
     legacy: :class:`LegacySettings`, the original code's deviations (off by default).
     """
 

@@ -62,7 +62,8 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
     """A policy in evaluation mode from ``source``:
 
     - a path to a policy file (``seed`` must be None; ``expect_method``: refuse a file holding
-      another method);
+      another method), or to an SB3 model zip of ``crowdnav-train --algo`` (SB3 unpickles parts of
+      it: only your own files);
     - ``"orca"`` (no weights; ``safety_margin`` in ``settings``, default 0, a continuous controller);
     - a learned method name: its shipped checkpoint of training seed ``seed`` (None: the lowest
       shipped), or with ``untrained`` fresh weights drawn from ``seed`` (for trying tools out).
@@ -91,8 +92,19 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
             path = Path(source_str)
             if not path.is_file():
                 raise FileNotFoundError(f"policy file {source_str} does not exist")
-            policy = rgl_agent.load_policy(path, device=device, observation_space=observation_space)
-            if expect_method is not None and policy.method != expect_method:
+            if path.suffix == ".zip":  # an SB3 model zip (crowdnav-train --algo's model.zip; SB3 unpickles it)
+                from ..sb3.policy import load_sb3_policy
+
+                policy = load_sb3_policy(path, device=device)
+                policy.method = expect_method or policy.method
+            elif expect_method in SB3_NAMES:  # shipped-format weights of an SB3-trained method
+                from ..sb3.policy import load_sb3_weights
+
+                policy = load_sb3_weights(path, method=expect_method, device=device,
+                                          observation_space=observation_space)
+            else:
+                policy = rgl_agent.load_policy(path, device=device, observation_space=observation_space)
+            if expect_method is not None and policy.method != expect_method and path.suffix != ".zip":
                 raise ValueError(f"{source_str} holds a {policy.method!r} policy, not {expect_method!r}")
         else:
             raise ValueError(f"unknown method {source_str!r}; valid are {list(PRETRAINED_NAMES)} or a policy file path")

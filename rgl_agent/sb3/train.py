@@ -455,7 +455,7 @@ def build_parser() -> ArgumentParser:
     ap.add_argument("--vec-env", choices=VEC_ENVS, default=d.vec_env, help="SB3 vector env class")
     ap.add_argument("--env-id", choices=tuple(crowdnav_env.ENV_IDS), default=d.env_id, help="registered env id")
     ap.add_argument("--action-type", choices=ACTION_TYPES, default=None,
-                    help="env action type (default: discrete for DQN and PPO/A2C, continuous for SAC/TD3)")
+                    help="env action type (default: continuous for SAC, discrete for PPO and DQN)")
     ap.add_argument("--checkpoint-every", type=int_at_least(1), default=d.checkpoint_every,
                     help="env steps between resumable checkpoints")
     ap.add_argument("--log-every", type=int_at_least(1), default=d.log_every, help="env steps between progress rows")
