@@ -23,6 +23,7 @@ from gymnasium import spaces
 from crowdnav_env import TRAIN_SEED_RANGE
 
 from ..policies import ORCAPolicy
+from ..rollout import discounted_returns, greedy_chooser, run_episodes
 
 __all__ = ["DEMO_SAFETY_MARGIN", "Demonstrations", "collect_demonstrations", "pretrain"]
 
@@ -65,29 +66,14 @@ def collect_demonstrations(
     act_rows: list[Any] = []
     ret_rows: list[np.ndarray] = []
     kept = 0
-    for s in seeds.tolist():
-        obs, _ = env.reset(seed=s)
-        ep_obs, ep_act, ep_rew = [], [], []
-        done, info = False, {}
-        while not done:
-            action, _ = orca.predict(obs, deterministic=True)
-            action = int(action) if isinstance(env.action_space, spaces.Discrete) else action
-            ep_obs.append(obs)
-            ep_act.append(action)
-            obs, reward, terminated, truncated, info = env.step(action)
-            ep_rew.append(float(reward))
-            done = terminated or truncated
-        if info.get("event") != "success":
+    for ep in run_episodes([env], seeds.tolist(), greedy_chooser(orca), keep_obs=True):
+        if ep.event != "success":
             continue
         kept += 1
-        ret, acc = np.empty(len(ep_rew), np.float32), 0.0
-        for t in range(len(ep_rew) - 1, -1, -1):
-            acc = ep_rew[t] + gamma * acc
-            ret[t] = acc
         for k, rows in obs_rows.items():
-            rows.extend(o[k] for o in ep_obs)
-        act_rows.extend(ep_act)
-        ret_rows.append(ret)
+            rows.extend(o[k] for o in ep.obs[:-1])
+        act_rows.extend(ep.actions)
+        ret_rows.append(discounted_returns(ep.rewards, gamma).astype(np.float32))
     env.close()
     if kept == 0:
         raise RuntimeError(f"the ORCA demonstrator succeeded in none of {episodes} episodes; nothing to clone")

@@ -395,36 +395,15 @@ def _behaviour_cloning(model: Any, config: SB3TrainConfig, out: Path) -> dict[st
 
 
 def evaluate_model(model: Any, config: SB3TrainConfig, seeds: list[int]) -> dict[str, Any]:
-    """Deterministic episodes of ``model`` on ``seeds`` with the env's own reward (no shaping),
-    stepped in lockstep with one batched ``predict`` per step; the Table 1 metrics."""
-    import gymnasium as gym
+    """Deterministic episodes of ``model`` on ``seeds`` with the env's own reward (no shaping), by
+    the project's one evaluation function (:func:`rgl_agent.evaluation.evaluate`); the Table 1 metrics."""
+    from ..evaluation import evaluate
+    from .policy import SB3Policy
 
-    from crowdnav_env.metrics import EpisodeRecorder, summarize
-
-    envs = [gym.make(config.env_id, **config.env_kwargs).unwrapped for _ in seeds]
-    obs, recorders = [], []
-    for env, s in zip(envs, seeds):
-        o, _ = env.reset(seed=s)
-        obs.append(o)
-        recorders.append(EpisodeRecorder(env.config, s, o["robot"][:2]))
-    live, records = list(range(len(seeds))), [None] * len(seeds)
-    while live:
-        batch = {k: np.stack([obs[i][k] for i in live]) for k in obs[live[0]]}
-        actions, _ = model.predict(batch, deterministic=True)
-        still = []
-        for j, i in enumerate(live):
-            a = actions[j]
-            o, r, term, trunc, info = envs[i].step(int(a) if np.ndim(a) == 0 else a)
-            obs[i] = o
-            recorders[i].add(r, info, envs[i].sim.robots.position[0])
-            if term or trunc:
-                records[i] = recorders[i].record()
-            else:
-                still.append(i)
-        live = still
-    summary = summarize(records, envs[0].config)
-    return {"split": "val", "seeds": [int(s) for s in seeds], "summary": summary,
-            "events": [r.event for r in records]}
+    env = {**crowdnav_env.ENV_IDS[config.env_id], **config.env_kwargs}
+    result = evaluate(SB3Policy(model, config.algo), seeds, env)
+    return {"split": "val", "seeds": [int(s) for s in seeds], "summary": result.summary,
+            "events": [r["event"] for r in result.records]}
 
 
 def _json_object(text: str) -> dict[str, Any]:

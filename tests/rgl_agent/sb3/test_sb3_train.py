@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import crowdnav_env
+from rgl_agent.evaluation import evaluate
 from rgl_agent.sb3 import load_sb3_policy
 from rgl_agent.sb3.policy import infer_algo
-from rgl_agent.sb3.train import ConfigMismatchError, SB3TrainConfig, evaluate_model, main, train
+from rgl_agent.sb3.train import ConfigMismatchError, SB3TrainConfig, main, train
 
 TINY_PPO = {"n_steps": 64, "batch_size": 64, "n_epochs": 1}
 
@@ -128,7 +129,8 @@ def test_tiny_bc_and_progress_ppo_beats_a_random_policy_on_20_val_seeds(tmp_path
         def predict(self, obs, deterministic=True):
             return self.rng.integers(0, 81, size=len(obs["robot"])), None
 
-    random = evaluate_model(Random(), config, crowdnav_env.benchmark_seeds("val")[:20])["summary"]
+    env = {**crowdnav_env.ENV_IDS[config.env_id], **config.env_kwargs}
+    random = evaluate(Random(), crowdnav_env.benchmark_seeds("val")[:20], env).summary
     # random actions never reach the goal here; the warm-started learner does in some episodes
     # (it also collides more than the random walker, which mostly times out: its return is not higher)
     assert random["success"] == 0.0 and learned["success"] >= 0.1
