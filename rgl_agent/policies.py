@@ -26,6 +26,9 @@ from typing import Any, ClassVar
 import numpy as np
 import pyrvo
 import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.atomic import atomic_write
 from crowdnav_env.humans import preferred_velocity
@@ -33,8 +36,6 @@ from crowdnav_env.kinematics import N_ACTIONS, UNICYCLE_MAX_TURN, action_table, 
 from crowdnav_env.observation import observation_space as make_observation_space
 from crowdnav_env.reward import RewardFunction
 from crowdnav_env.state import HUMAN_STATE_FIELDS, ROBOT_STATE_FIELDS
-from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy
 
 from .models import LearnedModel, LinearModel, TransitionModel
 from .nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, RobotCentricMotionNetwork, SARLValueNetwork
@@ -118,7 +119,8 @@ class CrowdNavPolicy(BasePolicy):
         self._table_t = torch.as_tensor(self.action_table, dtype=torch.float32)
         # the same actions as the continuous env's normalised commands
         self._command_table_t = torch.as_tensor(
-            action_to_normalized(self.config.kinematics, self.action_table, self.config.robot_v_pref), dtype=torch.float32
+            action_to_normalized(self.config.kinematics, self.action_table, self.config.robot_v_pref),
+            dtype=torch.float32,
         )
 
     @property
@@ -156,7 +158,12 @@ class CrowdNavPolicy(BasePolicy):
         if not isinstance(observation, dict):
             return super().predict(observation, state, episode_start, deterministic)
         space = self.observation_space
-        arrays = {k: np.asarray(observation[k], dtype=np.float32) for k in ("robot", "humans", "mask")}
+        missing = [k for k in space.spaces if k not in observation]
+        if missing:
+            raise ValueError(f"observation lacks the keys {missing} of this policy's observation space "
+                             f"{sorted(space.spaces)}")
+        # every key of the space: the crowd, and the obstacle edges in worlds that have them
+        arrays = {k: np.asarray(observation[k], dtype=np.float32) for k in space.spaces}
         vectorized = arrays["robot"].ndim == 2
         for k, a in arrays.items():
             shape = space[k].shape
@@ -225,7 +232,8 @@ def _check_observation_space(space: spaces.Space) -> None:
                          f"obstacle_mask: the crowdnav_env layout), got {space}")
     shapes = {k: space[k].shape for k in want}
     slots = shapes["humans"][0] if len(shapes["humans"]) == 2 else None
-    ok = shapes["robot"] == want["robot"] and shapes["humans"] == (slots, want["humans"][1]) and shapes["mask"] == (slots,)
+    ok = (shapes["robot"] == want["robot"] and shapes["humans"] == (slots, want["humans"][1])
+          and shapes["mask"] == (slots,))
     if not ok:
         raise ValueError(f"observation_space shapes must be robot (9,), humans (N, 5), mask (N,), got {shapes}")
 
@@ -243,6 +251,34 @@ def _action_space_from_json(d: dict[str, Any]) -> spaces.Space:
 
 
 # ---------------------------------------------------------------------- ORCA
+def obstacle_vertex_lists(edges: np.ndarray, edge_mask: np.ndarray) -> list[list[tuple[float, float]]]:
+    """The RVO2 obstacles of an observation's edges (M, 4) (x1, y1, x2, y2, m) and mask (M,).
+
+    The env lists a polygon's edges in order, each starting where the previous one ends and the
+    last closing on the first (counter-clockwise, as RVO2 wants its polygons); such a closed run
+    of at least 3 edges becomes one polygon (its vertices). Every other real edge (a wall, or part
+    of an open chain) becomes a two-vertex obstacle. Padding rows (mask 0) are skipped."""
+    edges = np.asarray(edges, dtype=np.float64)
+    edge_mask = np.asarray(edge_mask)
+    if edges.ndim != 2 or edges.shape[1] != 4 or edge_mask.shape != edges.shape[:1]:
+        raise ValueError(f"obstacles must be (M, 4) with obstacle_mask (M,), got {edges.shape} and {edge_mask.shape}")
+    real = edges[edge_mask > 0.5]
+    out: list[list[tuple[float, float]]] = []
+    i = 0
+    while i < len(real):
+        j = i + 1  # the run real[i:j] chains end to start
+        while (j < len(real) and np.array_equal(real[j, 0:2], real[j - 1, 2:4])
+               and not (j - i >= 3 and np.array_equal(real[j - 1, 2:4], real[i, 0:2]))):
+            j += 1  # extend until the run closes on its first vertex
+        run = real[i:j]
+        if len(run) >= 3 and np.array_equal(run[-1, 2:4], run[0, 0:2]):
+            out.append([(float(x), float(y)) for x, y in run[:, 0:2]])
+        else:
+            out += [[(float(e[0]), float(e[1])), (float(e[2]), float(e[3]))] for e in run]
+        i = j
+    return out
+
+
 class ORCAPolicy(CrowdNavPolicy):
     """The robot runs ORCA (RVO2 through ``pyrvo``) towards its goal (docs/agents.md, "The methods").
 
@@ -251,8 +287,10 @@ class ORCAPolicy(CrowdNavPolicy):
     the robot prefers to head to its goal at v_pref (slowing within 1 m). ``safety_margin`` (m)
     is added to every radius, on top of ``config.orca.radius_margin`` (0 is the paper's ORCA row;
     0.15 the imitation-learning demonstrator; 0.2 the RGL test script's default). The ORCA
-    velocity is returned as the normalised command (velocity / v_pref) for a Box action space, or mapped to the discrete action whose
-    velocity is nearest (Euclidean, m/s) for Discrete(81). Stateless between decisions.
+    velocity is returned as the normalised command (velocity / v_pref) for a Box action space, or
+    mapped to the discrete action whose velocity is nearest (Euclidean, m/s) for Discrete(81).
+    Static obstacle edges in the observation (worlds with obstacles) are RVO2 obstacles for the
+    robot (see :meth:`orca_velocity`). Stateless between decisions.
     """
 
     method = "orca"
@@ -266,8 +304,16 @@ class ORCAPolicy(CrowdNavPolicy):
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "safety_margin": self.safety_margin}
 
-    def orca_velocity(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """One observation (robot (9,), humans (N, 5), mask (N,)) -> ORCA velocity (2,) m/s."""
+    def orca_velocity(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
+                      obstacles: np.ndarray | None = None, obstacle_mask: np.ndarray | None = None) -> np.ndarray:
+        """One observation (robot (9,), humans (N, 5), mask (N,)) -> ORCA velocity (2,) m/s.
+
+        obstacles (M, 4), obstacle_mask (M,): the observation's static edges (world frame, m), if the
+        world has any. They enter the RVO2 simulation as obstacles (closed chains of edges as one
+        convex polygon, every other edge as a two-vertex obstacle), so the robot keeps its padded
+        radius off them within ``orca.time_horizon_obst``; without them the robot ignores walls."""
+        if (obstacles is None) != (obstacle_mask is None):
+            raise ValueError("obstacles and obstacle_mask must be given together")
         cfg, o = self.config, self.config.orca
         params = (o.neighbor_dist, o.max_neighbors, o.time_horizon, o.time_horizon_obst)
         pad = o.radius_margin + self.safety_margin
@@ -278,7 +324,14 @@ class ORCAPolicy(CrowdNavPolicy):
         for h in humans[mask > 0.5].tolist():
             sim.add_agent((h[0], h[1]), *params, h[4] + pad, float(cfg.human_v_pref), (h[2], h[3]))
             sim.set_agent_pref_velocity(sim.get_num_agents() - 1, (0.0, 0.0))
-        pref = preferred_velocity(robot[None, 0:2].astype(np.float64), robot[None, 5:7].astype(np.float64), np.array([v_pref]))
+        if obstacles is not None:
+            vertex_lists = obstacle_vertex_lists(obstacles, obstacle_mask)
+            for vertices in vertex_lists:
+                sim.add_obstacle(vertices)
+            if vertex_lists:
+                sim.process_obstacles()
+        pref = preferred_velocity(robot[None, 0:2].astype(np.float64), robot[None, 5:7].astype(np.float64),
+                                  np.array([v_pref]))
         sim.set_agent_pref_velocity(0, tuple(pref[0].tolist()))
         sim.do_step()
         return np.array(sim.get_agent_velocity(0).to_tuple(), dtype=np.float64)
@@ -300,7 +353,14 @@ class ORCAPolicy(CrowdNavPolicy):
 
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         robot, humans, mask = (t.cpu().numpy().astype(np.float64) for t in self.observation_tensors(observation))
-        out = [self._velocity_to_action(self.orca_velocity(r, h, m), float(r[8])) for r, h, m in zip(robot, humans, mask)]
+        if "obstacles" in observation:
+            edges = _as_tensor(observation["obstacles"]).cpu().numpy().astype(np.float64).reshape(len(robot), -1, 4)
+            edge_mask = _as_tensor(observation["obstacle_mask"]).cpu().numpy().reshape(len(robot), -1)
+            obstacle_args = list(zip(edges, edge_mask))
+        else:
+            obstacle_args = [(None, None)] * len(robot)
+        out = [self._velocity_to_action(self.orca_velocity(r, h, m, *o), float(r[8]))
+               for r, h, m, o in zip(robot, humans, mask, obstacle_args)]
         return torch.as_tensor(np.array(out), dtype=torch.long if self.discrete else torch.float32)
 
 
@@ -598,7 +658,8 @@ def load_policy(
     except json.JSONDecodeError as e:
         raise PolicyFileError(f"{path}: the {_META_KEY!r} metadata is not valid JSON: {e}") from e
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
-        raise PolicyFileError(f"{path}: metadata format is {meta.get('format') if isinstance(meta, dict) else meta!r}, expected {FORMAT_NAME!r}")
+        found = meta.get("format") if isinstance(meta, dict) else meta
+        raise PolicyFileError(f"{path}: metadata format is {found!r}, expected {FORMAT_NAME!r}")
     version = meta.get("format_version")
     if version not in (1, FORMAT_VERSION):
         raise PolicyFileError(f"{path}: format_version {version!r}, this rgl_agent reads 1 and {FORMAT_VERSION}")
@@ -612,7 +673,8 @@ def load_policy(
         raise PolicyFileError(f"{path}: unknown method {method!r}; valid are {list(POLICY_NAMES)}")
     cls = POLICY_CLASSES[method]
     if expect_class is not None and not issubclass(cls, expect_class):
-        raise PolicyFileError(f"{path}: holds a {method!r} policy, not a {expect_class.method or expect_class.__name__!r} one")
+        wanted = expect_class.method or expect_class.__name__
+        raise PolicyFileError(f"{path}: holds a {method!r} policy, not a {wanted!r} one")
     layout = meta["observation_layout"]
     if not isinstance(layout, dict):
         raise PolicyFileError(f"{path}: observation_layout must be a JSON object, got {layout!r}")
@@ -654,6 +716,7 @@ def load_policy(
     if bad:
         raise PolicyFileError(f"{path}: non-finite (NaN or inf) weights in {bad}")
     if version >= 2 and _tensors_digest(tensors) != meta["sha256"]:
-        raise PolicyFileError(f"{path}: checksum mismatch: the weights are not the ones that were saved (corrupt file?)")
+        raise PolicyFileError(
+            f"{path}: checksum mismatch: the weights are not the ones that were saved (corrupt file?)")
     policy.load_state_dict(tensors)
     return policy.to(device)
