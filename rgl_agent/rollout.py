@@ -168,8 +168,13 @@ def orca_chooser(policy, v_pref: float) -> Chooser:
 
     def choose(slots, batch):
         acts = []
-        for r, h, m in zip(batch["robot"].astype(np.float64), batch["humans"].astype(np.float64), batch["mask"]):
-            v = policy.orca_velocity(r, h, m) / v_pref
+        n = len(batch["robot"])
+        # the obstacle edges where the world has them (padding only: none)
+        edges = batch["obstacles"].astype(np.float64) if "obstacles" in batch else [None] * n
+        edge_mask = batch["obstacle_mask"] if "obstacles" in batch else [None] * n
+        for r, h, m, e, em in zip(batch["robot"].astype(np.float64), batch["humans"].astype(np.float64), batch["mask"],
+                                  edges, edge_mask):
+            v = policy.orca_velocity(r, h, m, e, em) / v_pref
             acts.append(np.clip(v, -1.0, 1.0).astype(np.float32))
         return acts
 

@@ -4,8 +4,10 @@ Example: ``crowdnav-train --method mp-rgl-multistep --seed 0 --out runs/mp-rgl-m
 ``crowdnav-train --algo ppo|sac|dqn|... --extractor rgl ...`` trains a Stable-Baselines3 algorithm
 instead (``crowdnav-train --algo ppo --help``).
 Every TrainConfig field is an option (``--il-episodes 2000 --rl-episodes 10000 ...``); ``--env``
-takes JSON settings of the env (``'{"human_num": 5}'``). Re-running the same command after an
-interruption resumes from the last checkpoint; ``--overwrite`` starts afresh.
+takes JSON settings of the env (``'{"human_num": 5}'``); ``--worlds`` a JSON list of
+``[weight, settings]`` pairs to train on a mix of worlds
+(``'[[1, {"env_id": "CrowdCorridor-v0"}], [1, {"human_num": 10}]]'``, see TrainConfig.worlds).
+Re-running the same command after an interruption resumes from the last checkpoint; ``--overwrite`` starts afresh.
 """
 
 from __future__ import annotations
@@ -40,10 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall-clock budget: RL stops after the current round with a validation and a checkpoint "
                         "(re-run the command to continue)")
     p.add_argument("--env", default=None, help="JSON dict of env settings (CrowdNavConfig fields)")
+    p.add_argument("--worlds", default=None,
+                   help='JSON list of [weight, settings] pairs: train on a mix of worlds, e.g. '
+                        '\'[[1, {"env_id": "CrowdCorridor-v0"}], [1, {"human_num": 10}]]\'')
     defaults = TrainConfig()
     hints = typing.get_type_hints(TrainConfig)
     for f in dataclasses.fields(TrainConfig):
-        if f.name in ("method", "env"):
+        if f.name in ("method", "env", "worlds"):
             continue
         opt = "--" + f.name.replace("_", "-")
         default = getattr(defaults, f.name)
@@ -70,7 +75,8 @@ def _parse_bool(s: str) -> bool:
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    d = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if f.name not in ("method", "env")}
+    d = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig)
+         if f.name not in ("method", "env", "worlds")}
     d["method"] = args.method
     if args.env:
         from crowdnav_env import CrowdNavConfig
@@ -82,6 +88,14 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if not isinstance(env, dict):
             raise CLIError(f"--env must be a JSON object of env settings, got {args.env!r}")
         d["env"] = CrowdNavConfig.from_kwargs(**env)
+    if args.worlds:
+        try:
+            worlds = json.loads(args.worlds)
+        except json.JSONDecodeError as e:
+            raise CLIError(f"--worlds {args.worlds!r} is not valid JSON: {e}") from None
+        if not isinstance(worlds, list):
+            raise CLIError(f"--worlds must be a JSON list of [weight, settings] pairs, got {args.worlds!r}")
+        d["worlds"] = worlds
     return TrainConfig(**d)
 
 

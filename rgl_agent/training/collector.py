@@ -51,7 +51,8 @@ def collect_round(policy, envs: Sequence, spec: RoundSpec) -> list:
                             planner_chooser(policy, list(spec.epsilons), rng))
 
 
-def _worker(conn, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int) -> None:
+def _worker(conn, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int,
+            worlds: list) -> None:
     try:
         torch.set_num_threads(1)
         torch.set_flush_denormal(True)  # as the trainer (see trainer.flush_denormals)
@@ -59,9 +60,13 @@ def _worker(conn, method: str, policy_kwargs: dict[str, Any], env_config: dict[s
 
         from ..policies import make_policy
         from .rollout import make_envs
+        from .worlds import make_mix_envs, normalize_worlds
 
         config = CrowdNavConfig.from_kwargs(**env_config)
-        envs = make_envs(config, num_envs, action_type="discrete")
+        if worlds:  # the trainer's mix: the same worlds, the same seed -> world draw
+            envs = make_mix_envs(normalize_worlds(worlds, config), config, num_envs, action_type="discrete")
+        else:
+            envs = make_envs(config, num_envs, action_type="discrete")
         policy = make_policy(method, envs[0].observation_space, envs[0].action_space, config=config, **policy_kwargs)
         conn.send(("ready", None))
         while True:
@@ -86,16 +91,20 @@ class ProcessCollector:
     """A worker process collecting rounds of RL episodes; ``submit`` one round, then ``result``.
 
     method / policy_kwargs: as :func:`rgl_agent.make_policy` (``config`` is added from
-    ``env_config``). At most one round is in flight. Use as a context manager (or call
-    :meth:`close`): the worker is stopped and joined, terminated if it does not exit."""
+    ``env_config``). worlds: ``TrainConfig.worlds`` as JSON (``[[weight, settings], ...]``; empty
+    or None: ``env_config`` alone), for a run on a mix of worlds. At most one round is in flight.
+    Use as a context manager (or call :meth:`close`): the worker is stopped and joined, terminated
+    if it does not exit."""
 
     #: seconds ``result`` waits for a round before it gives up (a round takes about a second)
     timeout_s = 600.0
 
-    def __init__(self, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int) -> None:
+    def __init__(self, method: str, policy_kwargs: dict[str, Any], env_config: dict[str, Any], num_envs: int,
+                 worlds: list | None = None) -> None:
         ctx = mp.get_context("spawn")  # no fork of a process holding torch threads
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker, args=(child, method, policy_kwargs, env_config, num_envs),
+        self._proc = ctx.Process(target=_worker,
+                                 args=(child, method, policy_kwargs, env_config, num_envs, worlds or []),
                                  name="crowdnav-collector", daemon=True)
         self._proc.start()
         child.close()

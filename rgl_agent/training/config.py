@@ -16,6 +16,7 @@ from crowdnav_env import CrowdNavConfig
 
 from ..nets import GRAPH_INITS
 from ..policies import MOTION_FRAMES, VALUE_FRAMES
+from .worlds import WorldsError, normalize_worlds
 
 __all__ = ["TrainConfig", "METHODS", "TrainConfigError"]
 
@@ -81,6 +82,13 @@ class TrainConfig:
     :data:`rgl_agent.policies.MOTION_FRAMES`. Both: None (the default) is the method's own frame,
     ``robot-centric`` for ``mp-rgl-rc`` (which allows no other) and ``world`` for every other
     method, and is replaced by it at construction (the saved config names the frame).
+    worlds: train on a mix of worlds instead of ``env`` alone: ``((weight, settings), ...)``, each
+    ``settings`` a dict of CrowdNavConfig fields laid over ``env`` (optionally ``"env_id"``, a
+    registered id whose settings come first), e.g. ``((1.0, {"env_id": "CrowdCorridor-v0"}),
+    (2.0, {"human_num": 10}))``. Every world keeps ``env``'s robot and action setup. Each
+    training episode's world is drawn (probability proportional to weight) from its episode seed;
+    validation episode i plays world i % len(worlds); observations are padded to the largest human
+    and obstacle counts of the mix (:mod:`rgl_agent.training.worlds`). Empty (the default): ``env``.
     """
 
     method: str = "mp-rgl-multistep"
@@ -119,6 +127,7 @@ class TrainConfig:
     value_frame: str | None = None
     motion_frame: str | None = None
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
+    worlds: tuple = ()
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -174,6 +183,10 @@ class TrainConfig:
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":
             raise TrainConfigError("env.action_type must be 'discrete' (the learned policies act over the 81 actions)")
+        try:  # frozen: the validated, read-only copy of the mix
+            object.__setattr__(self, "worlds", normalize_worlds(self.worlds, self.env))
+        except WorldsError as e:
+            raise TrainConfigError(str(e)) from None
 
     # ------------------------------------------------------------------ derived
     def epsilon(self, rl_episode: int) -> float:
@@ -183,8 +196,9 @@ class TrainConfig:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(dataclasses.replace(self, worlds=()))
         d["env"] = self.env.to_dict()
+        d["worlds"] = [[w, dict(s)] for w, s in self.worlds]
         return d
 
     @classmethod

@@ -19,10 +19,11 @@ from .config import TrainConfig
 from .episodes import episode_row, keeps, stored_transitions
 from .memory import ReplayMemory
 from .records import ILRow, Timing, TrainState
-from .rollout import make_envs, orca_chooser, run_episodes
+from .rollout import orca_chooser, run_episodes
 from .run_folder import CSVLog
 from .seeding import PHASE_IL, PHASE_SHUFFLE, derive_seed, episode_seed
 from .updates import Updater
+from .worlds import training_envs
 
 __all__ = ["CHECKPOINT_EPOCHS", "Imitation"]
 
@@ -51,7 +52,7 @@ class Imitation:
         if cfg.il_episodes == 0:
             return
         t0 = time.perf_counter()
-        envs = make_envs(cfg.env, cfg.num_envs, action_type="continuous")
+        envs = training_envs(cfg, cfg.num_envs, "continuous")
         orca = ORCAPolicy(envs[0].observation_space, envs[0].action_space, config=cfg.env,
                           safety_margin=cfg.il_safety_margin)
         seeds = [episode_seed(cfg.seed, PHASE_IL, i) for i in range(cfg.il_episodes)]

@@ -66,7 +66,8 @@ class Reinforcement:
     def _collector(self):
         if not self.config.async_collection:
             return contextlib.nullcontext(None)
-        return ProcessCollector(self.config.method, self.policy_kwargs, self.config.env.to_dict(), self.config.num_envs)
+        return ProcessCollector(self.config.method, self.policy_kwargs, self.config.env.to_dict(), self.config.num_envs,
+                                [[w, dict(s)] for w, s in self.config.worlds])
 
     def run(self, state: TrainState, timing: Timing, deadline: float | None) -> bool:
         """RL rounds from ``state.rl_episodes`` to ``rl_episodes``; returns True if it stopped

@@ -40,7 +40,6 @@ from .imitation import Imitation
 from .memory import ReplayMemory
 from .records import Timing, TrainState
 from .reinforcement import Reinforcement
-from .rollout import make_envs
 from .run_folder import EPISODE_FIELDS, IL_FIELDS, VAL_FIELDS, RunFolder, RunFolderError
 from .seeding import (
     PHASE_BATCH,
@@ -54,6 +53,7 @@ from .seeding import (
 )
 from .updates import Updater, flush_denormals
 from .validation import Validation
+from .worlds import training_envs
 
 __all__ = ["EPISODE_FIELDS", "IL_FIELDS", "PHASE_BATCH", "PHASE_EXPLORE", "PHASE_IL", "PHASE_INIT", "PHASE_RL",
            "PHASE_SHUFFLE", "VAL_FIELDS", "RunFolderError", "Trainer", "derive_seed", "episode_seed", "flush_denormals"]
@@ -93,7 +93,7 @@ class Trainer:
         self.config, self.progress = config, progress
         torch.set_num_threads(config.torch_threads)
         self.env_config = config.env
-        self.envs = make_envs(config.env, config.num_envs, action_type="discrete")
+        self.envs = training_envs(config, config.num_envs, "discrete")
         self.slots = int(self.envs[0].observation_space["humans"].shape[0])
         self.policy, policy_kwargs = _make_policy(config, self.envs[0])
         self.value_net, self.motion_net = self.policy.value_net, self.policy.motion_net

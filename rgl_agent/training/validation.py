@@ -1,8 +1,8 @@
 """Validation during training and the choice of the best checkpoint.
 
 A validation runs the greedy policy on the first ``val_episodes`` validation seeds (after IL and
-every ``val_interval`` RL episodes); the policy with the highest average return so far is saved
-as ``best.safetensors``.
+every ``val_interval`` RL episodes; with a mix of worlds, seed i plays world i % len(worlds)); the
+policy with the highest average return so far is saved as ``best.safetensors``.
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from crowdnav_env import benchmark_seeds
 from ..policies import PlanningPolicy
 from .config import TrainConfig
 from .records import Timing, TrainState, ValRow
-from .rollout import evaluate, make_envs
+from .rollout import evaluate
 from .run_folder import RunFolder
+from .worlds import training_envs, validation_worlds
 
 __all__ = ["Validation"]
 
@@ -40,7 +41,8 @@ class Validation:
         t0 = time.perf_counter()
         seeds = benchmark_seeds("val")[: cfg.val_episodes]
         if self._envs is None:
-            self._envs = make_envs(cfg.env, min(len(seeds), 100), action_type="discrete")
+            self._envs = training_envs(cfg, min(len(seeds), 100), "discrete",
+                                       validation_worlds(seeds, len(cfg.worlds)) if cfg.worlds else None)
         summary = evaluate(self.policy, seeds, cfg.env, envs=self._envs)
         better = summary["avg_return"] > state.best_val
         if better:
