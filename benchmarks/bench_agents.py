@@ -160,21 +160,28 @@ def write(rows: list[dict], meta: dict[str, Any]) -> None:
         "# rgl_agent decision speed: lean planner against the reference planner",
         "",
         f"Command: `{meta['command']}`  ",
-        (f"Machine: {m['cpu']}, {m['nproc']} cores (shared with other jobs: load average {meta['load_average']} "
-        f"at the start); Python {m['python']}, torch {meta['torch']}, {meta['torch_threads']} torch thread  "),
+        (
+            f"Machine: {m['cpu']}, {m['nproc']} cores (shared with other jobs: load average {meta['load_average']} "
+            f"at the start); Python {m['python']}, torch {meta['torch']}, {meta['torch_threads']} torch thread  "
+        ),
         f"Commit: {meta['git']}, {meta['date']}",
         "",
-        ("Shipped checkpoints (`load_pretrained(name, seed=0)`; for 10 and 20 humans loaded with the bigger env's "
-        "observation space). *ms*: median of "
-        f"{rows[0]['samples_single']} single-observation `policy.predict` calls per path, the two paths in "
-        "alternating rounds in the same process (the ratio is the robust number on this shared machine). "
-        f"*b{BATCH}/s*: decisions per second of one `predict` on a batch of {BATCH}. *calls*: network forward "
-        "calls per decision, counted by forward hooks on the modules (reference path) and by the lean planner's "
-        f"counter (one observation / batch of {BATCH}). *same actions*: lean and reference choose the same action "
-        f"for all {BATCH} observations of the batch."),
+        (
+            "Shipped checkpoints (`load_pretrained(name, seed=0)`; for 10 and 20 humans loaded with the bigger env's "
+            "observation space). *ms*: median of "
+            f"{rows[0]['samples_single']} single-observation `policy.predict` calls per path, the two paths in "
+            "alternating rounds in the same process (the ratio is the robust number on this shared machine). "
+            f"*b{BATCH}/s*: decisions per second of one `predict` on a batch of {BATCH}. *calls*: network forward "
+            "calls per decision, counted by forward hooks on the modules (reference path) and by the lean planner's "
+            f"counter (one observation / batch of {BATCH}). *same actions*: lean and reference choose the same action "
+            f"for all {BATCH} observations of the batch."
+        ),
         "",
-        (f"| policy | humans | lean ms | reference ms | speedup | lean / ref min ms (speedup) | lean b{BATCH}/s | "
-        f"reference b{BATCH}/s | batched speedup | calls (hooks, ref) | calls (counter, lean: 1 / b64) | same actions |"),
+        (
+            f"| policy | humans | lean ms | reference ms | speedup | lean / ref min ms (speedup) | lean b{BATCH}/s | "
+            f"reference b{BATCH}/s | batched speedup | calls (hooks, ref) | calls (counter, lean: 1 / b64) "
+            "| same actions |"
+        ),
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

@@ -28,7 +28,16 @@ from torch import nn
 
 from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
 
-__all__ = ["LeanGraph", "LeanMLP", "LeanMPRGLValue", "LeanMotion", "lean_motion", "lean_value", "mlp_layers", "node_padding"]
+__all__ = [
+    "LeanGraph",
+    "LeanMLP",
+    "LeanMPRGLValue",
+    "LeanMotion",
+    "lean_motion",
+    "lean_value",
+    "mlp_layers",
+    "node_padding",
+]
 
 
 def mlp_layers(seq: nn.Sequential) -> list[tuple[nn.Linear, bool]]:

@@ -220,7 +220,9 @@ class MotionNetwork(nn.Module):
         self.graph = RelationalGraph(ROBOT_STATE_DIM, HUMAN_STATE_DIM, x_dim)
         self.head = mlp(x_dim, motion_dims)
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """robot (M, 9), humans (M, N, 5), mask (M, N) -> (next humans (M, N, 5), A (M, N+1, N+1)).
 
         Rows of padded humans are returned unchanged (their prediction is meaningless)."""

@@ -175,7 +175,12 @@ class Planner:
 
     # ------------------------------------------------------------------ one step
     def rewards(
-        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor, vel: torch.Tensor
+        self,
+        robot: torch.Tensor,
+        humans: torch.Tensor,
+        mask: torch.Tensor,
+        next_humans: torch.Tensor,
+        vel: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """R_hat and predicted terminal flags, both (M, K).
 

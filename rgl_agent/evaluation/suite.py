@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+
 from crowdnav_env import ENV_IDS, CrowdNavConfig
 from crowdnav_env.atomic import atomic_write
 

@@ -10,6 +10,7 @@ from collections import defaultdict
 from typing import Any
 
 import numpy as np
+
 from crowdnav_env.config import CrowdNavConfig
 from crowdnav_env.metrics import SUMMARY_KEYS, summarize
 

@@ -99,5 +99,11 @@ def write_table(out: Path, results: list[tuple[dict[str, Any], list[dict[str, An
 
 def default_meta(command: str, wall_s: float, workers: int) -> dict[str, Any]:
     """The table header's run facts (what :func:`write_table` needs besides the env)."""
-    return {"command": command, "wall_s": wall_s, "workers": workers, "machine": machine_line(), "git": git_rev(Path(__file__)),
-            "date": time.strftime("%Y-%m-%d")}
+    return {
+        "command": command,
+        "wall_s": wall_s,
+        "workers": workers,
+        "machine": machine_line(),
+        "git": git_rev(Path(__file__)),
+        "date": time.strftime("%Y-%m-%d"),
+    }

@@ -137,8 +137,10 @@ class FusedGraphs(nn.Module):
     def __init__(self, value_net: nn.Module, motion_net: nn.Module | None = None) -> None:
         super().__init__()
         if not can_fuse(value_net, motion_net):
-            raise ValueError(f"cannot fuse {type(value_net).__name__} with {type(motion_net).__name__}: "
-                             "MP-RGL's value and motion networks (graphs of one shape) or RGL-Linear's value network alone")
+            raise ValueError(
+                f"cannot fuse {type(value_net).__name__} with {type(motion_net).__name__}: "
+                "MP-RGL's value and motion networks (graphs of one shape) or RGL-Linear's value network alone"
+            )
         graphs = _graphs(value_net, motion_net)
         self.value_head = value_net.head  # registered as submodules: parameters() includes the heads
         self.motion_head = motion_net.head if motion_net is not None else None
@@ -204,7 +206,9 @@ class FusedGraphs(nn.Module):
                 for j, gj in zip(i, grad):
                     self.per_graph[j].grad = gj
 
-    def _forward_parts(self, robots: list[torch.Tensor], humans: list[torch.Tensor], mask: torch.Tensor) -> dict[str, Any]:
+    def _forward_parts(
+        self, robots: list[torch.Tensor], humans: list[torch.Tensor], mask: torch.Tensor
+    ) -> dict[str, Any]:
         """The stacked forward, keeping every intermediate the hand-written backward needs.
 
         robots [(B, R_g)], humans [(B, N, F_g)]: each graph's node inputs (:meth:`_inputs`).
@@ -248,11 +252,17 @@ class FusedGraphs(nn.Module):
             ss.append(s_)
             hs.append(torch.relu(s_) + hs[-1])
         top = hs[-1].view(g, b, m, d)
-        motion = None if self.motion_head is None else self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
+        motion = (
+            None
+            if self.motion_head is None
+            else self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
+        )
         return {"r_acts": r_acts, "h_acts": h_acts, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss,
                 "v_acts": self._head_forward(self.value_head, top[0, :, 0, :]), "m_acts": motion}
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def forward(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5),
         or None without a motion network)."""
         f = self._forward_parts(*self._inputs(robot, humans), mask)
@@ -319,9 +329,15 @@ class FusedGraphs(nn.Module):
         g_logits = a * (g_a - (g_a * a).sum(dim=-1, keepdim=True))  # softmax; padded columns have a = 0
         g_xw = torch.bmm(g_logits, x)
         g_wa = torch.bmm(x.view(g, b * m, d).transpose(1, 2), g_xw.view(g, b * m, d))
-        g_x = g_h + torch.bmm(g_logits.transpose(1, 2), xw) + torch.bmm(g_xw.view(g, b * m, d), w_a.transpose(1, 2)).view(g * b, m, d)
+        g_x = (
+            g_h
+            + torch.bmm(g_logits.transpose(1, 2), xw)
+            + torch.bmm(g_xw.view(g, b * m, d), w_a.transpose(1, 2)).view(g * b, m, d)
+        )
         g_x = g_x.view(g, b, m, d)
-        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(h_acts, fh, g_x[:, :, 1:, :].reshape(g, b * n, d))
+        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(
+            h_acts, fh, g_x[:, :, 1:, :].reshape(g, b * n, d)
+        )
         self._graph_grads(grads + [g_wa] + g_ws)
         return loss_v, loss_m
 

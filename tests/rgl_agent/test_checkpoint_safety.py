@@ -444,9 +444,7 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
 
 # ---------------------------------------------------------------------- shipped checkpoints
 def _shipped() -> list[Path]:
-    from rgl_agent.pretrained import pretrained_dir
-
-    from rgl_agent.pretrained import SB3_NAMES
+    from rgl_agent.pretrained import SB3_NAMES, pretrained_dir
 
     sb3 = tuple(f"{n}-seed" for n in SB3_NAMES)  # SB3 weights: tests/rgl_agent/sb3/test_sb3_pretrained.py
     return sorted(p for p in Path(pretrained_dir()).glob("*.safetensors") if not p.name.startswith(sb3))

@@ -73,7 +73,9 @@ def _toy():
 def test_one_step_score_is_reward_plus_discounted_value_by_hand():
     torch.manual_seed(0)
     value = RGLLinearValueNetwork()
-    planner = Planner(value, LinearModel("holonomic", DT), RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA)
+    planner = Planner(
+        value, LinearModel("holonomic", DT), RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA
+    )
     robot, humans, mask = _toy()
     with torch.no_grad():
         e = planner.expand(robot, humans, mask)
@@ -93,7 +95,13 @@ def test_one_step_score_is_reward_plus_discounted_value_by_hand():
 
 
 def test_goal_reached_gives_the_success_reward():
-    planner = Planner(RGLLinearValueNetwork(), LinearModel("holonomic", DT), RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA)
+    planner = Planner(
+        RGLLinearValueNetwork(),
+        LinearModel("holonomic", DT),
+        RewardFunction.from_config(CFG),
+        action_table("holonomic", 1.0),
+        GAMMA,
+    )
     robot = torch.tensor([[0.0, 3.6, 0.0, 1.0, 0.3, 0.0, 4.0, 1.0, math.pi / 2]])
     humans = torch.tensor([[[9.0, 9.0, 0.0, 0.0, 0.3]]])
     with torch.no_grad():
@@ -264,9 +272,13 @@ def test_predicted_humans_follow_the_chosen_plan():
 
 def test_batch_of_observations_equals_one_at_a_time_and_padding_changes_nothing():
     value, model = _mp_rgl(4)
-    planner = Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2)
+    planner = Planner(
+        value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2
+    )
     g = torch.Generator().manual_seed(0)
-    robot = torch.stack([_scene()[0]] * 5) + torch.randn(5, 9, generator=g) * torch.tensor([0.3, 0.3, 0.1, 0.1, 0, 0, 0, 0, 0])
+    robot = torch.stack([_scene()[0]] * 5) + torch.randn(5, 9, generator=g) * torch.tensor(
+        [0.3, 0.3, 0.1, 0.1, 0, 0, 0, 0, 0]
+    )
     humans = torch.stack([_scene(n_pad=3)[1]] * 5) + torch.randn(5, 7, 5, generator=g) * 0.2
     mask = torch.stack([_scene(n_pad=3)[2]] * 5)
     with torch.no_grad():
@@ -295,19 +307,30 @@ def test_chunked_value_calls_give_the_same_plan():
 
 def test_depth_and_width_are_validated_and_overridable():
     value, model = _mp_rgl()
-    planner = Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2)
+    planner = Planner(
+        value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2
+    )
     assert (planner.depth, planner.width) == (2, 2)
     assert planner.calls_per_decision() == 4 and planner.calls_per_decision(depth=1) == 2
     with pytest.raises(ValueError, match="depth"):
         Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=0)
     with pytest.raises(ValueError, match="width"):
         planner.plan(*(t[None] for t in _scene()), width=0)
-    assert Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, width=500).width == 81
+    assert (
+        Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, width=500).width
+        == 81
+    )
 
 
 def test_reward_reads_the_env_reward_config():
     cfg = CFG.replace(collision_penalty=-3.0, discomfort_dist=0.5)
-    planner = Planner(RGLLinearValueNetwork(), LinearModel("holonomic", DT), RewardFunction.from_config(cfg), action_table("holonomic", 1.0), GAMMA)
+    planner = Planner(
+        RGLLinearValueNetwork(),
+        LinearModel("holonomic", DT),
+        RewardFunction.from_config(cfg),
+        action_table("holonomic", 1.0),
+        GAMMA,
+    )
     robot, humans, mask = _toy()
     with torch.no_grad():
         e = planner.expand(robot, humans, mask)
@@ -317,7 +340,9 @@ def test_reward_reads_the_env_reward_config():
 
 def test_zero_real_humans_plans_finitely():
     value, model = _mp_rgl()
-    planner = Planner(value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2)
+    planner = Planner(
+        value, model, RewardFunction.from_config(CFG), action_table("holonomic", 1.0), GAMMA, depth=2, width=2
+    )
     robot, humans, _ = _scene()
     with torch.no_grad():
         r = planner.plan(robot[None], humans[None], torch.zeros(1, 5))
@@ -330,7 +355,9 @@ def test_mask_terminal_drops_the_bootstrap_after_a_collision():
     value = RGLLinearValueNetwork()
     table = action_table("holonomic", 1.0)
     plain = Planner(value, LinearModel("holonomic", DT), RewardFunction.from_config(CFG), table, GAMMA)
-    masked = Planner(value, LinearModel("holonomic", DT), RewardFunction.from_config(CFG), table, GAMMA, mask_terminal=True)
+    masked = Planner(
+        value, LinearModel("holonomic", DT), RewardFunction.from_config(CFG), table, GAMMA, mask_terminal=True
+    )
     with torch.no_grad():
         e1, e2 = plain.expand(*_toy()), masked.expand(*_toy())
     a = 1 + 4

@@ -130,7 +130,9 @@ def test_orca_velocity_avoids_a_human_ahead_and_margin_matters():
 def test_continuous_action_space_gets_the_table_velocity():
     env = gym.make("CrowdCircle-v0", action_type="continuous")
     cfg = CrowdNavConfig(action_type="continuous")
-    disc = make_policy("mp-rgl-onestep", gym.make("CrowdCircle-v0").observation_space, gym.spaces.Discrete(81), seed=0, config=cfg)
+    disc = make_policy(
+        "mp-rgl-onestep", gym.make("CrowdCircle-v0").observation_space, gym.spaces.Discrete(81), seed=0, config=cfg
+    )
     cont = make_policy("mp-rgl-onestep", env.observation_space, env.action_space, seed=0, config=cfg)
     obs, _ = env.reset(seed=0)
     a = cont.predict(obs)[0]
@@ -266,7 +268,9 @@ def test_bad_files_give_clear_errors(env, tmp_path):
     with pytest.raises(PolicyFileError, match="weights do not match the 'mp-rgl-onestep'"):
         load_policy(write("wrong_method.safetensors", {"method": "mp-rgl-onestep"}))
     with pytest.raises(PolicyFileError, match="observation layout mismatch for 'humans'"):
-        load_policy(write("layout.safetensors", {"observation_layout": {**meta["observation_layout"], "humans": ["px", "py"]}}))
+        load_policy(
+            write("layout.safetensors", {"observation_layout": {**meta["observation_layout"], "humans": ["px", "py"]}})
+        )
     with pytest.raises(PolicyFileError, match="format_version"):
         load_policy(write("version.safetensors", {"format_version": 99}))
     with pytest.raises(PolicyFileError, match="invalid config"):
