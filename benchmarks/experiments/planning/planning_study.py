@@ -113,7 +113,7 @@ def _body(argv: list[str] | None) -> int:
         f"# Planning budget: depth x width, {len(seeds)} test episodes of CrowdCircle-v0",
         "",
         f"Command: `{command}`  ",
-        f"Machine: {machine_line()}; {wall:.0f} s wall; commit {_script_rev()}; {time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"Machine: {machine_line()}; {wall:.0f} s wall; commit {_script_rev()}; {time.strftime('%Y-%m-%d')}.",
         "Latency: median ms of one unbatched decision, one torch thread. "
         "Quality: mean ± std over training seeds (no ± with one seed).",
         "",

@@ -85,7 +85,7 @@ def report(runs_dir: Path, command: str) -> str:
         "",
         f"Command: `{command}`  ",
         (f"Machine: {platform.machine()}, {platform.python_version()}, {_cpus()} CPUs shared with other jobs; "
-        f"commit {_rev()}; {time.strftime('%Y-%m-%d %H:%M')}.  "),
+        f"commit {_rev()}; {time.strftime('%Y-%m-%d')}.  "),
         ("PPO (SB3 defaults except n_steps 512 per env, batch 256, ent_coef 0.01; gamma = gamma_step 0.974004), "
         "discrete 81 actions, RGL extractor (features_dim 64), 2 SubprocVecEnv workers, seed 0. "
         f"BC: {BC_EPISODES} ORCA (margin 0.15 m) episodes, successes kept, {BC_EPOCHS} epochs. "

@@ -89,7 +89,7 @@ def _body(argv: list[str] | None) -> int:
         "",
         f"Command: `{command}`  ",
         f"Machine: {machine_line()}; commit {_script_rev()}; training {train_s:.0f} s for {args.timesteps} env steps; "
-        f"{time.strftime('%Y-%m-%d %H:%M:%S')}.",
+        f"{time.strftime('%Y-%m-%d')}.",
         f"Default SB3 `MultiInputPolicy`, discrete actions, gamma = gamma_step = {CrowdNavConfig().gamma_step:.6f}; "
         f"evaluated on {len(seeds)} test seeds.",
         "",

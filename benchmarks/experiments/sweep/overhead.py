@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         "loadavg_before": load0, "loadavg_after": os.getloadavg(), "cpu_count": os.cpu_count(),
         "command": ("python benchmarks/experiments/sweep/overhead.py "
                     + " ".join(sys.argv[1:] if argv is None else argv)),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "date": time.strftime("%Y-%m-%d"),
     }
     md = "\n".join([
         "# crowdnav-sweep overhead: local Ray against trials run back to back by hand", "",
