@@ -1,7 +1,7 @@
 """The ORCA robot on the worlds with static obstacles: success / collision / timeout per world and
 safety margin, on the first 100 test seeds (``crowdnav_env.benchmark_seeds("test")[:100]``).
 
-Run from the repository root: ``PYTHONPATH=. python benchmarks/orca_obstacles.py [--seeds 100]
+Run from the repository root: ``python benchmarks/orca_obstacles.py [--seeds 100]
 [--out FILE.md]``.
 Prints one markdown table; ``--out`` also writes it (and a .json of the summaries next to it).
 """

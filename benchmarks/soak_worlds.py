@@ -13,7 +13,7 @@ Then the median reset time with 20 humans (CrowdCircle-v0), and for every regist
 human_num from 0 up to the first one refused at construction, ``--resets`` resets each (any
 failure is counted). Writes ``benchmarks/results/soak_worlds.md``.
 
-    PYTHONPATH=. python benchmarks/soak_worlds.py [--steps 100000] [--resets 200]
+    python benchmarks/soak_worlds.py [--steps 100000] [--resets 200]
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resets", type=int, default=200)
     a = p.parse_args(argv)
     lines = ["# Soak: worlds with obstacles, dense crowds", "",
-             (f"`PYTHONPATH=. python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets}` "
+             (f"`python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets}` "
               "(random discrete actions)."), "",
              ("| world | steps | episodes | human-obstacle penetrations > 1e-6 m | deepest overlap (m) "
               "| spawns inside clearance | non-finite values | wall (s) |"), "|---|---|---|---|---|---|---|---|"]

@@ -5,7 +5,7 @@ with the ORCA robot of ``rgl_agent`` (safety margin 0.2 m, continuous actions). 
 does not know the obstacles, so the script shows, for each world, the first of seeds 0..29 whose
 episode ends in success (the first seed when none does); the chosen seeds are printed.
 
-Run from the repository root: ``PYTHONPATH=. python examples/make_worlds_gallery.py`` (about a
+Run from the repository root: ``python examples/make_worlds_gallery.py`` (about a
 minute on a CPU).
 """
 

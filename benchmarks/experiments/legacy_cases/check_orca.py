@@ -5,7 +5,7 @@ case})``, once with the default settings and once with ``legacy=True`` (the orig
 deviations), and writes ``results.md`` beside this script. The originals' own code scores success
 0.428 / collision 0.568 / navigation time 10.926 s / average return 0.0810 on these cases.
 
-    PYTHONPATH=. python benchmarks/experiments/legacy_cases/check_orca.py   (from the repository root)
+    python benchmarks/experiments/legacy_cases/check_orca.py   (from the repository root)
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def main() -> int:
     lines = [
         "# ORCA robot on the originals' 500 test cases",
         "",
-        "Made by `PYTHONPATH=. python benchmarks/experiments/legacy_cases/check_orca.py`: "
+        "Made by `python benchmarks/experiments/legacy_cases/check_orca.py`: "
         "the ORCA robot at safety margin 0,",
         "continuous actions, on `crowdnav_env.legacy_cases(\"test\")`, "
         "run through `reset(options={\"scenario\": case})`.",
