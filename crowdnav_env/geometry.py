@@ -8,12 +8,14 @@ the result has the input's type.
 
 from __future__ import annotations
 
+import math
 import sys
+from collections.abc import Iterable
 from types import ModuleType
 
 import numpy as np
 
-__all__ = ["array_namespace", "min_center_distance", "min_boundary_distance"]
+__all__ = ["array_namespace", "min_center_distance", "min_boundary_distance", "smallest_gap"]
 
 
 def array_namespace(x: object) -> ModuleType:
@@ -63,3 +65,29 @@ def min_boundary_distance(
     """
     d = min_center_distance(pos_b - pos_a, vel_b - vel_a, duration)
     return d - radius_a - radius_b
+
+
+def smallest_gap(
+    x: float, y: float, vx: float, vy: float, radius: float, others: Iterable[tuple[float, float, float, float, float]],
+    duration: float,
+) -> float:
+    """The smallest :func:`min_boundary_distance` between disc A and each disc of ``others``, in
+    Python floats: the same operations in the same order, so bit for bit the array version's
+    ``min`` (for the simulator's few pairs per step, where NumPy's cost per call dominates).
+
+    x, y (m), vx, vy (m/s), radius (m): disc A. others: (x, y, vx, vy, radius) of each other disc.
+    Returns the gap in m (``inf`` when ``others`` is empty).
+    """
+    best = math.inf
+    for bx, by, bvx, bvy, br in others:
+        px, py, wx, wy = bx - x, by - y, bvx - vx, bvy - vy
+        vv = wx * wx + wy * wy
+        t = 0.0
+        if vv > 0.0:
+            t = -(px * wx + py * wy) / vv
+            t = 0.0 if t < 0.0 else (duration if t > duration else t)
+        cx, cy = px + t * wx, py + t * wy
+        gap = math.sqrt(cx * cx + cy * cy) - radius - br
+        if gap < best:
+            best = gap
+    return best

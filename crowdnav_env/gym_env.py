@@ -8,8 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .actions import ActionCheck, validate_action
 from .config import CrowdNavConfig
-from .kinematics import N_ACTIONS, action_table, normalized_to_action
+from .kinematics import N_ACTIONS, action_table
 from .observation import observation_dtype, observation_slots, observation_space, observe, obstacle_arrays
 from .render import SimRendering
 from .scenario import Scenario
@@ -35,7 +36,8 @@ def reset_options(options: Any) -> Scenario | None:
     scenario = options.get("scenario")
     if scenario is not None and not isinstance(scenario, Scenario):
         raise ValueError(
-            f"options['scenario'] must be a crowdnav_env.Scenario (Scenario.from_json reads one), got {type(scenario).__name__}"
+            "options['scenario'] must be a crowdnav_env.Scenario (Scenario.from_json reads one), got "
+            f"{type(scenario).__name__}"
         )
     return scenario
 
@@ -45,51 +47,6 @@ def make_action_space(config: CrowdNavConfig) -> spaces.Space:
     if config.action_type == "discrete":
         return spaces.Discrete(N_ACTIONS)
     return spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-
-def validate_action(action: Any, action_space: spaces.Space, table: np.ndarray, kinematics: str, v_pref: float) -> np.ndarray:
-    """Turn one action of ``action_space`` into a physical (2,) float64 action, or raise.
-
-    Discrete: an integer (Python or NumPy, shape () or (1,)) in [0, 81), looked up in ``table``.
-    Continuous: a finite (2,) normalised command inside the Box (tolerance 1e-6 for float32
-    rounding), mapped by :func:`~crowdnav_env.kinematics.normalized_to_action`.
-    """
-    if isinstance(action_space, spaces.Discrete):
-        if type(action) is int and 0 <= action < action_space.n:  # the common case, fast
-            return table[action]
-        a = _as_array(action, None, f"an integer in [0, {action_space.n})")
-        if a.shape not in ((), (1,)) or not (np.issubdtype(a.dtype, np.integer) or _is_integral_float(a)):
-            raise ValueError(f"action must be an integer in [0, {action_space.n}), got {action!r}")
-        index = int(a.reshape(()))
-        if not 0 <= index < action_space.n:
-            raise ValueError(f"action must be an integer in [0, {action_space.n}), got {index}")
-        return table[index]
-    a = _as_array(action, np.float64, f"a finite array of real numbers of shape {action_space.shape}")
-    if a.shape != action_space.shape:
-        raise ValueError(f"action must have shape {action_space.shape}, got shape {a.shape}: {action!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be finite, got {a.tolist()}")
-    low, high = action_space.low, action_space.high
-    if np.any(a < low - 1e-6) or np.any(a > high + 1e-6):
-        raise ValueError(f"action {a.tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]")
-    a = np.minimum(np.maximum(a, low), high)  # the 1e-6 tolerance must not exceed the speed limits
-    return normalized_to_action(kinematics, a, v_pref)
-
-
-def _as_array(action: Any, dtype: Any, expected: str) -> np.ndarray:
-    """``np.asarray(action, dtype)``, with a ValueError naming the action for anything that is not
-    real numbers (ragged lists, dicts, strings, complex numbers) instead of NumPy's TypeError."""
-    try:
-        a = np.asarray(action)
-        if dtype is not None and a.dtype.kind in "cSUV":
-            raise TypeError(f"{a.dtype} values")
-        return a if dtype is None else np.asarray(a, dtype=dtype)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"action must be {expected}, got {action!r} ({e})") from e
-
-
-def _is_integral_float(a: np.ndarray) -> bool:
-    return np.issubdtype(a.dtype, np.floating) and bool(np.all(np.isfinite(a))) and bool(np.all(a == np.round(a)))
 
 
 class CrowdNavEnv(SimRendering, gym.Env):
@@ -176,6 +133,7 @@ class CrowdNavEnv(SimRendering, gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.time_step)}
         self.action_table = action_table(cfg.kinematics, cfg.robot_v_pref)
         self.action_space = make_action_space(cfg)
+        self._check_action = ActionCheck(self.action_space, self.action_table, cfg.kinematics, cfg.robot_v_pref)
         self._slots = observation_slots(cfg.human_num, 1)
         self._dtype = observation_dtype(cfg)
         self.observation_space = observation_space(cfg, self._slots, self.sim.obstacle_slots)
@@ -199,8 +157,7 @@ class CrowdNavEnv(SimRendering, gym.Env):
     def step(self, action: Any):
         if self._done:
             raise RuntimeError("the episode has ended; call reset() before step()")
-        a = validate_action(action, self.action_space, self.action_table, self.config.kinematics, self.config.robot_v_pref)
-        r = self.sim.step(a[None, :])
+        r = self.sim.step_rows([self._check_action(action)])
         terminated = r.terminated[0]
         truncated = r.truncated and not terminated
         self._done = terminated or truncated

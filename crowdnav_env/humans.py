@@ -16,7 +16,10 @@ import pyrvo
 from .config import CrowdNavConfig
 from .state import AgentArrays
 
-__all__ = ["CentralizedORCA", "DecentralizedORCA", "cap_speed", "make_human_policy", "preferred_velocity"]
+__all__ = [
+    "CentralizedORCA", "DecentralizedORCA", "cap_speed", "cap_speed_rows", "make_human_policy", "preferred_velocity",
+    "preferred_velocity_rows",
+]
 
 
 #: Relative overshoot of v_pref left alone: RVO2's single-precision velocities exceed max_speed by
@@ -49,6 +52,40 @@ def preferred_velocity(position: np.ndarray, goal: np.ndarray, v_pref: np.ndarra
     return d * (v_pref / np.maximum(dist, 1.0))[:, None]
 
 
+#: A speed whose square is below (limit * (1 - _CERTAIN))^2 is below the limit whatever the rounding
+#: of hypot and of the square (a few ulp, ~1e-16 relative), so np.hypot is needed only for the rest.
+_CERTAIN = 1e-9
+_SPEED_FACTOR = 1.0 + SPEED_TOLERANCE
+
+
+def cap_speed_rows(velocity: list, v_pref: list) -> list:
+    """:func:`cap_speed` on a list of n (vx, vy) pairs and n v_pref floats: the same numbers, with
+    ``np.hypot`` evaluated only for the rare velocity near or above the limit. Returns the list,
+    with the capped pairs replaced."""
+    for i, ((vx, vy), vp) in enumerate(zip(velocity, v_pref)):
+        limit = vp * _SPEED_FACTOR
+        bound = limit * (1.0 - _CERTAIN)
+        if vx * vx + vy * vy < bound * bound:
+            continue
+        speed = float(np.hypot(vx, vy))
+        if speed > limit:
+            scale = vp / speed
+            velocity[i] = (vx * scale, vy * scale)
+    return velocity
+
+
+def preferred_velocity_rows(position: list, goal: list, v_pref: list) -> list:
+    """:func:`preferred_velocity` on lists (n [x, y] rows in m, n floats in m/s): n (vx, vy) pairs,
+    the same numbers (one ``np.hypot`` call for all n distances)."""
+    dx = [g[0] - p[0] for p, g in zip(position, goal)]
+    dy = [g[1] - p[1] for p, g in zip(position, goal)]
+    out = []
+    for x, y, d, vp in zip(dx, dy, np.hypot(dx, dy).tolist(), v_pref):
+        w = vp / (d if d > 1.0 else 1.0)  # np.maximum(d, 1.0)
+        out.append((x * w, y * w))
+    return out
+
+
 class _ORCABase:
     """Shared parts: which robots the humans see, and the construction of RVO2 simulations.
     Subclasses build their simulations in ``_build(radii, max_speeds)`` (humans first, then the
@@ -65,9 +102,6 @@ class _ORCABase:
         convex polygons with counter-clockwise vertices and segments (two-vertex obstacles,
         which RVO2 treats as walls passable from neither side), in m."""
         self._obstacles = [[tuple(v) for v in poly] for poly in polygons] + [[tuple(a), tuple(b)] for a, b in segments]
-
-    def _speed_limit(self, velocity: np.ndarray, v_pref: np.ndarray) -> np.ndarray:
-        return cap_speed(velocity, v_pref) if self._cap else velocity
 
     def reset(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> None:
         """New simulations for this episode's agents (radii and speeds are never stale)."""
@@ -113,24 +147,38 @@ class CentralizedORCA(_ORCABase):
 
     def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
         """(n_humans, 2) velocities for the next step, m/s."""
+        rows = self.velocity_rows(
+            humans, robots, robot_active, humans.position.tolist(), humans.velocity.tolist(), humans.goal.tolist(),
+            humans.v_pref.tolist(),
+        )
+        return np.array(rows, dtype=np.float64).reshape(len(rows), 2)
+
+    def velocity_rows(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray, position: list,
+                      velocity: list, goal: list, v_pref: list) -> list:
+        """:meth:`velocities` with the humans' states also given as Python lists (``position``,
+        ``velocity``, ``goal``: the arrays' ``tolist()``; ``v_pref``: floats): a list of n (vx, vy)
+        pairs, bit for bit the numbers of :meth:`velocities`, without NumPy calls per human."""
         self._follow_robots(humans, robots, robot_active)
         n = self._n
         if n == 0:
-            return np.zeros((0, 2))
+            return []
         sim = self._sim
-        pref = preferred_velocity(humans.position, humans.goal, humans.v_pref)
-        pos, vel, prf = humans.position.tolist(), humans.velocity.tolist(), pref.tolist()
+        pref = preferred_velocity_rows(position, goal, v_pref)
+        set_p, set_v, set_w = sim.set_agent_position, sim.set_agent_velocity, sim.set_agent_pref_velocity
+        for i in range(n):
+            set_p(i, position[i])
+            set_v(i, velocity[i])
+            set_w(i, pref[i])
         if self._visible.size:
-            pos += robots.position[self._visible].tolist()
-            vel += robots.velocity[self._visible].tolist()
-            prf += robots.velocity[self._visible].tolist()
-        for i, (p, v, w) in enumerate(zip(pos, vel, prf)):
-            sim.set_agent_position(i, p)
-            sim.set_agent_velocity(i, v)
-            sim.set_agent_pref_velocity(i, w)
+            vis = self._visible
+            for i, p, v in zip(range(n, n + vis.size), robots.position[vis].tolist(), robots.velocity[vis].tolist()):
+                set_p(i, p)
+                set_v(i, v)
+                set_w(i, v)
         sim.do_step()
         get = sim.get_agent_velocity
-        return self._speed_limit(np.array([get(i).to_tuple() for i in range(n)], dtype=np.float64), humans.v_pref)
+        out = [get(i).to_tuple() for i in range(n)]
+        return cap_speed_rows(out, v_pref) if self._cap else out
 
 
 class DecentralizedORCA(_ORCABase):
@@ -139,28 +187,38 @@ class DecentralizedORCA(_ORCABase):
 
     def _build(self, radii: np.ndarray, max_speeds: np.ndarray) -> None:
         # Simulation i holds human i first, then every other agent in index order.
-        self._order = [np.array([i] + [j for j in range(len(radii)) if j != i]) for i in range(self._n)]
+        self._order = [[i] + [j for j in range(len(radii)) if j != i] for i in range(self._n)]
         self._sims = [self._new_sim(radii[o], max_speeds[o]) for o in self._order]
 
     def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
         """(n_humans, 2) velocities for the next step, m/s."""
+        rows = self.velocity_rows(
+            humans, robots, robot_active, humans.position.tolist(), humans.velocity.tolist(), humans.goal.tolist(),
+            humans.v_pref.tolist(),
+        )
+        return np.array(rows, dtype=np.float64).reshape(len(rows), 2)
+
+    def velocity_rows(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray, position: list,
+                      velocity: list, goal: list, v_pref: list) -> list:
+        """:meth:`velocities` on Python lists, as :meth:`CentralizedORCA.velocity_rows`."""
         self._follow_robots(humans, robots, robot_active)
         n = self._n
         if n == 0:
-            return np.zeros((0, 2))
-        pref = preferred_velocity(humans.position, humans.goal, humans.v_pref)
-        pos = np.concatenate([humans.position, robots.position[self._visible]])
-        vel = np.concatenate([humans.velocity, robots.velocity[self._visible]])
-        out = np.empty((n, 2))
+            return []
+        pref = preferred_velocity_rows(position, goal, v_pref)
+        pos = position + robots.position[self._visible].tolist()
+        vel = velocity + robots.velocity[self._visible].tolist()
+        zero = (0.0, 0.0)
+        out = []
         for i, (sim, order) in enumerate(zip(self._sims, self._order)):
-            for k, (p, v) in enumerate(zip(pos[order].tolist(), vel[order].tolist())):
-                sim.set_agent_position(k, p)
-                sim.set_agent_velocity(k, v)
-                sim.set_agent_pref_velocity(k, (0.0, 0.0))
-            sim.set_agent_pref_velocity(0, tuple(pref[i].tolist()))
+            for k, j in enumerate(order):
+                sim.set_agent_position(k, pos[j])
+                sim.set_agent_velocity(k, vel[j])
+                sim.set_agent_pref_velocity(k, zero)
+            sim.set_agent_pref_velocity(0, pref[i])
             sim.do_step()
-            out[i] = sim.get_agent_velocity(0).to_tuple()
-        return self._speed_limit(out, humans.v_pref)
+            out.append(sim.get_agent_velocity(0).to_tuple())
+        return cap_speed_rows(out, v_pref) if self._cap else out
 
 
 def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:

@@ -27,6 +27,7 @@ __all__ = [
     "heading_samples",
     "action_table",
     "action_to_velocity",
+    "action_to_velocity_rows",
     "normalized_to_action",
     "action_to_normalized",
 ]
@@ -94,6 +95,34 @@ def action_to_velocity(
     speed = action[..., 0]
     velocity = np.stack([speed * np.cos(new_theta), speed * np.sin(new_theta)], axis=-1)
     return velocity, new_theta
+
+
+#: A command whose squared length is below (v_pref * (1 - _CERTAIN))^2 is within the speed limit
+#: whatever the rounding of hypot and of the square (a few ulp), so np.hypot runs only for the rest.
+_CERTAIN = 1e-9
+
+
+def action_to_velocity_rows(kinematics: str, actions: list, theta: list, v_pref: list) -> tuple[list, list]:
+    """:func:`action_to_velocity` on Python lists: actions, K (a0, a1) pairs; theta and v_pref, K
+    floats. Returns (K (vx, vy) pairs, K headings), bit for bit the numbers of the array version
+    (holonomic: scalar arithmetic, ``np.hypot`` only for commands near or above v_pref; the same
+    ``theta`` list is returned; unicycle: the array version itself)."""
+    if kinematics != "holonomic":
+        velocity, new_theta = action_to_velocity(
+            kinematics, np.array(actions, dtype=np.float64).reshape(-1, 2), np.array(theta, dtype=np.float64),
+            np.array(v_pref, dtype=np.float64),
+        )
+        return velocity.tolist(), new_theta.tolist()
+    out = []
+    for (ax, ay), vp in zip(actions, v_pref):
+        bound = vp * (1.0 - _CERTAIN)
+        if ax * ax + ay * ay >= bound * bound:
+            speed = float(np.hypot(ax, ay))
+            if speed > vp:
+                scale = vp / (speed if speed > 1e-12 else 1e-12)
+                ax, ay = ax * scale, ay * scale
+        out.append((ax, ay))
+    return out, theta
 
 
 def normalized_to_action(kinematics: str, command: np.ndarray, v_pref: float) -> np.ndarray:

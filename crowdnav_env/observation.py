@@ -125,27 +125,32 @@ def obstacle_arrays(edges: np.ndarray, obstacle_slots: int, dtype: type = np.flo
 def observe(
     robots: AgentArrays, humans: AgentArrays, robot_active: np.ndarray, index: int, slots: int, dtype: type = np.float32
 ) -> dict[str, np.ndarray]:
-    """Observation of robot ``index``: itself, then humans, then the other robots (masked if gone)."""
-    others = np.zeros((slots, HUMAN_STATE_DIM), dtype=dtype)
-    mask = np.zeros(slots, dtype=dtype)
+    """Observation of robot ``index``: itself, then humans, then the other robots (masked if gone).
+
+    Built from the states' Python values in one array of ``dtype`` (the robot row, then the
+    ``slots`` rows of others); ``robot`` and ``humans`` are views of it, new on every call, so an
+    observation never changes after it is returned.
+    """
     n, k = len(humans), len(robots)
-    if n:
-        others[:n, 0:2] = humans.position
-        others[:n, 2:4] = humans.velocity
-        others[:n, 4] = humans.radius
-        mask[:n] = 1.0
+    position, velocity, radius = robots.position.tolist(), robots.velocity.tolist(), robots.radius.tolist()
+    flat = [*position[index], *velocity[index], radius[index], *robots.goal.tolist()[index],
+            robots.v_pref.tolist()[index], robots.theta.tolist()[index]]
+    mask = [1.0] * n
+    for (x, y), (u, w), r in zip(humans.position.tolist(), humans.velocity.tolist(), humans.radius.tolist()):
+        flat += (x, y, u, w, r)
     if k > 1:
-        other = [j for j in range(k) if j != index and robot_active[j]]
-        rows = [n + m for m, j in enumerate(j for j in range(k) if j != index) if robot_active[j]]
-        others[rows, 0:2] = robots.position[other]
-        others[rows, 2:4] = robots.velocity[other]
-        others[rows, 4] = robots.radius[other]
-        mask[rows] = 1.0
-    robot = np.empty(ROBOT_STATE_DIM, dtype=dtype)
-    robot[0:2] = robots.position[index]
-    robot[2:4] = robots.velocity[index]
-    robot[4] = robots.radius[index]
-    robot[5:7] = robots.goal[index]
-    robot[7] = robots.v_pref[index]
-    robot[8] = robots.theta[index]
-    return {"robot": robot, "humans": others, "mask": mask}
+        active = robot_active.tolist()
+        for j, ((x, y), (u, w), r) in enumerate(zip(position, velocity, radius)):
+            if j != index:
+                flat += (x, y, u, w, r) if active[j] else _EMPTY_ROW
+                mask.append(1.0 if active[j] else 0.0)
+    pad = slots - len(mask)
+    if pad:
+        flat += _EMPTY_ROW * pad
+        mask += [0.0] * pad
+    block = np.array(flat, dtype=dtype)
+    return {"robot": block[:ROBOT_STATE_DIM], "humans": block[ROBOT_STATE_DIM:].reshape(slots, HUMAN_STATE_DIM),
+            "mask": np.array(mask, dtype=dtype)}
+
+
+_EMPTY_ROW = (0.0,) * HUMAN_STATE_DIM

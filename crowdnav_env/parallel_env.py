@@ -14,8 +14,9 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from .actions import ActionCheck
 from .config import CrowdNavConfig
-from .gym_env import make_action_space, reset_options, validate_action
+from .gym_env import make_action_space, reset_options
 from .kinematics import action_table
 from .observation import (
     global_state,
@@ -116,12 +117,18 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         self._slots = observation_slots(cfg.human_num, cfg.robot_num)
         # One space object per agent, made once: observation_space(a) is observation_space(a).
         self._dtype = observation_dtype(cfg)
-        self._observation_spaces = {a: observation_space(cfg, self._slots, self.sim.obstacle_slots) for a in self.possible_agents}
+        self._observation_spaces = {
+            a: observation_space(cfg, self._slots, self.sim.obstacle_slots) for a in self.possible_agents
+        }
         self._obstacle_obs: dict[str, np.ndarray] = {}
         #: the Box of :meth:`state` (one object, made once)
         self.state_space = state_space(cfg, self.sim.obstacle_slots)
         # One space object per agent, so that seeding one robot's space leaves the others alone.
         self._action_spaces = {a: make_action_space(cfg) for a in self.possible_agents}
+        self._action_checks = {
+            a: ActionCheck(space, self.action_table, cfg.kinematics, cfg.robot_v_pref)
+            for a, space in self._action_spaces.items()
+        }
         self._final_event: dict[str, str] = {}
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
@@ -180,7 +187,7 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         if not self.agents:
             raise RuntimeError("every robot's episode has ended; call reset() before step()")
         robot_actions = self._validate(actions)
-        r = self.sim.step(robot_actions)
+        r = self.sim.step_rows(robot_actions)
         acted = self.agents
         obs, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for a in acted:
@@ -197,8 +204,9 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         self.agents = [a for a in acted if not (terminations[a] or truncations[a])]
         return obs, rewards, terminations, truncations, infos
 
-    def _validate(self, actions: Any) -> np.ndarray:
-        """The (K, 2) continuous robot actions of an action dict, or a ValueError naming the fault."""
+    def _validate(self, actions: Any) -> list[tuple[float, float]]:
+        """The K physical robot actions (a0, a1) of an action dict ((0, 0) for robots that left), or a
+        ValueError naming the fault."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict from agent name to action, got {type(actions).__name__}")  # noqa: TRY004 (API errors are ValueError)
         live = set(self.agents)
@@ -213,19 +221,17 @@ class CrowdNavParallelEnv(SimRendering, ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for live agent(s) {missing}; every live agent in {self.agents} needs one")
-        cfg = self.config
-        out = np.zeros((cfg.robot_num, 2))
+        out = [(0.0, 0.0)] * self.config.robot_num
         for a in self.agents:
             try:
-                out[self._index[a]] = validate_action(
-                    actions[a], self._action_spaces[a], self.action_table, cfg.kinematics, cfg.robot_v_pref
-                )
+                out[self._index[a]] = self._action_checks[a](actions[a])
             except ValueError as exc:
                 raise ValueError(f"{a}: {exc}") from exc
         return out
 
     def _observe(self, agent: str) -> dict[str, np.ndarray]:
-        obs = observe(self.sim.robots, self.sim.humans, self.sim.robot_active, self._index[agent], self._slots, self._dtype)
+        sim = self.sim
+        obs = observe(sim.robots, sim.humans, sim.robot_active, self._index[agent], self._slots, self._dtype)
         for key, value in self._obstacle_obs.items():
             obs[key] = value.copy()
         return obs

@@ -25,9 +25,9 @@ import numpy as np
 
 from .config import CrowdNavConfig
 from .generators import resolve_generator
-from .geometry import min_boundary_distance
+from .geometry import smallest_gap
 from .humans import make_human_policy
-from .kinematics import action_to_velocity
+from .kinematics import action_to_velocity_rows
 from .observation import state_bounds
 from .obstacle_geometry import path_clearance
 from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
@@ -211,58 +211,75 @@ class CrowdSim:
     def step(self, robot_actions: np.ndarray) -> StepResult:
         """Advance one step. robot_actions: (K, 2) continuous actions (see kinematics); rows of
         inactive robots are ignored. Returns the per-robot :class:`StepResult`."""
+        k = self.config.robot_num
+        a = np.asarray(robot_actions, dtype=np.float64)
+        if a.shape != (k, 2):
+            raise ValueError(f"robot_actions must have shape ({k}, 2), got {a.shape}")
+        return self.step_rows(a.tolist())
+
+    def step_rows(self, robot_actions: list) -> StepResult:
+        """:meth:`step` with the K actions as (a0, a1) pairs of Python floats (what the Gymnasium
+        env's action check makes), the same numbers without the array round trip.
+
+        The step runs on Python floats read once from the state arrays (``tolist``): with a few
+        agents NumPy's cost per call, not arithmetic, is what a step costs. Every formula is the
+        array version's, operation for operation (``np.hypot`` where it used it), so the results
+        are bit for bit those of the vectorised code; the state arrays are replaced, never
+        written in place, so arrays taken from an earlier step stay as they were.
+        """
         if self._rng is None:
             raise RuntimeError("call reset() before step()")
         cfg = self.config
         dt = cfg.time_step
         robots, humans, active = self.robots, self.humans, self.robot_active
-        k = cfg.robot_num
         all_active = self._all_active
+        act = active.tolist()
 
-        human_vel = self.human_policy.velocities(humans, robots, active)  # 1.
-        robot_vel, robot_theta = action_to_velocity(cfg.kinematics, robot_actions, robots.theta, robots.v_pref)  # 2.
+        hpos, hvel = humans.position.tolist(), humans.velocity.tolist()
+        hrad = humans.radius.tolist()
+        human_vel = self.human_policy.velocity_rows(  # 1.
+            humans, robots, active, hpos, hvel, humans.goal.tolist(), humans.v_pref.tolist()
+        )
+        rpos, rrad, rvp = robots.position.tolist(), robots.radius.tolist(), robots.v_pref.tolist()
+        theta = robots.theta.tolist()
+        robot_vel, robot_theta = action_to_velocity_rows(cfg.kinematics, robot_actions, theta, rvp)  # 2.
         if not all_active:
-            robot_vel[~active] = 0.0
-            robot_theta = np.where(active, robot_theta, robots.theta)
+            robot_vel = [v if a else (0.0, 0.0) for v, a in zip(robot_vel, act)]
+            robot_theta = [t if a else t0 for t, t0, a in zip(robot_theta, theta, act)]
 
-        # 3. every robot against every agent, one broadcast: gaps (K, K + N)
-        if k + cfg.human_num > 1:
-            positions = np.concatenate([robots.position, humans.position])
-            # the originals tested collisions with the humans' previous-step velocities
-            velocities = np.concatenate([robot_vel, humans.velocity if cfg.legacy.previous_velocity_collision else human_vel])
-            gaps = min_boundary_distance(
-                positions[:k, None], velocities[:k, None], self._radii[:k, None],
-                positions[None], velocities[None], self._radii[None], dt,
-            )
-            gaps[self._excluded] = math.inf
-            min_dist = gaps.min(axis=1)
-        else:
-            min_dist = np.full(k, math.inf)
-        if not all_active:
-            min_dist[~active] = math.inf
+        # 3. every robot against every other agent (closest approach over the step)
+        # the originals tested collisions with the humans' previous-step velocities
+        seen_vel = hvel if cfg.legacy.previous_velocity_collision else human_vel
+        crowd = [(p[0], p[1], v[0], v[1], r) for p, v, r in zip(hpos, seen_vel, hrad)]
+        discs = [(p[0], p[1], v[0], v[1], r) for p, v, r in zip(rpos, robot_vel, rrad)]
+        min_dist = []
+        for i, (x, y, vx, vy, r) in enumerate(discs):
+            if not act[i]:
+                min_dist.append(math.inf)
+                continue
+            others = crowd if len(discs) == 1 else [d for j, d in enumerate(discs) if j != i and act[j]] + crowd
+            min_dist.append(smallest_gap(x, y, vx, vy, r, others, dt))
 
-        end = robots.position + robot_vel * dt  # 4. (robots that left have zero velocity)
+        end = [(p[0] + v[0] * dt, p[1] + v[1] * dt) for p, v in zip(rpos, robot_vel)]  # 4.
         agent_dist = obstacle_dist = None
+        reward_dist = min_dist
         if self.obstacle_edges.shape[0]:
             # the robot's swept disc against every obstacle edge, exactly (no sampling in time)
-            obstacle_dist = np.full(k, math.inf)
-            for i in np.flatnonzero(active).tolist():
-                obstacle_dist[i] = path_clearance(robots.position[i], end[i], robots.radius[i], self.obstacle_edges)
+            obstacle_dist = [
+                path_clearance(np.array(rpos[i]), np.array(end[i]), rrad[i], self.obstacle_edges) if a else math.inf
+                for i, a in enumerate(act)
+            ]
             agent_dist = min_dist
             # what the reward reads: an obstacle contact is a collision, discomfort is about agents
-            reward_dist = np.where(obstacle_dist < 0.0, obstacle_dist, agent_dist).tolist()
-            min_dist = np.minimum(agent_dist, obstacle_dist)
-            agent_dist, obstacle_dist = agent_dist.tolist(), obstacle_dist.tolist()
+            reward_dist = [o if o < 0.0 else d for o, d in zip(obstacle_dist, agent_dist)]
+            min_dist = [o if o < d else d for o, d in zip(obstacle_dist, agent_dist)]
 
         self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
         truncated = self.step_count >= self._max_steps
         # the originals checked their (earlier) time limit before collision and success
         timeout_first = truncated and cfg.legacy.early_time_limit
         reward, terms, event, terminated = [], [], [], []
-        min_dist, stepped = min_dist.tolist(), active.tolist()
-        if agent_dist is None:
-            reward_dist = min_dist
-        for (ex, ey), (gx, gy), r, d, a in zip(end.tolist(), robots.goal.tolist(), robots.radius.tolist(), reward_dist, stepped):
+        for (ex, ey), (gx, gy), r, d, a in zip(end, robots.goal.tolist(), rrad, reward_dist, act):
             if timeout_first:
                 d, a_now = math.inf, False
             else:
@@ -276,11 +293,15 @@ class CrowdSim:
             )
             terminated.append(d < 0.0 or reached)
 
-        robots.position = end  # 7.
-        robots.velocity = robot_vel
-        robots.theta = robot_theta
-        humans.position = humans.position + human_vel * dt
-        humans.velocity = human_vel
+        robots.position = np.array(end, dtype=np.float64)  # 7.
+        robots.velocity = np.array(robot_vel, dtype=np.float64)
+        if robot_theta is not theta:
+            robots.theta = np.array(robot_theta, dtype=np.float64)
+        n = len(hpos)
+        humans.position = np.array(
+            [(p[0] + v[0] * dt, p[1] + v[1] * dt) for p, v in zip(hpos, human_vel)], dtype=np.float64
+        ).reshape(n, 2)
+        humans.velocity = np.array(human_vel, dtype=np.float64).reshape(n, 2)
         if cfg.nonstop_human:
             hgap = humans.position - humans.goal
             for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
@@ -291,5 +312,5 @@ class CrowdSim:
             self._update_exclusions()
         self._sync_world()
         return StepResult(
-            reward, terms, event, min_dist, stepped, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
+            reward, terms, event, min_dist, act, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
         )
