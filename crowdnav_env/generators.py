@@ -81,9 +81,14 @@ class ScenarioGenerator:
 
     def generate(self, rng: np.random.Generator, config: CrowdNavConfig) -> Scenario:
         """A new scenario drawn from ``rng`` (obstacles, then robots, then humans)."""
+        return scenario_from_arrays(*self.generate_arrays(rng, config))
+
+    def generate_arrays(self, rng: np.random.Generator, config: CrowdNavConfig) -> tuple[AgentArrays, AgentArrays, tuple, tuple]:
+        """What :meth:`generate` draws, before it becomes a :class:`Scenario`: (robots, humans,
+        polygons, segments), the spawned states (zero velocities) and the static obstacles."""
         polygons, segments = self.obstacles(rng, config)
         robots, humans = spawn(config, rng, self.spawn_rules(config, polygons, segments))
-        return scenario_from_arrays(robots, humans, polygons, segments)
+        return robots, humans, polygons, segments
 
 
 @functools.lru_cache(maxsize=512)
@@ -96,7 +101,8 @@ def _obstacle_rules(rules: SpawnRules, polygons, segments) -> SpawnRules:
         return rules
     edges = [(*a, *b) for poly in polygons for a, b in polygon_edges(poly)] + [(*a, *b) for a, b in segments]
     return SpawnRules(rules.draw, rules.pairwise_all, rules.robot_start, rules.robot_goal, rules.size_setting,
-                      np.array(edges, dtype=np.float64).reshape(-1, 4), tuple(np.array(p, dtype=np.float64) for p in polygons))
+                      np.array(edges, dtype=np.float64).reshape(-1, 4), tuple(np.array(p, dtype=np.float64) for p in polygons),
+                      rules.mirrored)
 
 
 @dataclass(frozen=True)
@@ -107,7 +113,7 @@ class CircleCrossing(ScenarioGenerator):
 
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
-        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius"), polygons, segments)
+        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True), polygons, segments)
 
 
 @dataclass(frozen=True)
@@ -273,7 +279,7 @@ class ObstacleField(ScenarioGenerator):
 
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
-        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius"), polygons, segments)
+        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True), polygons, segments)
 
 
 #: The generators a config can name, by name.

@@ -42,7 +42,11 @@ class SpawnRules:
     starts against starts and goals against goals (square crossing's). robot_start, robot_goal:
     robot 0's fixed start and goal (m). edges (M, 4) and polygons (CCW vertex arrays): static
     obstacles that every start and goal keeps ``radius + discomfort_dist`` away from.
-    size_setting: the config setting to name in a placement error.
+    size_setting: the config setting to name in a placement error. mirrored: every drawn goal is
+    its start reflected through the origin (goal = -start, exactly) and so are robot 0's, so the
+    placed starts and goals form a set symmetric about the origin; with ``pairwise_all`` a
+    candidate's goal is then exactly as far from that set as its start (|-s - p| = |s - (-p)|, the
+    same floating-point operations), and only its start is tested against it.
     """
 
     draw: DrawFn
@@ -52,13 +56,16 @@ class SpawnRules:
     size_setting: str
     edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     polygons: tuple[np.ndarray, ...] = ()
+    mirrored: bool = False
 
 
 def crossing_rules(config: CrowdNavConfig) -> SpawnRules:
     """The circle- or square-crossing rules of ``config.scenario`` (no obstacles)."""
     r = config.circle_radius
     circle = config.scenario == "circle_crossing"
-    return SpawnRules(_draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width")
+    return SpawnRules(
+        _draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width", mirrored=circle
+    )
 
 _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
@@ -75,13 +82,14 @@ def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: 
     """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
     u = rng.random((n, 3))
     angle = u[:, 0] * (2.0 * math.pi)
-    start = np.stack(
-        [
-            config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
-            config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
-        ],
-        axis=1,
-    )
+    # start = R (cos a, sin a) + (u1 - 0.5, u2 - 0.5) * v_pref, in as few NumPy calls as it takes
+    start = np.empty((n, 2))
+    np.cos(angle, out=start[:, 0])
+    np.sin(angle, out=start[:, 1])
+    start *= config.circle_radius
+    noise = u[:, 1:3] - 0.5
+    noise *= v_pref
+    start += noise
     return start, -start
 
 
@@ -95,13 +103,51 @@ def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: 
     return start, goal
 
 
-def _too_close(points: np.ndarray, refs: np.ndarray, clearance: np.ndarray) -> np.ndarray:
-    """(B,) True where a candidate point (B, 2) is within clearance (M,) of any ref (M, 2)."""
-    if refs.shape[0] == 0:
+#: Rounds of at most this many candidates are checked one by one in Python, stopping at the first
+#: that fits (most placements take the first candidate); larger rounds are checked as arrays.
+_SCALAR_ROUND = 32
+
+Refs = list[tuple[float, float, float]]  # (x, y, squared clearance) of each placed point
+
+
+def _first_clear(starts: list, goals: list, start_refs: Refs, goal_refs: Refs, blocked: list | None) -> int:
+    """Index of the first candidate whose start keeps its clearance from every start ref and whose
+    goal from every goal ref (``blocked``: candidates already rejected), or -1. A point is too
+    close to a ref when dx * dx + dy * dy < clearance * clearance (in this order of operations,
+    as :func:`_too_close` does it on arrays)."""
+    for m, ((sx, sy), (gx, gy)) in enumerate(zip(starts, goals)):
+        if blocked is not None and blocked[m]:
+            continue
+        for rx, ry, c2 in start_refs:
+            dx, dy = sx - rx, sy - ry
+            if dx * dx + dy * dy < c2:
+                break
+        else:
+            for rx, ry, c2 in goal_refs:
+                dx, dy = gx - rx, gy - ry
+                if dx * dx + dy * dy < c2:
+                    break
+            else:
+                return m
+    return -1
+
+
+def _too_close(points: np.ndarray, refs: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """(B,) True where a candidate point (B, 2) is too close to any ref; refs as (1, M) arrays of x,
+    y and squared clearance (None: no refs)."""
+    if refs is None:
         return np.zeros(points.shape[0], dtype=bool)
-    dx = points[:, None, 0] - refs[None, :, 0]
-    dy = points[:, None, 1] - refs[None, :, 1]
-    return (dx * dx + dy * dy < clearance * clearance).any(axis=1)
+    rx, ry, c2 = refs
+    dx = points[:, 0:1] - rx
+    dx *= dx
+    dy = points[:, 1:2] - ry
+    dy *= dy
+    dx += dy
+    return (dx < c2).any(axis=1)
+
+
+def _ref_arrays(refs: Refs) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    return tuple(np.array(col, dtype=np.float64)[None, :] for col in zip(*refs)) if refs else None
 
 
 def _place(
@@ -115,14 +161,26 @@ def _place(
     what: str,
     index: int = 0,
     rules: SpawnRules | None = None,
+    mirrored: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Draw a start and goal for one agent that keep clearance from the placed ones."""
+    """Draw a start and goal for one agent that keep clearance from the placed ones.
+
+    mirrored: the placed starts and goals are symmetric about the origin and so are the drawn
+    pairs (see :class:`SpawnRules`), so goals need no test of their own. Small rounds are checked
+    in Python, large ones as arrays, with the same operations.
+    """
     rules = crossing_rules(config) if rules is None else rules
-    clearance = radius + radii + config.human_separation
-    obstacle_clear = radius + config.human_separation
+    sep = config.human_separation
+    squared = [c * c for c in [radius + r + sep for r in radii.tolist()]]  # the arrays' (radius + radii + sep) ** 2
+    obstacle_clear = radius + sep
+    placed_starts, placed_goals = starts.tolist(), goals.tolist()
     if rules.pairwise_all:
-        refs = np.concatenate([starts, goals])
-        ref_clear = np.concatenate([clearance, clearance])
+        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts + placed_goals, squared + squared)]
+        goal_refs = [] if mirrored else start_refs
+    else:
+        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts, squared)]
+        goal_refs = [(x, y, c2) for (x, y), c2 in zip(placed_goals, squared)]
+    ref_arrays = None  # made on the first large round
     tried, batch = 0, _FIRST_BATCH
     # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
     max_batch = max(_FIRST_BATCH, min(_MAX_BATCH, 1_000_000 // max(1, 2 * len(radii))))
@@ -131,16 +189,22 @@ def _place(
         tried += n
         batch = min(2 * batch, max_batch)
         start, goal = rules.draw(config, rng, v_pref, n)
-        if rules.pairwise_all:
-            bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
-        else:
-            bad = _too_close(start, starts, clearance) | _too_close(goal, goals, clearance)
+        blocked = None
         if rules.edges.shape[0]:
-            bad |= points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
-            bad |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
-        ok = np.flatnonzero(~bad)
-        if ok.size:
-            return start[ok[0]], goal[ok[0]]
+            blocked = points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
+            blocked |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
+        if n <= _SCALAR_ROUND:
+            m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, None if blocked is None else blocked.tolist())
+        else:
+            if ref_arrays is None:
+                ref_arrays = _ref_arrays(start_refs), _ref_arrays(goal_refs)
+            bad = _too_close(start, ref_arrays[0]) | _too_close(goal, ref_arrays[1])
+            if blocked is not None:
+                bad |= blocked
+            m = int(bad.argmin())  # the first False, if any
+            m = -1 if bad[m] else m
+        if m >= 0:
+            return start[m], goal[m]
     size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
@@ -255,7 +319,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRu
     for i in range(1, k):
         starts[i], goals[i] = _place(
             config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i,
-            rules,
+            rules, rules.mirrored,
         )
         radii[i] = config.robot_radius
     robots.radius[:] = config.robot_radius
@@ -264,7 +328,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRu
         i = k + j
         radius, v_pref = _human_attributes(config, rng)
         starts[i], goals[i] = _place(
-            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules
+            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules, rules.mirrored
         )
         radii[i] = radius
         humans.radius[j], humans.v_pref[j] = radius, v_pref

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import CrowdNavConfig
-from .generators import resolve_generator
+from .generators import ScenarioGenerator, resolve_generator, scenario_from_arrays
 from .geometry import smallest_gap
 from .humans import make_human_policy
 from .kinematics import action_to_velocity_rows
@@ -39,6 +39,8 @@ from .world import World
 __all__ = ["CrowdSim", "StepResult"]
 
 _NO_TERMS = {"success": 0.0, "collision": 0.0, "discomfort": 0.0}
+_NO_EDGES = np.zeros((0, 4))
+_NO_EDGES.flags.writeable = False
 
 
 @dataclass
@@ -92,7 +94,10 @@ class CrowdSim:
         self.generator.check_density(config)  # a config accepted here places its crowd on every reset
         #: rows of the observation's padded obstacle array (0: the world has no obstacles)
         self.obstacle_slots = self.generator.obstacle_slots(config)
-        self.scenario: Scenario | None = None
+        self._scenario: Scenario | None = None
+        #: copies of the spawned (robots, humans) whose Scenario is made on demand (worlds without obstacles)
+        self._initial: tuple[AgentArrays, AgentArrays] | None = None
+        self._plain_rules = None  # the generator's spawn rules without obstacles, made once
         self.obstacle_edges = np.zeros((0, 4))
         self.reward_fn = RewardFunction.from_config(config)
         self.human_policy = make_human_policy(config)
@@ -108,14 +113,36 @@ class CrowdSim:
         """The clock in s (step_count * dt)."""
         return self.step_count * self.config.time_step
 
+    @property
+    def scenario(self) -> Scenario | None:
+        """The current episode's initial state (None before the first reset)."""
+        if self._scenario is None and self._initial is not None:
+            self._scenario = scenario_from_arrays(*self._initial)
+        return self._scenario
+
     def reset(self, rng: np.random.Generator, scenario: Scenario | None = None) -> None:
         """Start a new episode: ``scenario`` when given, else one drawn by the config's generator
-        from ``rng`` (kept for nonstop respawns either way)."""
+        from ``rng`` (kept for nonstop respawns either way).
+
+        A drawn episode without obstacles starts from the spawned arrays themselves, which are
+        exactly what loading their :class:`Scenario` gives (its floats are the arrays' values);
+        :attr:`scenario` is then made when first read.
+        """
         self._rng = rng
-        if scenario is None:
-            scenario = self.generator.generate(rng, self.config)
-        else:
+        gen = self.generator
+        if scenario is not None:
             self.check_scenario(scenario)
+        elif type(gen).generate is not ScenarioGenerator.generate:  # a generator's own generate(): its Scenario
+            scenario = gen.generate(rng, self.config)
+        else:
+            robots, humans, polygons, segments = gen.generate_arrays(rng, self.config)
+            if not polygons and not segments:
+                if self._plain_rules is None:
+                    self._plain_rules = gen.spawn_rules(self.config)
+                self._scenario, self._initial = None, (robots.copy(), humans.copy())
+                self._start(robots, humans, (), (), _NO_EDGES, self._plain_rules)
+                return
+            scenario = scenario_from_arrays(robots, humans, polygons, segments)
         self._load(scenario)
 
     def check_scenario(self, scenario: Scenario) -> None:
@@ -145,7 +172,7 @@ class CrowdSim:
 
     def _load(self, scenario: Scenario) -> None:
         cfg = self.config
-        self.scenario = scenario
+        self._scenario, self._initial = scenario, None
         robots, humans = AgentArrays.empty(cfg.robot_num), AgentArrays.empty(cfg.human_num)
         robots.position[:] = [r.start for r in scenario.robots]
         robots.goal[:] = [r.goal for r in scenario.robots]
@@ -159,10 +186,16 @@ class CrowdSim:
             humans.v_pref[:] = [h.v_pref for h in scenario.humans]
             d = humans.goal - humans.position
             humans.theta[:] = np.arctan2(d[:, 1], d[:, 0])
+        self._start(robots, humans, scenario.polygons, scenario.segments, scenario.obstacle_segments(),
+                    self.generator.spawn_rules(cfg, scenario.polygons, scenario.segments))
+
+    def _start(self, robots: AgentArrays, humans: AgentArrays, polygons, segments, edges: np.ndarray, rules) -> None:
+        """Begin the episode of these states (taken over, not copied) and static obstacles."""
+        cfg = self.config
         self.robots, self.humans = robots, humans
-        self.obstacle_edges = scenario.obstacle_segments()
-        self._rules = self.generator.spawn_rules(cfg, scenario.polygons, scenario.segments)
-        self.human_policy.set_obstacles(scenario.polygons, scenario.segments)
+        self.obstacle_edges = edges
+        self._rules = rules
+        self.human_policy.set_obstacles(polygons, segments)
         self.robot_active = np.ones(cfg.robot_num, dtype=bool)
         self._all_active = True
         self.step_count = 0
