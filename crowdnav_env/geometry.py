@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterable
 from types import ModuleType
 
 import numpy as np
@@ -68,18 +67,18 @@ def min_boundary_distance(
 
 
 def smallest_gap(
-    x: float, y: float, vx: float, vy: float, radius: float, others: Iterable[tuple[float, float, float, float, float]],
+    x: float, y: float, vx: float, vy: float, radius: float, positions: list, velocities: list, radii: list,
     duration: float,
 ) -> float:
-    """The smallest :func:`min_boundary_distance` between disc A and each disc of ``others``, in
-    Python floats: the same operations in the same order, so bit for bit the array version's
-    ``min`` (for the simulator's few pairs per step, where NumPy's cost per call dominates).
+    """The smallest :func:`min_boundary_distance` between disc A and each other disc, in Python
+    floats: the same operations in the same order, so bit for bit the array version's ``min``
+    (for the simulator's few pairs per step, where NumPy's cost per call dominates).
 
-    x, y (m), vx, vy (m/s), radius (m): disc A. others: (x, y, vx, vy, radius) of each other disc.
-    Returns the gap in m (``inf`` when ``others`` is empty).
+    x, y (m), vx, vy (m/s), radius (m): disc A. positions, velocities: the other discs' (x, y) and
+    (vx, vy) pairs; radii: their radii. Returns the gap in m (``inf`` with no other disc).
     """
     best = math.inf
-    for bx, by, bvx, bvy, br in others:
+    for (bx, by), (bvx, bvy), br in zip(positions, velocities, radii):
         px, py, wx, wy = bx - x, by - y, bvx - vx, bvy - vy
         vv = wx * wx + wy * wy
         t = 0.0

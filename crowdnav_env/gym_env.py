@@ -11,7 +11,7 @@ from gymnasium import spaces
 from .actions import ActionCheck, validate_action
 from .config import CrowdNavConfig
 from .kinematics import N_ACTIONS, action_table
-from .observation import observation_dtype, observation_slots, observation_space, observe, obstacle_arrays
+from .observation import observation_dtype, observation_slots, observation_space, obstacle_arrays
 from .render import SimRendering
 from .scenario import Scenario
 from .sim import CrowdSim
@@ -167,7 +167,7 @@ class CrowdNavEnv(SimRendering, gym.Env):
         return self._obs(), r.reward[0], terminated, truncated, info
 
     def _obs(self) -> dict[str, np.ndarray]:
-        obs = observe(self.sim.robots, self.sim.humans, self.sim.robot_active, 0, self._slots, self._dtype)
+        obs = self.sim.observation(0, self._slots, self._dtype)
         for key, value in self._obstacle_obs.items():
             obs[key] = value.copy()
         return obs

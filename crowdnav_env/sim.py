@@ -28,12 +28,12 @@ from .generators import ScenarioGenerator, resolve_generator, scenario_from_arra
 from .geometry import smallest_gap
 from .humans import make_human_policy
 from .kinematics import action_to_velocity_rows
-from .observation import state_bounds
+from .observation import observe, state_bounds
 from .obstacle_geometry import path_clearance
 from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
 from .scenario import Scenario
 from .scenarios import respawn_human
-from .state import AgentArrays
+from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 from .world import World
 
 __all__ = ["CrowdSim", "StepResult"]
@@ -107,6 +107,7 @@ class CrowdSim:
         self.step_count = 0
         self._max_steps = config.max_steps
         self._rng: np.random.Generator | None = None
+        self._blocks: tuple[np.ndarray, ...] | None = None  # see _set_blocks
 
     @property
     def time(self) -> float:
@@ -193,6 +194,7 @@ class CrowdSim:
         """Begin the episode of these states (taken over, not copied) and static obstacles."""
         cfg = self.config
         self.robots, self.humans = robots, humans
+        self._blocks = None
         self.obstacle_edges = edges
         self._rules = rules
         self.human_policy.set_obstacles(polygons, segments)
@@ -230,6 +232,35 @@ class CrowdSim:
             self.world = World(self._radii)
         self._sync_world()
 
+    def _set_blocks(self, robot_rows: np.ndarray, human_rows: np.ndarray) -> None:
+        """Make the state arrays views of two new flat float64 blocks: robots (K rows of px, py, vx,
+        vy, radius, gx, gy, v_pref, theta) and humans (N rows of px, py, vx, vy, radius; their
+        goals, v_pref and headings stay the arrays they are). The observation of one robot is then
+        two casts of these blocks (:meth:`observation`)."""
+        r = robot_rows.reshape(-1, ROBOT_STATE_DIM)
+        h = human_rows.reshape(-1, HUMAN_STATE_DIM)
+        robots, humans = self.robots, self.humans
+        robots.position, robots.velocity, robots.radius = r[:, 0:2], r[:, 2:4], r[:, 4]
+        robots.goal, robots.v_pref, robots.theta = r[:, 5:7], r[:, 7], r[:, 8]
+        humans.position, humans.velocity, humans.radius = h[:, 0:2], h[:, 2:4], h[:, 4]
+        self._blocks = (robot_rows, human_rows, r, h)
+
+    def observation(self, index: int, slots: int, dtype: type) -> dict[str, np.ndarray]:
+        """:func:`~crowdnav_env.observation.observe` of robot ``index``, the same arrays: with one
+        robot and state arrays that are still the views of the last step's blocks (in-place edits
+        write through to them), two casts of the blocks; otherwise ``observe`` itself."""
+        blocks = self._blocks
+        if blocks is not None and self.config.robot_num == 1 and self.config.human_num >= 1:
+            robot_rows, human_rows, r, h = blocks
+            robots, humans = self.robots, self.humans
+            if (robots.position.base is robot_rows and robots.velocity.base is robot_rows
+                    and robots.radius.base is robot_rows and robots.goal.base is robot_rows
+                    and robots.v_pref.base is robot_rows and robots.theta.base is robot_rows
+                    and humans.position.base is human_rows and humans.velocity.base is human_rows
+                    and humans.radius.base is human_rows and slots == self.config.human_num):
+                return {"robot": r[index].astype(dtype), "humans": h.astype(dtype), "mask": np.ones(slots, dtype=dtype)}
+        return observe(self.robots, self.humans, self.robot_active, index, slots, dtype)
+
     def _sync_world(self) -> None:
         self.world.sync(self.robots.position, self.humans.position)
 
@@ -265,7 +296,7 @@ class CrowdSim:
         cfg = self.config
         dt = cfg.time_step
         robots, humans, active = self.robots, self.humans, self.robot_active
-        all_active = self._all_active
+        k, all_active = cfg.robot_num, self._all_active
         act = active.tolist()
 
         hpos, hvel = humans.position.tolist(), humans.velocity.tolist()
@@ -283,15 +314,18 @@ class CrowdSim:
         # 3. every robot against every other agent (closest approach over the step)
         # the originals tested collisions with the humans' previous-step velocities
         seen_vel = hvel if cfg.legacy.previous_velocity_collision else human_vel
-        crowd = [(p[0], p[1], v[0], v[1], r) for p, v, r in zip(hpos, seen_vel, hrad)]
-        discs = [(p[0], p[1], v[0], v[1], r) for p, v, r in zip(rpos, robot_vel, rrad)]
         min_dist = []
-        for i, (x, y, vx, vy, r) in enumerate(discs):
+        for i, ((x, y), (vx, vy), r) in enumerate(zip(rpos, robot_vel, rrad)):
             if not act[i]:
                 min_dist.append(math.inf)
-                continue
-            others = crowd if len(discs) == 1 else [d for j, d in enumerate(discs) if j != i and act[j]] + crowd
-            min_dist.append(smallest_gap(x, y, vx, vy, r, others, dt))
+            elif k == 1:
+                min_dist.append(smallest_gap(x, y, vx, vy, r, hpos, seen_vel, hrad, dt))
+            else:
+                peers = [j for j in range(k) if j != i and act[j]]
+                min_dist.append(smallest_gap(
+                    x, y, vx, vy, r, [rpos[j] for j in peers] + hpos, [robot_vel[j] for j in peers] + seen_vel,
+                    [rrad[j] for j in peers] + hrad, dt,
+                ))
 
         end = [(p[0] + v[0] * dt, p[1] + v[1] * dt) for p, v in zip(rpos, robot_vel)]  # 4.
         agent_dist = obstacle_dist = None
@@ -312,7 +346,8 @@ class CrowdSim:
         # the originals checked their (earlier) time limit before collision and success
         timeout_first = truncated and cfg.legacy.early_time_limit
         reward, terms, event, terminated = [], [], [], []
-        for (ex, ey), (gx, gy), r, d, a in zip(end, robots.goal.tolist(), rrad, reward_dist, act):
+        rgoal = robots.goal.tolist()
+        for (ex, ey), (gx, gy), r, d, a in zip(end, rgoal, rrad, reward_dist, act):
             if timeout_first:
                 d, a_now = math.inf, False
             else:
@@ -326,15 +361,14 @@ class CrowdSim:
             )
             terminated.append(d < 0.0 or reached)
 
-        robots.position = np.array(end, dtype=np.float64)  # 7.
-        robots.velocity = np.array(robot_vel, dtype=np.float64)
-        if robot_theta is not theta:
-            robots.theta = np.array(robot_theta, dtype=np.float64)
-        n = len(hpos)
-        humans.position = np.array(
-            [(p[0] + v[0] * dt, p[1] + v[1] * dt) for p, v in zip(hpos, human_vel)], dtype=np.float64
-        ).reshape(n, 2)
-        humans.velocity = np.array(human_vel, dtype=np.float64).reshape(n, 2)
+        # 7. the new state, each kind of agent in one new block whose views the state arrays become
+        rflat = []
+        for (ex, ey), (u, w), r, (gx, gy), vp, th in zip(end, robot_vel, rrad, rgoal, rvp, robot_theta):
+            rflat += (ex, ey, u, w, r, gx, gy, vp, th)
+        hflat = []
+        for (x, y), (u, w), r in zip(hpos, human_vel, hrad):
+            hflat += (x + u * dt, y + w * dt, u, w, r)
+        self._set_blocks(np.array(rflat, dtype=np.float64), np.array(hflat, dtype=np.float64))
         if cfg.nonstop_human:
             hgap = humans.position - humans.goal
             for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
