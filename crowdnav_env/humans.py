@@ -163,12 +163,15 @@ class CentralizedORCA(_ORCABase):
         if n == 0:
             return []
         sim = self._sim
-        pref = preferred_velocity_rows(position, goal, v_pref)
         set_p, set_v, set_w = sim.set_agent_position, sim.set_agent_velocity, sim.set_agent_pref_velocity
-        for i in range(n):
-            set_p(i, position[i])
-            set_v(i, velocity[i])
-            set_w(i, pref[i])
+        # preferred_velocity_rows, inlined: towards the goal at v_pref, slowing down within 1 m
+        dx = [g[0] - p[0] for p, g in zip(position, goal)]
+        dy = [g[1] - p[1] for p, g in zip(position, goal)]
+        for i, (p, v, x, y, d, vp) in enumerate(zip(position, velocity, dx, dy, np.hypot(dx, dy).tolist(), v_pref)):
+            w = vp / (d if d > 1.0 else 1.0)
+            set_p(i, p)
+            set_v(i, v)
+            set_w(i, (x * w, y * w))
         if self._visible.size:
             vis = self._visible
             for i, p, v in zip(range(n, n + vis.size), robots.position[vis].tolist(), robots.velocity[vis].tolist()):

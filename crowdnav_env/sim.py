@@ -108,6 +108,7 @@ class CrowdSim:
         self._max_steps = config.max_steps
         self._rng: np.random.Generator | None = None
         self._blocks: tuple[np.ndarray, ...] | None = None  # see _set_blocks
+        self._ones: dict[type, np.ndarray] = {}  # the one-robot observation's mask, by dtype
 
     @property
     def time(self) -> float:
@@ -226,7 +227,6 @@ class CrowdSim:
         previous episode's space is reused only when every radius is the same."""
         self._radii = np.concatenate([self.robots.radius, self.humans.radius])
         self._all_active = bool(self.robot_active.all())
-        self._update_exclusions()
         world = getattr(self, "world", None)
         if world is None or not np.array_equal(world.radii, self._radii):
             self.world = World(self._radii)
@@ -258,19 +258,14 @@ class CrowdSim:
                     and robots.v_pref.base is robot_rows and robots.theta.base is robot_rows
                     and humans.position.base is human_rows and humans.velocity.base is human_rows
                     and humans.radius.base is human_rows and slots == self.config.human_num):
-                return {"robot": r[index].astype(dtype), "humans": h.astype(dtype), "mask": np.ones(slots, dtype=dtype)}
+                ones = self._ones.get(dtype)
+                if ones is None:
+                    ones = self._ones[dtype] = np.ones(slots, dtype=dtype)
+                return {"robot": r[index].astype(dtype), "humans": h.astype(dtype), "mask": ones.copy()}
         return observe(self.robots, self.humans, self.robot_active, index, slots, dtype)
 
     def _sync_world(self) -> None:
         self.world.sync(self.robots.position, self.humans.position)
-
-    def _update_exclusions(self) -> None:
-        """(K, K + N) True for pairs that cannot touch: a robot and itself, and robots that left."""
-        k = self.config.robot_num
-        excluded = np.zeros((k, k + self.config.human_num), dtype=bool)
-        excluded[:, :k] = ~self.robot_active[None, :]
-        excluded[np.arange(k), np.arange(k)] = True
-        self._excluded = excluded
 
     def step(self, robot_actions: np.ndarray) -> StepResult:
         """Advance one step. robot_actions: (K, 2) continuous actions (see kinematics); rows of
@@ -376,7 +371,6 @@ class CrowdSim:
         if any(terminated):
             self.robot_active = active & ~np.array(terminated)
             self._all_active = False
-            self._update_exclusions()
         self._sync_world()
         return StepResult(
             reward, terms, event, min_dist, act, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
