@@ -103,9 +103,11 @@ def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: 
     return start, goal
 
 
-#: Rounds of at most this many candidates are checked one by one in Python, stopping at the first
-#: that fits (most placements take the first candidate); larger rounds are checked as arrays.
+#: Rounds of at most _SCALAR_ROUND candidates against at most _SCALAR_REFS placed points are checked
+#: one by one in Python, stopping at the first that fits (sparse crowds take the first candidate);
+#: larger rounds, and dense crowds, whose candidates are mostly rejected, are checked as arrays.
 _SCALAR_ROUND = 32
+_SCALAR_REFS = 24
 
 Refs = list[tuple[float, float, float]]  # (x, y, squared clearance) of each placed point
 
@@ -180,7 +182,8 @@ def _place(
     else:
         start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts, squared)]
         goal_refs = [(x, y, c2) for (x, y), c2 in zip(placed_goals, squared)]
-    ref_arrays = None  # made on the first large round
+    ref_arrays = None  # made on the first round checked as arrays
+    scalar = len(start_refs) + len(goal_refs) <= _SCALAR_REFS
     tried, batch = 0, _FIRST_BATCH
     # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
     max_batch = max(_FIRST_BATCH, min(_MAX_BATCH, 1_000_000 // max(1, 2 * len(radii))))
@@ -193,12 +196,14 @@ def _place(
         if rules.edges.shape[0]:
             blocked = points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
             blocked |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
-        if n <= _SCALAR_ROUND:
+        if n <= _SCALAR_ROUND and scalar:
             m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, None if blocked is None else blocked.tolist())
         else:
             if ref_arrays is None:
                 ref_arrays = _ref_arrays(start_refs), _ref_arrays(goal_refs)
-            bad = _too_close(start, ref_arrays[0]) | _too_close(goal, ref_arrays[1])
+            bad = _too_close(start, ref_arrays[0])
+            if ref_arrays[1] is not None:
+                bad |= _too_close(goal, ref_arrays[1])
             if blocked is not None:
                 bad |= blocked
             m = int(bad.argmin())  # the first False, if any
