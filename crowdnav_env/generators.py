@@ -40,8 +40,9 @@ def scenario_from_arrays(robots: AgentArrays, humans: AgentArrays, polygons=(), 
     return Scenario(
         robots=tuple(RobotSpec(tuple(p), tuple(g), t) for p, g, t in
                      zip(robots.position.tolist(), robots.goal.tolist(), robots.theta.tolist())),
-        humans=tuple(HumanSpec(tuple(p), tuple(g), r, v) for p, g, r, v in
-                     zip(humans.position.tolist(), humans.goal.tolist(), humans.radius.tolist(), humans.v_pref.tolist())),
+        humans=tuple(HumanSpec(tuple(p), tuple(g), r, v) for p, g, r, v in zip(
+            humans.position.tolist(), humans.goal.tolist(), humans.radius.tolist(), humans.v_pref.tolist()
+        )),
         polygons=tuple(polygons),
         segments=tuple(segments),
     )
@@ -83,7 +84,9 @@ class ScenarioGenerator:
         """A new scenario drawn from ``rng`` (obstacles, then robots, then humans)."""
         return scenario_from_arrays(*self.generate_arrays(rng, config))
 
-    def generate_arrays(self, rng: np.random.Generator, config: CrowdNavConfig) -> tuple[AgentArrays, AgentArrays, tuple, tuple]:
+    def generate_arrays(
+        self, rng: np.random.Generator, config: CrowdNavConfig
+    ) -> tuple[AgentArrays, AgentArrays, tuple, tuple]:
         """What :meth:`generate` draws, before it becomes a :class:`Scenario`: (robots, humans,
         polygons, segments), the spawned states (zero velocities) and the static obstacles."""
         polygons, segments = self.obstacles(rng, config)
@@ -101,8 +104,8 @@ def _obstacle_rules(rules: SpawnRules, polygons, segments) -> SpawnRules:
         return rules
     edges = [(*a, *b) for poly in polygons for a, b in polygon_edges(poly)] + [(*a, *b) for a, b in segments]
     return SpawnRules(rules.draw, rules.pairwise_all, rules.robot_start, rules.robot_goal, rules.size_setting,
-                      np.array(edges, dtype=np.float64).reshape(-1, 4), tuple(np.array(p, dtype=np.float64) for p in polygons),
-                      rules.mirrored)
+                      np.array(edges, dtype=np.float64).reshape(-1, 4),
+                      tuple(np.array(p, dtype=np.float64) for p in polygons), rules.mirrored)
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,8 @@ class CircleCrossing(ScenarioGenerator):
 
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
-        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True), polygons, segments)
+        rules = SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True)
+        return _obstacle_rules(rules, polygons, segments)
 
 
 @dataclass(frozen=True)
@@ -124,7 +128,8 @@ class SquareCrossing(ScenarioGenerator):
 
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
-        return _obstacle_rules(SpawnRules(square_candidates, False, (0.0, -r), (0.0, r), "square_width"), polygons, segments)
+        rules = SpawnRules(square_candidates, False, (0.0, -r), (0.0, r), "square_width")
+        return _obstacle_rules(rules, polygons, segments)
 
     def extent(self, config, v_max):
         return max(config.square_width, config.circle_radius)
@@ -149,7 +154,9 @@ class Corridor(ScenarioGenerator):
 
     def __post_init__(self) -> None:
         if not (self.width > 1.0 and self.length > 8.0):
-            raise ConfigError(f"corridor needs width > 1 m and length > 8 m, got width={self.width}, length={self.length}")
+            raise ConfigError(
+                f"corridor needs width > 1 m and length > 8 m, got width={self.width}, length={self.length}"
+            )
 
     def _walls(self):
         h, w = self.length / 2.0, self.width / 2.0
@@ -255,7 +262,9 @@ class ObstacleField(ScenarioGenerator):
     def obstacles(self, rng, config):
         inner = config.circle_radius - 1.5
         if inner <= self.max_size:
-            raise ConfigError(f"obstacle_field needs circle_radius > {1.5 + self.max_size} m, got {config.circle_radius}")
+            raise ConfigError(
+                f"obstacle_field needs circle_radius > {1.5 + self.max_size} m, got {config.circle_radius}"
+            )
         count = int(rng.integers(self.min_obstacles, self.max_obstacles + 1))
         placed: list[tuple[float, float, float]] = []  # centre x, y, circumradius
         polygons = []
@@ -270,16 +279,21 @@ class ObstacleField(ScenarioGenerator):
                 continue
             k = 3 + int(u[3] * (self.max_vertices - 2))
             rot = 2.0 * math.pi * u[4]
-            polygons.append(tuple((cx + rad * math.cos(rot + 2 * math.pi * j / k), cy + rad * math.sin(rot + 2 * math.pi * j / k))
-                                  for j in range(k)))
+            polygons.append(tuple(
+                (cx + rad * math.cos(rot + 2 * math.pi * j / k), cy + rad * math.sin(rot + 2 * math.pi * j / k))
+                for j in range(k)
+            ))
             placed.append((cx, cy, rad))
         else:
-            raise ConfigError(f"could not place {count} obstacles in obstacle_field (circle_radius={config.circle_radius})")
+            raise ConfigError(
+                f"could not place {count} obstacles in obstacle_field (circle_radius={config.circle_radius})"
+            )
         return tuple(polygons), ()
 
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
-        return _obstacle_rules(SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True), polygons, segments)
+        rules = SpawnRules(circle_candidates, True, (0.0, -r), (0.0, r), "circle_radius", mirrored=True)
+        return _obstacle_rules(rules, polygons, segments)
 
 
 #: The generators a config can name, by name.

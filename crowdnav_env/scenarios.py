@@ -27,7 +27,10 @@ from .config import ConfigError, CrowdNavConfig
 from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn", "spawn_counted", "square_candidates"]
+__all__ = [
+    "SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn",
+    "spawn_counted", "square_candidates",
+]
 
 #: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
 DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
@@ -71,14 +74,18 @@ _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
 
 
-def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _draw_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """n candidate (start, goal) pairs for one agent of ``config.scenario``'s crossing, each (n, 2)."""
     if config.scenario == "circle_crossing":
         return circle_candidates(config, rng, v_pref, n)
     return square_candidates(config, rng, v_pref, n)
 
 
-def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def circle_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
     u = rng.random((n, 3))
     angle = u[:, 0] * (2.0 * math.pi)
@@ -93,7 +100,9 @@ def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: 
     return start, -start
 
 
-def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def square_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Square crossing: n (start, goal) pairs across the ``square_width`` square, each (n, 2)."""
     u = rng.random((n, 5))
     sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
@@ -197,7 +206,8 @@ def _place(
             blocked = points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
             blocked |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
         if n <= _SCALAR_ROUND and scalar:
-            m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, None if blocked is None else blocked.tolist())
+            rejected = None if blocked is None else blocked.tolist()
+            m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, rejected)
         else:
             if ref_arrays is None:
                 ref_arrays = _ref_arrays(start_refs), _ref_arrays(goal_refs)
@@ -272,8 +282,8 @@ def check_capacity(config: CrowdNavConfig) -> None:
         raise ConfigError(
             f"{n} humans and {k} robot(s) cannot fit in the {config.scenario} scenario "
             f"({size}={getattr(config, size)}): {points} spawn points {c:.2f} m apart need at least "
-            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, human_radius, robot_radius "
-            f"or discomfort_dist, or raise {size}"
+            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, "
+            f"human_radius, robot_radius or discomfort_dist, or raise {size}"
         )
 
 
@@ -364,8 +374,8 @@ def respawn_human(
     radii = np.concatenate([robots.radius, humans.radius[others]])
     try:
         start, new_goal = _place(
-            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)",
-            rules=rules,
+            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii,
+            f"human {index} (respawn)", rules=rules,
         )
     except _PlacementError:
         return False
@@ -418,7 +428,8 @@ def check_density(config: CrowdNavConfig, generate_counted) -> None:
         except ConfigError as error:
             raise ConfigError(
                 f"human_num={config.human_num} with robot_num={config.robot_num} is too dense for the "
-                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it from "
+                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it "
+                "from "
                 f"{_PROBE_SEEDS} trial seeds needed more than {_PROBE_RESTARTS} scene restarts (the bound: at most "
                 f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num, robot_num, human_radius, robot_radius "
                 f"or discomfort_dist, or enlarge the scenario "

@@ -167,10 +167,15 @@ class CrowdSim:
         extent = p - v * cfg.time_limit - 1.0
         pts = scenario.points()
         if pts.size and np.abs(pts).max() > extent:
-            raise ValueError(f"scenario coordinates must lie within +-{extent:g} m for this config, got up to {np.abs(pts).max():g}")
+            raise ValueError(
+                f"scenario coordinates must lie within +-{extent:g} m for this config, got up to {np.abs(pts).max():g}"
+            )
         for h in scenario.humans:
             if h.radius > r or h.v_pref > v:
-                raise ValueError(f"scenario human radius {h.radius} / v_pref {h.v_pref} exceed this config's bounds {r:g} m / {v:g} m/s")
+                raise ValueError(
+                    f"scenario human radius {h.radius} / v_pref {h.v_pref} exceed this config's bounds "
+                    f"{r:g} m / {v:g} m/s"
+                )
 
     def _load(self, scenario: Scenario) -> None:
         cfg = self.config
@@ -351,9 +356,8 @@ class CrowdSim:
             t = self.reward_fn.terms(d, reached) if a_now else dict(_NO_TERMS)
             reward.append(self.reward_fn.total(t))
             terms.append(t)
-            event.append(
-                EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE
-            )
+            event.append(EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached
+                         else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE)
             terminated.append(d < 0.0 or reached)
 
         # 7. the new state, each kind of agent in one new block whose views the state arrays become
@@ -372,6 +376,5 @@ class CrowdSim:
             self.robot_active = active & ~np.array(terminated)
             self._all_active = False
         self._sync_world()
-        return StepResult(
-            reward, terms, event, min_dist, act, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
-        )
+        return StepResult(reward, terms, event, min_dist, act, terminated, truncated, self.time, self.step_count,
+                          agent_dist, obstacle_dist)
