@@ -106,6 +106,11 @@ class CrowdSim:
         self.robot_active = np.ones(config.robot_num, dtype=bool)
         self.step_count = 0
         self._max_steps = config.max_steps
+        # settings the step reads, looked up once (the config is frozen)
+        self._dt, self._kinematics, self._nonstop = config.time_step, config.kinematics, config.nonstop_human
+        self._k = config.robot_num
+        self._previous_velocity = config.legacy.previous_velocity_collision
+        self._early_time_limit = config.legacy.early_time_limit
         self._rng: np.random.Generator | None = None
         self._blocks: tuple[np.ndarray, ...] | None = None  # see _set_blocks
         self._ones: dict[type, np.ndarray] = {}  # the one-robot observation's mask, by dtype
@@ -293,10 +298,11 @@ class CrowdSim:
         """
         if self._rng is None:
             raise RuntimeError("call reset() before step()")
-        cfg = self.config
-        dt = cfg.time_step
+        dt = self._dt
         robots, humans, active = self.robots, self.humans, self.robot_active
-        k, all_active = cfg.robot_num, self._all_active
+        k, all_active = self._k, self._all_active
+        if len(robot_actions) != k:
+            raise ValueError(f"robot_actions must hold {k} action(s), got {len(robot_actions)}")
         act = active.tolist()
 
         hpos, hvel = humans.position.tolist(), humans.velocity.tolist()
@@ -306,14 +312,14 @@ class CrowdSim:
         )
         rpos, rrad, rvp = robots.position.tolist(), robots.radius.tolist(), robots.v_pref.tolist()
         theta = robots.theta.tolist()
-        robot_vel, robot_theta = action_to_velocity_rows(cfg.kinematics, robot_actions, theta, rvp)  # 2.
+        robot_vel, robot_theta = action_to_velocity_rows(self._kinematics, robot_actions, theta, rvp)  # 2.
         if not all_active:
             robot_vel = [v if a else (0.0, 0.0) for v, a in zip(robot_vel, act)]
             robot_theta = [t if a else t0 for t, t0, a in zip(robot_theta, theta, act)]
 
         # 3. every robot against every other agent (closest approach over the step)
         # the originals tested collisions with the humans' previous-step velocities
-        seen_vel = hvel if cfg.legacy.previous_velocity_collision else human_vel
+        seen_vel = hvel if self._previous_velocity else human_vel
         min_dist = []
         for i, ((x, y), (vx, vy), r) in enumerate(zip(rpos, robot_vel, rrad)):
             if not act[i]:
@@ -344,7 +350,7 @@ class CrowdSim:
         self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
         truncated = self.step_count >= self._max_steps
         # the originals checked their (earlier) time limit before collision and success
-        timeout_first = truncated and cfg.legacy.early_time_limit
+        timeout_first = truncated and self._early_time_limit
         reward, terms, event, terminated = [], [], [], []
         rgoal = robots.goal.tolist()
         for (ex, ey), (gx, gy), r, d, a in zip(end, rgoal, rrad, reward_dist, act):
@@ -368,7 +374,8 @@ class CrowdSim:
         for (x, y), (u, w), r in zip(hpos, human_vel, hrad):
             hflat += (x + u * dt, y + w * dt, u, w, r)
         self._set_blocks(np.array(rflat, dtype=np.float64), np.array(hflat, dtype=np.float64))
-        if cfg.nonstop_human:
+        if self._nonstop:
+            cfg = self.config
             hgap = humans.position - humans.goal
             for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
                 respawn_human(cfg, self._rng, j, humans, robots, self._rules)
@@ -376,5 +383,5 @@ class CrowdSim:
             self.robot_active = active & ~np.array(terminated)
             self._all_active = False
         self._sync_world()
-        return StepResult(reward, terms, event, min_dist, act, terminated, truncated, self.time, self.step_count,
-                          agent_dist, obstacle_dist)
+        return StepResult(reward, terms, event, min_dist, act, terminated, truncated, self.step_count * dt,
+                          self.step_count, agent_dist, obstacle_dist)
