@@ -19,6 +19,10 @@ Every configuration runs ``--repeats`` times, interleaved (floor, envs, floor, .
 run is kept: on a shared machine the ratios are the headline, not the absolute numbers.
 
     python benchmarks/bench_env.py [--steps 2000] [--repeats 3] [--humans 5 10 20]
+
+The code measured is the ``crowdnav_env`` that Python imports (the installed checkout, or the one
+``PYTHONPATH`` names, e.g. a worktree of an older commit for a before/after comparison); the
+results record that checkout's commit.
 """
 
 from __future__ import annotations
@@ -66,7 +70,9 @@ def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int
     max_speed = float(humans.v_pref[0])
     start, goal, dt = humans.position.copy(), humans.goal.copy(), cfg.time_step
     # reset points at the env's cadence: step indices k * episode_steps, rounded
-    resets = set() if episode_steps is None else {round(k * episode_steps) for k in range(1, int(steps / episode_steps) + 1)}
+    resets = set()
+    if episode_steps is not None:
+        resets = {round(k * episode_steps) for k in range(1, int(steps / episode_steps) + 1)}
     clock = time.perf_counter
     t0 = clock()
     sim = _floor_sim(cfg, start, radius, max_speed)
@@ -156,7 +162,8 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
         f"Command: `{meta['command']}`  ",
         (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start), "
         f"Python {m['python']}  "),
-        f"Commit: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved runs of {meta['steps']} steps.",
+        (f"Commit of the crowdnav_env measured: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved "
+         f"runs of {meta['steps']} steps."),
         "",
         ("Floor: one pyrvo `RVOSimulator` with the same humans; per step set preferred velocities, `do_step`, read "
         "velocities, integrate. Floor with resets: the same, plus a new simulator at the env's mean episode length "
@@ -191,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": ("python benchmarks/bench_env.py " + " ".join(argv if argv is not None else sys.argv[1:])).strip(),
         "machine": machine(), "steps": args.steps, "repeats": args.repeats,
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
-        "date": time.strftime("%Y-%m-%d"), "git": git_rev(RESULTS),
+        "date": time.strftime("%Y-%m-%d"), "git": git_rev(Path(crowdnav_env.__file__).resolve().parent),
     }
     rows = []
     for n in args.humans:
