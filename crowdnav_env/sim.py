@@ -39,8 +39,6 @@ from .world import World
 __all__ = ["CrowdSim", "StepResult"]
 
 _NO_TERMS = {"success": 0.0, "collision": 0.0, "discomfort": 0.0}
-_NO_EDGES = np.zeros((0, 4))
-_NO_EDGES.flags.writeable = False
 
 
 @dataclass
@@ -147,7 +145,7 @@ class CrowdSim:
                 if self._plain_rules is None:
                     self._plain_rules = gen.spawn_rules(self.config)
                 self._scenario, self._initial = None, (robots.copy(), humans.copy())
-                self._start(robots, humans, (), (), _NO_EDGES, self._plain_rules)
+                self._start(robots, humans, (), (), np.zeros((0, 4)), self._plain_rules)
                 return
             scenario = scenario_from_arrays(robots, humans, polygons, segments)
         self._load(scenario)
