@@ -4,8 +4,8 @@ Every agent is a kinematic body with a circle shape of its radius; static obstac
 and polygons) are static shapes of the same space. The simulator moves the bodies after each
 step. Within a step, contacts are decided in continuous time: disc against disc by the closed
 form of :mod:`crowdnav_env.geometry`, disc against static geometry by pymunk's swept-circle
-segment query (the simulator calls :func:`~crowdnav_env.geometry.min_boundary_distance` on all
-pairs at once). The space is rebuilt on reset, so radii are never stale.
+segment query (the simulator evaluates that closed form for its few pairs in Python floats,
+:func:`~crowdnav_env.geometry.smallest_gap`). The space is rebuilt on reset, so radii are never stale.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 import pymunk
-
 
 __all__ = ["World"]
 
