@@ -27,7 +27,10 @@ from .config import ConfigError, CrowdNavConfig
 from .obstacle_geometry import points_clearance
 from .state import AgentArrays
 
-__all__ = ["SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn", "spawn_counted", "square_candidates"]
+__all__ = [
+    "SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn",
+    "spawn_counted", "square_candidates",
+]
 
 #: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
 DrawFn = Callable[[CrowdNavConfig, np.random.Generator, float, int], tuple[np.ndarray, np.ndarray]]
@@ -42,7 +45,11 @@ class SpawnRules:
     starts against starts and goals against goals (square crossing's). robot_start, robot_goal:
     robot 0's fixed start and goal (m). edges (M, 4) and polygons (CCW vertex arrays): static
     obstacles that every start and goal keeps ``radius + discomfort_dist`` away from.
-    size_setting: the config setting to name in a placement error.
+    size_setting: the config setting to name in a placement error. mirrored: every drawn goal is
+    its start reflected through the origin (goal = -start, exactly) and so are robot 0's, so the
+    placed starts and goals form a set symmetric about the origin; with ``pairwise_all`` a
+    candidate's goal is then exactly as far from that set as its start (|-s - p| = |s - (-p)|, the
+    same floating-point operations), and only its start is tested against it.
     """
 
     draw: DrawFn
@@ -52,40 +59,50 @@ class SpawnRules:
     size_setting: str
     edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     polygons: tuple[np.ndarray, ...] = ()
+    mirrored: bool = False
 
 
 def crossing_rules(config: CrowdNavConfig) -> SpawnRules:
     """The circle- or square-crossing rules of ``config.scenario`` (no obstacles)."""
     r = config.circle_radius
     circle = config.scenario == "circle_crossing"
-    return SpawnRules(_draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width")
+    return SpawnRules(
+        _draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width", mirrored=circle
+    )
 
 _FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
 _MAX_BATCH = 4096  # each failed round doubles the batch, up to this
 
 
-def _draw_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _draw_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """n candidate (start, goal) pairs for one agent of ``config.scenario``'s crossing, each (n, 2)."""
     if config.scenario == "circle_crossing":
         return circle_candidates(config, rng, v_pref, n)
     return square_candidates(config, rng, v_pref, n)
 
 
-def circle_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def circle_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
     u = rng.random((n, 3))
     angle = u[:, 0] * (2.0 * math.pi)
-    start = np.stack(
-        [
-            config.circle_radius * np.cos(angle) + (u[:, 1] - 0.5) * v_pref,
-            config.circle_radius * np.sin(angle) + (u[:, 2] - 0.5) * v_pref,
-        ],
-        axis=1,
-    )
+    # start = R (cos a, sin a) + (u1 - 0.5, u2 - 0.5) * v_pref, in as few NumPy calls as it takes
+    start = np.empty((n, 2))
+    np.cos(angle, out=start[:, 0])
+    np.sin(angle, out=start[:, 1])
+    start *= config.circle_radius
+    noise = u[:, 1:3] - 0.5
+    noise *= v_pref
+    start += noise
     return start, -start
 
 
-def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def square_candidates(
+    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Square crossing: n (start, goal) pairs across the ``square_width`` square, each (n, 2)."""
     u = rng.random((n, 5))
     sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
@@ -95,13 +112,53 @@ def square_candidates(config: CrowdNavConfig, rng: np.random.Generator, v_pref: 
     return start, goal
 
 
-def _too_close(points: np.ndarray, refs: np.ndarray, clearance: np.ndarray) -> np.ndarray:
-    """(B,) True where a candidate point (B, 2) is within clearance (M,) of any ref (M, 2)."""
-    if refs.shape[0] == 0:
+#: Rounds of at most _SCALAR_ROUND candidates against at most _SCALAR_REFS placed points are checked
+#: one by one in Python, stopping at the first that fits (sparse crowds take the first candidate);
+#: larger rounds, and dense crowds, whose candidates are mostly rejected, are checked as arrays.
+_SCALAR_ROUND = 32
+_SCALAR_REFS = 24
+
+Refs = list[tuple[float, float, float]]  # (x, y, squared clearance) of each placed point
+
+
+def _first_clear(starts: list, goals: list, start_refs: Refs, goal_refs: Refs, blocked: list | None) -> int:
+    """Index of the first candidate whose start keeps its clearance from every start ref and whose
+    goal from every goal ref (``blocked``: candidates already rejected), or -1. A point is too
+    close to a ref when dx * dx + dy * dy < clearance * clearance (in this order of operations,
+    as :func:`_too_close` does it on arrays)."""
+    for m, ((sx, sy), (gx, gy)) in enumerate(zip(starts, goals)):
+        if blocked is not None and blocked[m]:
+            continue
+        for rx, ry, c2 in start_refs:
+            dx, dy = sx - rx, sy - ry
+            if dx * dx + dy * dy < c2:
+                break
+        else:
+            for rx, ry, c2 in goal_refs:
+                dx, dy = gx - rx, gy - ry
+                if dx * dx + dy * dy < c2:
+                    break
+            else:
+                return m
+    return -1
+
+
+def _too_close(points: np.ndarray, refs: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """(B,) True where a candidate point (B, 2) is too close to any ref; refs as (1, M) arrays of x,
+    y and squared clearance (None: no refs)."""
+    if refs is None:
         return np.zeros(points.shape[0], dtype=bool)
-    dx = points[:, None, 0] - refs[None, :, 0]
-    dy = points[:, None, 1] - refs[None, :, 1]
-    return (dx * dx + dy * dy < clearance * clearance).any(axis=1)
+    rx, ry, c2 = refs
+    dx = points[:, 0:1] - rx
+    dx *= dx
+    dy = points[:, 1:2] - ry
+    dy *= dy
+    dx += dy
+    return (dx < c2).any(axis=1)
+
+
+def _ref_arrays(refs: Refs) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    return tuple(np.array(col, dtype=np.float64)[None, :] for col in zip(*refs)) if refs else None
 
 
 def _place(
@@ -115,14 +172,27 @@ def _place(
     what: str,
     index: int = 0,
     rules: SpawnRules | None = None,
+    mirrored: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Draw a start and goal for one agent that keep clearance from the placed ones."""
+    """Draw a start and goal for one agent that keep clearance from the placed ones.
+
+    mirrored: the placed starts and goals are symmetric about the origin and so are the drawn
+    pairs (see :class:`SpawnRules`), so goals need no test of their own. Small rounds are checked
+    in Python, large ones as arrays, with the same operations.
+    """
     rules = crossing_rules(config) if rules is None else rules
-    clearance = radius + radii + config.human_separation
-    obstacle_clear = radius + config.human_separation
+    sep = config.human_separation
+    squared = [c * c for c in [radius + r + sep for r in radii.tolist()]]  # the arrays' (radius + radii + sep) ** 2
+    obstacle_clear = radius + sep
+    placed_starts, placed_goals = starts.tolist(), goals.tolist()
     if rules.pairwise_all:
-        refs = np.concatenate([starts, goals])
-        ref_clear = np.concatenate([clearance, clearance])
+        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts + placed_goals, squared + squared)]
+        goal_refs = [] if mirrored else start_refs
+    else:
+        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts, squared)]
+        goal_refs = [(x, y, c2) for (x, y), c2 in zip(placed_goals, squared)]
+    ref_arrays = None  # made on the first round checked as arrays
+    scalar = len(start_refs) + len(goal_refs) <= _SCALAR_REFS
     tried, batch = 0, _FIRST_BATCH
     # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
     max_batch = max(_FIRST_BATCH, min(_MAX_BATCH, 1_000_000 // max(1, 2 * len(radii))))
@@ -131,16 +201,25 @@ def _place(
         tried += n
         batch = min(2 * batch, max_batch)
         start, goal = rules.draw(config, rng, v_pref, n)
-        if rules.pairwise_all:
-            bad = _too_close(start, refs, ref_clear) | _too_close(goal, refs, ref_clear)
-        else:
-            bad = _too_close(start, starts, clearance) | _too_close(goal, goals, clearance)
+        blocked = None
         if rules.edges.shape[0]:
-            bad |= points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
-            bad |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
-        ok = np.flatnonzero(~bad)
-        if ok.size:
-            return start[ok[0]], goal[ok[0]]
+            blocked = points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
+            blocked |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
+        if n <= _SCALAR_ROUND and scalar:
+            rejected = None if blocked is None else blocked.tolist()
+            m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, rejected)
+        else:
+            if ref_arrays is None:
+                ref_arrays = _ref_arrays(start_refs), _ref_arrays(goal_refs)
+            bad = _too_close(start, ref_arrays[0])
+            if ref_arrays[1] is not None:
+                bad |= _too_close(goal, ref_arrays[1])
+            if blocked is not None:
+                bad |= blocked
+            m = int(bad.argmin())  # the first False, if any
+            m = -1 if bad[m] else m
+        if m >= 0:
+            return start[m], goal[m]
     size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
@@ -203,8 +282,8 @@ def check_capacity(config: CrowdNavConfig) -> None:
         raise ConfigError(
             f"{n} humans and {k} robot(s) cannot fit in the {config.scenario} scenario "
             f"({size}={getattr(config, size)}): {points} spawn points {c:.2f} m apart need at least "
-            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, human_radius, robot_radius "
-            f"or discomfort_dist, or raise {size}"
+            f"{points * disc:.0f} m^2, the spawn area holds {area:.0f} m^2; lower human_num or robot_num, "
+            f"human_radius, robot_radius or discomfort_dist, or raise {size}"
         )
 
 
@@ -255,7 +334,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRu
     for i in range(1, k):
         starts[i], goals[i] = _place(
             config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i,
-            rules,
+            rules, rules.mirrored,
         )
         radii[i] = config.robot_radius
     robots.radius[:] = config.robot_radius
@@ -264,7 +343,7 @@ def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRu
         i = k + j
         radius, v_pref = _human_attributes(config, rng)
         starts[i], goals[i] = _place(
-            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules
+            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules, rules.mirrored
         )
         radii[i] = radius
         humans.radius[j], humans.v_pref[j] = radius, v_pref
@@ -295,8 +374,8 @@ def respawn_human(
     radii = np.concatenate([robots.radius, humans.radius[others]])
     try:
         start, new_goal = _place(
-            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii, f"human {index} (respawn)",
-            rules=rules,
+            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii,
+            f"human {index} (respawn)", rules=rules,
         )
     except _PlacementError:
         return False
@@ -349,7 +428,8 @@ def check_density(config: CrowdNavConfig, generate_counted) -> None:
         except ConfigError as error:
             raise ConfigError(
                 f"human_num={config.human_num} with robot_num={config.robot_num} is too dense for the "
-                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it from "
+                f"{getattr(config.scenario, 'name', config.scenario)} scenario to place on every reset: placing it "
+                "from "
                 f"{_PROBE_SEEDS} trial seeds needed more than {_PROBE_RESTARTS} scene restarts (the bound: at most "
                 f"{_PROBE_RESTARTS} in {_PROBE_SEEDS} trials); lower human_num, robot_num, human_radius, robot_radius "
                 f"or discomfort_dist, or enlarge the scenario "

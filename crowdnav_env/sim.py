@@ -24,16 +24,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import CrowdNavConfig
-from .generators import resolve_generator
-from .geometry import min_boundary_distance
+from .generators import ScenarioGenerator, resolve_generator, scenario_from_arrays
+from .geometry import smallest_gap
 from .humans import make_human_policy
-from .kinematics import action_to_velocity
-from .observation import state_bounds
+from .kinematics import action_to_velocity_rows
+from .observation import observe, state_bounds
 from .obstacle_geometry import path_clearance
 from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
 from .scenario import Scenario
 from .scenarios import respawn_human
-from .state import AgentArrays
+from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
 from .world import World
 
 __all__ = ["CrowdSim", "StepResult"]
@@ -92,7 +92,10 @@ class CrowdSim:
         self.generator.check_density(config)  # a config accepted here places its crowd on every reset
         #: rows of the observation's padded obstacle array (0: the world has no obstacles)
         self.obstacle_slots = self.generator.obstacle_slots(config)
-        self.scenario: Scenario | None = None
+        self._scenario: Scenario | None = None
+        #: copies of the spawned (robots, humans) whose Scenario is made on demand (worlds without obstacles)
+        self._initial: tuple[AgentArrays, AgentArrays] | None = None
+        self._plain_rules = None  # the generator's spawn rules without obstacles, made once
         self.obstacle_edges = np.zeros((0, 4))
         self.reward_fn = RewardFunction.from_config(config)
         self.human_policy = make_human_policy(config)
@@ -101,21 +104,50 @@ class CrowdSim:
         self.robot_active = np.ones(config.robot_num, dtype=bool)
         self.step_count = 0
         self._max_steps = config.max_steps
+        # settings the step reads, looked up once (the config is frozen)
+        self._dt, self._kinematics, self._nonstop = config.time_step, config.kinematics, config.nonstop_human
+        self._k = config.robot_num
+        self._previous_velocity = config.legacy.previous_velocity_collision
+        self._early_time_limit = config.legacy.early_time_limit
         self._rng: np.random.Generator | None = None
+        self._blocks: tuple[np.ndarray, ...] | None = None  # see _set_blocks
+        self._ones: dict[type, np.ndarray] = {}  # the one-robot observation's mask, by dtype
 
     @property
     def time(self) -> float:
         """The clock in s (step_count * dt)."""
         return self.step_count * self.config.time_step
 
+    @property
+    def scenario(self) -> Scenario | None:
+        """The current episode's initial state (None before the first reset)."""
+        if self._scenario is None and self._initial is not None:
+            self._scenario = scenario_from_arrays(*self._initial)
+        return self._scenario
+
     def reset(self, rng: np.random.Generator, scenario: Scenario | None = None) -> None:
         """Start a new episode: ``scenario`` when given, else one drawn by the config's generator
-        from ``rng`` (kept for nonstop respawns either way)."""
+        from ``rng`` (kept for nonstop respawns either way).
+
+        A drawn episode without obstacles starts from the spawned arrays themselves, which are
+        exactly what loading their :class:`Scenario` gives (its floats are the arrays' values);
+        :attr:`scenario` is then made when first read.
+        """
         self._rng = rng
-        if scenario is None:
-            scenario = self.generator.generate(rng, self.config)
-        else:
+        gen = self.generator
+        if scenario is not None:
             self.check_scenario(scenario)
+        elif type(gen).generate is not ScenarioGenerator.generate:  # a generator's own generate(): its Scenario
+            scenario = gen.generate(rng, self.config)
+        else:
+            robots, humans, polygons, segments = gen.generate_arrays(rng, self.config)
+            if not polygons and not segments:
+                if self._plain_rules is None:
+                    self._plain_rules = gen.spawn_rules(self.config)
+                self._scenario, self._initial = None, (robots.copy(), humans.copy())
+                self._start(robots, humans, (), (), np.zeros((0, 4)), self._plain_rules)
+                return
+            scenario = scenario_from_arrays(robots, humans, polygons, segments)
         self._load(scenario)
 
     def check_scenario(self, scenario: Scenario) -> None:
@@ -138,14 +170,19 @@ class CrowdSim:
         extent = p - v * cfg.time_limit - 1.0
         pts = scenario.points()
         if pts.size and np.abs(pts).max() > extent:
-            raise ValueError(f"scenario coordinates must lie within +-{extent:g} m for this config, got up to {np.abs(pts).max():g}")
+            raise ValueError(
+                f"scenario coordinates must lie within +-{extent:g} m for this config, got up to {np.abs(pts).max():g}"
+            )
         for h in scenario.humans:
             if h.radius > r or h.v_pref > v:
-                raise ValueError(f"scenario human radius {h.radius} / v_pref {h.v_pref} exceed this config's bounds {r:g} m / {v:g} m/s")
+                raise ValueError(
+                    f"scenario human radius {h.radius} / v_pref {h.v_pref} exceed this config's bounds "
+                    f"{r:g} m / {v:g} m/s"
+                )
 
     def _load(self, scenario: Scenario) -> None:
         cfg = self.config
-        self.scenario = scenario
+        self._scenario, self._initial = scenario, None
         robots, humans = AgentArrays.empty(cfg.robot_num), AgentArrays.empty(cfg.human_num)
         robots.position[:] = [r.start for r in scenario.robots]
         robots.goal[:] = [r.goal for r in scenario.robots]
@@ -159,10 +196,17 @@ class CrowdSim:
             humans.v_pref[:] = [h.v_pref for h in scenario.humans]
             d = humans.goal - humans.position
             humans.theta[:] = np.arctan2(d[:, 1], d[:, 0])
+        self._start(robots, humans, scenario.polygons, scenario.segments, scenario.obstacle_segments(),
+                    self.generator.spawn_rules(cfg, scenario.polygons, scenario.segments))
+
+    def _start(self, robots: AgentArrays, humans: AgentArrays, polygons, segments, edges: np.ndarray, rules) -> None:
+        """Begin the episode of these states (taken over, not copied) and static obstacles."""
+        cfg = self.config
         self.robots, self.humans = robots, humans
-        self.obstacle_edges = scenario.obstacle_segments()
-        self._rules = self.generator.spawn_rules(cfg, scenario.polygons, scenario.segments)
-        self.human_policy.set_obstacles(scenario.polygons, scenario.segments)
+        self._blocks = None
+        self.obstacle_edges = edges
+        self._rules = rules
+        self.human_policy.set_obstacles(polygons, segments)
         self.robot_active = np.ones(cfg.robot_num, dtype=bool)
         self._all_active = True
         self.step_count = 0
@@ -191,78 +235,123 @@ class CrowdSim:
         previous episode's space is reused only when every radius is the same."""
         self._radii = np.concatenate([self.robots.radius, self.humans.radius])
         self._all_active = bool(self.robot_active.all())
-        self._update_exclusions()
         world = getattr(self, "world", None)
         if world is None or not np.array_equal(world.radii, self._radii):
             self.world = World(self._radii)
         self._sync_world()
 
+    def _set_blocks(self, robot_rows: np.ndarray, human_rows: np.ndarray) -> None:
+        """Make the state arrays views of two new flat float64 blocks: robots (K rows of px, py, vx,
+        vy, radius, gx, gy, v_pref, theta) and humans (N rows of px, py, vx, vy, radius; their
+        goals, v_pref and headings stay the arrays they are). The observation of one robot is then
+        two casts of these blocks (:meth:`observation`)."""
+        r = robot_rows.reshape(-1, ROBOT_STATE_DIM)
+        h = human_rows.reshape(-1, HUMAN_STATE_DIM)
+        robots, humans = self.robots, self.humans
+        robots.position, robots.velocity, robots.radius = r[:, 0:2], r[:, 2:4], r[:, 4]
+        robots.goal, robots.v_pref, robots.theta = r[:, 5:7], r[:, 7], r[:, 8]
+        humans.position, humans.velocity, humans.radius = h[:, 0:2], h[:, 2:4], h[:, 4]
+        self._blocks = (robot_rows, human_rows, r, h)
+
+    def observation(self, index: int, slots: int, dtype: type) -> dict[str, np.ndarray]:
+        """:func:`~crowdnav_env.observation.observe` of robot ``index``, the same arrays: with one
+        robot and state arrays that are still the views of the last step's blocks (in-place edits
+        write through to them), two casts of the blocks; otherwise ``observe`` itself."""
+        blocks = self._blocks
+        if blocks is not None and self.config.robot_num == 1 and self.config.human_num >= 1:
+            robot_rows, human_rows, r, h = blocks
+            robots, humans = self.robots, self.humans
+            if (robots.position.base is robot_rows and robots.velocity.base is robot_rows
+                    and robots.radius.base is robot_rows and robots.goal.base is robot_rows
+                    and robots.v_pref.base is robot_rows and robots.theta.base is robot_rows
+                    and humans.position.base is human_rows and humans.velocity.base is human_rows
+                    and humans.radius.base is human_rows and slots == self.config.human_num):
+                ones = self._ones.get(dtype)
+                if ones is None:
+                    ones = self._ones[dtype] = np.ones(slots, dtype=dtype)
+                return {"robot": r[index].astype(dtype), "humans": h.astype(dtype), "mask": ones.copy()}
+        return observe(self.robots, self.humans, self.robot_active, index, slots, dtype)
+
     def _sync_world(self) -> None:
         self.world.sync(self.robots.position, self.humans.position)
-
-    def _update_exclusions(self) -> None:
-        """(K, K + N) True for pairs that cannot touch: a robot and itself, and robots that left."""
-        k = self.config.robot_num
-        excluded = np.zeros((k, k + self.config.human_num), dtype=bool)
-        excluded[:, :k] = ~self.robot_active[None, :]
-        excluded[np.arange(k), np.arange(k)] = True
-        self._excluded = excluded
 
     def step(self, robot_actions: np.ndarray) -> StepResult:
         """Advance one step. robot_actions: (K, 2) continuous actions (see kinematics); rows of
         inactive robots are ignored. Returns the per-robot :class:`StepResult`."""
+        k = self.config.robot_num
+        a = np.asarray(robot_actions, dtype=np.float64)
+        if a.shape != (k, 2):
+            raise ValueError(f"robot_actions must have shape ({k}, 2), got {a.shape}")
+        return self.step_rows(a.tolist())
+
+    def step_rows(self, robot_actions: list) -> StepResult:
+        """:meth:`step` with the K actions as (a0, a1) pairs of Python floats (what the Gymnasium
+        env's action check makes), the same numbers without the array round trip.
+
+        The step runs on Python floats read once from the state arrays (``tolist``): with a few
+        agents NumPy's cost per call, not arithmetic, is what a step costs. Every formula is the
+        array version's, operation for operation (``np.hypot`` where it used it), so the results
+        are bit for bit those of the vectorised code; the state arrays are replaced, never
+        written in place, so arrays taken from an earlier step stay as they were.
+        """
         if self._rng is None:
             raise RuntimeError("call reset() before step()")
-        cfg = self.config
-        dt = cfg.time_step
+        dt = self._dt
         robots, humans, active = self.robots, self.humans, self.robot_active
-        k = cfg.robot_num
-        all_active = self._all_active
+        k, all_active = self._k, self._all_active
+        if len(robot_actions) != k:
+            raise ValueError(f"robot_actions must hold {k} action(s), got {len(robot_actions)}")
+        act = active.tolist()
 
-        human_vel = self.human_policy.velocities(humans, robots, active)  # 1.
-        robot_vel, robot_theta = action_to_velocity(cfg.kinematics, robot_actions, robots.theta, robots.v_pref)  # 2.
+        hpos, hvel = humans.position.tolist(), humans.velocity.tolist()
+        hrad = humans.radius.tolist()
+        human_vel = self.human_policy.velocity_rows(  # 1.
+            humans, robots, active, hpos, hvel, humans.goal.tolist(), humans.v_pref.tolist()
+        )
+        rpos, rrad, rvp = robots.position.tolist(), robots.radius.tolist(), robots.v_pref.tolist()
+        theta = robots.theta.tolist()
+        robot_vel, robot_theta = action_to_velocity_rows(self._kinematics, robot_actions, theta, rvp)  # 2.
         if not all_active:
-            robot_vel[~active] = 0.0
-            robot_theta = np.where(active, robot_theta, robots.theta)
+            robot_vel = [v if a else (0.0, 0.0) for v, a in zip(robot_vel, act)]
+            robot_theta = [t if a else t0 for t, t0, a in zip(robot_theta, theta, act)]
 
-        # 3. every robot against every agent, one broadcast: gaps (K, K + N)
-        if k + cfg.human_num > 1:
-            positions = np.concatenate([robots.position, humans.position])
-            # the originals tested collisions with the humans' previous-step velocities
-            velocities = np.concatenate([robot_vel, humans.velocity if cfg.legacy.previous_velocity_collision else human_vel])
-            gaps = min_boundary_distance(
-                positions[:k, None], velocities[:k, None], self._radii[:k, None],
-                positions[None], velocities[None], self._radii[None], dt,
-            )
-            gaps[self._excluded] = math.inf
-            min_dist = gaps.min(axis=1)
-        else:
-            min_dist = np.full(k, math.inf)
-        if not all_active:
-            min_dist[~active] = math.inf
+        # 3. every robot against every other agent (closest approach over the step)
+        # the originals tested collisions with the humans' previous-step velocities
+        seen_vel = hvel if self._previous_velocity else human_vel
+        min_dist = []
+        for i, ((x, y), (vx, vy), r) in enumerate(zip(rpos, robot_vel, rrad)):
+            if not act[i]:
+                min_dist.append(math.inf)
+            elif k == 1:
+                min_dist.append(smallest_gap(x, y, vx, vy, r, hpos, seen_vel, hrad, dt))
+            else:
+                peers = [j for j in range(k) if j != i and act[j]]
+                min_dist.append(smallest_gap(
+                    x, y, vx, vy, r, [rpos[j] for j in peers] + hpos, [robot_vel[j] for j in peers] + seen_vel,
+                    [rrad[j] for j in peers] + hrad, dt,
+                ))
 
-        end = robots.position + robot_vel * dt  # 4. (robots that left have zero velocity)
+        end = [(p[0] + v[0] * dt, p[1] + v[1] * dt) for p, v in zip(rpos, robot_vel)]  # 4.
         agent_dist = obstacle_dist = None
+        reward_dist = min_dist
         if self.obstacle_edges.shape[0]:
             # the robot's swept disc against every obstacle edge, exactly (no sampling in time)
-            obstacle_dist = np.full(k, math.inf)
-            for i in np.flatnonzero(active).tolist():
-                obstacle_dist[i] = path_clearance(robots.position[i], end[i], robots.radius[i], self.obstacle_edges)
+            obstacle_dist = [
+                path_clearance(np.array(rpos[i]), np.array(end[i]), rrad[i], self.obstacle_edges) if a else math.inf
+                for i, a in enumerate(act)
+            ]
             agent_dist = min_dist
             # what the reward reads: an obstacle contact is a collision, discomfort is about agents
-            reward_dist = np.where(obstacle_dist < 0.0, obstacle_dist, agent_dist).tolist()
-            min_dist = np.minimum(agent_dist, obstacle_dist)
-            agent_dist, obstacle_dist = agent_dist.tolist(), obstacle_dist.tolist()
+            reward_dist = [o if o < 0.0 else d for o, d in zip(obstacle_dist, agent_dist)]
+            min_dist = [o if o < d else d for o, d in zip(obstacle_dist, agent_dist)]
 
         self.step_count += 1  # 5. and 6., per robot in plain Python: K is small
         truncated = self.step_count >= self._max_steps
         # the originals checked their (earlier) time limit before collision and success
-        timeout_first = truncated and cfg.legacy.early_time_limit
+        timeout_first = truncated and self._early_time_limit
         reward, terms, event, terminated = [], [], [], []
-        min_dist, stepped = min_dist.tolist(), active.tolist()
-        if agent_dist is None:
-            reward_dist = min_dist
-        for (ex, ey), (gx, gy), r, d, a in zip(end.tolist(), robots.goal.tolist(), robots.radius.tolist(), reward_dist, stepped):
+        rgoal = robots.goal.tolist()
+        for (ex, ey), (gx, gy), r, d, a in zip(end, rgoal, rrad, reward_dist, act):
             if timeout_first:
                 d, a_now = math.inf, False
             else:
@@ -271,25 +360,26 @@ class CrowdSim:
             t = self.reward_fn.terms(d, reached) if a_now else dict(_NO_TERMS)
             reward.append(self.reward_fn.total(t))
             terms.append(t)
-            event.append(
-                EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE
-            )
+            event.append(EVENT_COLLISION if d < 0.0 else EVENT_SUCCESS if reached
+                         else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE)
             terminated.append(d < 0.0 or reached)
 
-        robots.position = end  # 7.
-        robots.velocity = robot_vel
-        robots.theta = robot_theta
-        humans.position = humans.position + human_vel * dt
-        humans.velocity = human_vel
-        if cfg.nonstop_human:
+        # 7. the new state, each kind of agent in one new block whose views the state arrays become
+        rflat = []
+        for (ex, ey), (u, w), r, (gx, gy), vp, th in zip(end, robot_vel, rrad, rgoal, rvp, robot_theta):
+            rflat += (ex, ey, u, w, r, gx, gy, vp, th)
+        hflat = []
+        for (x, y), (u, w), r in zip(hpos, human_vel, hrad):
+            hflat += (x + u * dt, y + w * dt, u, w, r)
+        self._set_blocks(np.array(rflat, dtype=np.float64), np.array(hflat, dtype=np.float64))
+        if self._nonstop:
+            cfg = self.config
             hgap = humans.position - humans.goal
             for j in np.flatnonzero(np.hypot(hgap[:, 0], hgap[:, 1]) < humans.radius).tolist():
                 respawn_human(cfg, self._rng, j, humans, robots, self._rules)
         if any(terminated):
             self.robot_active = active & ~np.array(terminated)
             self._all_active = False
-            self._update_exclusions()
         self._sync_world()
-        return StepResult(
-            reward, terms, event, min_dist, stepped, terminated, truncated, self.time, self.step_count, agent_dist, obstacle_dist
-        )
+        return StepResult(reward, terms, event, min_dist, act, terminated, truncated, self.step_count * dt,
+                          self.step_count, agent_dist, obstacle_dist)
