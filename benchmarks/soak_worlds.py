@@ -11,9 +11,10 @@ steps (episodes reset with consecutive seeds), counting
 
 Then the median reset time with 20 humans (CrowdCircle-v0), and for every registered id every
 human_num from 0 up to the first one refused at construction, ``--resets`` resets each (any
-failure is counted). Writes ``benchmarks/results/soak_worlds.md``.
+failure is counted), and ``--dense-resets`` more at the largest accepted human_num of each id (the
+density where placement is hardest). Writes ``benchmarks/results/soak_worlds.md``.
 
-    python benchmarks/soak_worlds.py [--steps 100000] [--resets 200]
+    python benchmarks/soak_worlds.py [--steps 100000] [--resets 200] [--dense-resets 100000]
 """
 
 from __future__ import annotations
@@ -78,8 +79,9 @@ def reset_median(human_num: int, resets: int) -> float:
     return float(np.median(times))
 
 
-def densities(resets: int, max_humans: int = 40) -> list[tuple[str, int, int, int]]:
-    """(id, largest accepted human_num, resets run, failures) per registered id."""
+def densities(resets: int, dense_resets: int = 0, max_humans: int = 40) -> list[tuple[str, int, int, int, int, int]]:
+    """(id, largest accepted human_num, resets run, failures, dense resets run, dense failures) per
+    registered id; the dense resets run at the largest accepted human_num, seeds after the others."""
     rows = []
     for env_id in sorted(crowdnav_env.ENV_IDS):
         failures, ran, largest = 0, 0, -1
@@ -95,17 +97,27 @@ def densities(resets: int, max_humans: int = 40) -> list[tuple[str, int, int, in
                 except ConfigError:
                     failures += 1
                 ran += 1
-        rows.append((env_id, largest, ran, failures))
+        dense_failures = 0
+        if dense_resets:
+            env = gym.make(env_id, human_num=largest).unwrapped
+            for s in range(dense_resets):
+                try:
+                    env.reset(seed=1_000_000 + s)
+                except ConfigError:
+                    dense_failures += 1
+        rows.append((env_id, largest, ran, failures, dense_resets, dense_failures))
     return rows
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=100_000)
-    p.add_argument("--resets", type=int, default=200)
+    p.add_argument("--steps", type=int, default=100_000, help="random steps per world with obstacles")
+    p.add_argument("--resets", type=int, default=200, help="resets at every accepted human_num of every id")
+    p.add_argument("--dense-resets", type=int, default=0, help="more resets at each id's largest accepted human_num")
     a = p.parse_args(argv)
     lines = ["# Soak: worlds with obstacles, dense crowds", "",
-             (f"`python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets}` "
+             (f"`python benchmarks/soak_worlds.py --steps {a.steps} --resets {a.resets} "
+              f"--dense-resets {a.dense_resets}` "
               "(random discrete actions)."), "",
              ("| world | steps | episodes | human-obstacle penetrations > 1e-6 m | deepest overlap (m) "
               "| spawns inside clearance | non-finite values | wall (s) |"), "|---|---|---|---|---|---|---|---|"]
@@ -120,11 +132,11 @@ def main(argv: list[str] | None = None) -> int:
                    "over every step: 0 means no human ever came within its radius of an obstacle."), "",
               f"Median reset time, CrowdCircle-v0 with 20 humans, {a.resets} resets: {1e3 * med:.1f} ms.", "",
               ("| id | largest human_num accepted at construction | resets run (every accepted human_num) "
-               "| failed resets |"),
-              "|---|---|---|---|"]
-    for env_id, largest, ran, failures in densities(a.resets):
+               "| failed resets | resets at the largest human_num | failed |"),
+              "|---|---|---|---|---|---|"]
+    for env_id, largest, ran, failures, dense, dense_failures in densities(a.resets, a.dense_resets):
         cap = " (the scan stops at 40)" if largest == 40 else ""
-        lines.append(f"| {env_id} | {largest}{cap} | {ran} | {failures} |")
+        lines.append(f"| {env_id} | {largest}{cap} | {ran} | {failures} | {dense} | {dense_failures} |")
         print(lines[-1], flush=True)
     atomic_write(OUT, "\n".join(lines) + "\n")
     print("\n".join(lines))
