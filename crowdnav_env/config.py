@@ -89,7 +89,12 @@ _LIMITS = {
     "human_v_pref": (1e3, "m/s"),
     "spawn_max_attempts": (10_000_000, "candidates"),
 }
-_REWARD_LIMITS = {"success_reward": 1e6, "collision_penalty": 1e6, "discomfort_dist": 1e3, "discomfort_penalty_factor": 1e6}
+_REWARD_LIMITS = {
+    "success_reward": 1e6,
+    "collision_penalty": 1e6,
+    "discomfort_dist": 1e3,
+    "discomfort_penalty_factor": 1e6,
+}
 
 
 @dataclass(frozen=True)
@@ -227,7 +232,9 @@ class CrowdNavConfig:
         if isinstance(self.scenario, str) or not callable(getattr(self.scenario, "generate", None)):
             _check_choice("scenario", self.scenario, SCENARIOS)
         if not isinstance(self.legacy, LegacySettings):
-            raise ConfigError(f"legacy must be a LegacySettings (or True/False/a mapping in from_kwargs), got {self.legacy!r}")
+            raise ConfigError(
+                f"legacy must be a LegacySettings (or True/False/a mapping in from_kwargs), got {self.legacy!r}"
+            )
         _check_int("human_num", self.human_num, 0)
         _check_int("robot_num", self.robot_num, 1)
         _check_positive("time_step", self.time_step)

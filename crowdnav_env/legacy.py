@@ -51,7 +51,9 @@ def legacy_case(index: int, split: str = "test", config: CrowdNavConfig | None =
         raise ValueError(f"{split} case index must be an integer in [0, {count}), got {index!r}")
     config = CrowdNavConfig() if config is None else config
     if config.scenario not in ("circle_crossing", "square_crossing"):
-        raise ValueError(f"legacy cases exist for circle_crossing and square_crossing, got scenario={config.scenario!r}")
+        raise ValueError(
+            f"legacy cases exist for circle_crossing and square_crossing, got scenario={config.scenario!r}"
+        )
     if config.robot_num != 1:
         raise ValueError(f"legacy cases have one robot, got robot_num={config.robot_num}")
     rs = np.random.RandomState(first + index)

@@ -37,8 +37,10 @@ def path_clearance(start: np.ndarray, end: np.ndarray, radius: float, edges: np.
     p, q = np.asarray(start, np.float64), np.asarray(end, np.float64)
     a, b = edges[:, 0:2], edges[:, 2:4]
     ends = np.stack([p, q])
-    d = np.minimum(point_segment_distance(ends, edges).min(axis=0),
-                   point_segment_distance(np.concatenate([a, b]), np.concatenate([p, q])[None]).reshape(2, -1).min(axis=0))
+    d = np.minimum(
+        point_segment_distance(ends, edges).min(axis=0),
+        point_segment_distance(np.concatenate([a, b]), np.concatenate([p, q])[None]).reshape(2, -1).min(axis=0),
+    )
     # proper crossings of the path with an edge: distance 0
     d1, d2 = _cross(a, b, p[None]), _cross(a, b, q[None])
     d3, d4 = _cross(p[None], q[None], a), _cross(p[None], q[None], b)

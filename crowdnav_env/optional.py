@@ -15,4 +15,6 @@ def require(module: str, needed_for: str, extra: str) -> ModuleType:
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        raise ImportError(f"{needed_for} needs {module.split('.')[0]}: pip install 'crowdnav-rgl[{extra}]' ({exc})") from None
+        raise ImportError(
+            f"{needed_for} needs {module.split('.')[0]}: pip install 'crowdnav-rgl[{extra}]' ({exc})"
+        ) from None

@@ -122,7 +122,9 @@ def draw_scene(ax, scene: Scene, config: CrowdNavConfig, extent: float | None = 
     for p, v, r, g, active in zip(scene.robot_position, scene.robot_velocity, scene.robot_radius, scene.robot_goal,
                                   scene.robot_active):
         color = ROBOT_COLOR if active else "lightgrey"
-        ax.add_patch(Circle(p, r + config.discomfort_dist, facecolor="none", edgecolor=DISCOMFORT_COLOR, ls="--", lw=0.8))
+        ax.add_patch(
+            Circle(p, r + config.discomfort_dist, facecolor="none", edgecolor=DISCOMFORT_COLOR, ls="--", lw=0.8)
+        )
         ax.add_patch(Circle(p, r, facecolor=color, edgecolor="black", lw=1.0))
         ax.arrow(p[0], p[1], v[0], v[1], head_width=0.1, color="black", length_includes_head=True)
         ax.plot(*g, marker="*", color=GOAL_COLOR, markersize=14)

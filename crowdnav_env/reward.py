@@ -52,7 +52,9 @@ class RewardFunction:
         collision = (min_dist < 0.0) * 1.0
         success = reached_goal * (1.0 - collision)
         # min(d, d_disc) - d_disc is 0 outside the discomfort zone, also for d = inf
-        gap = (_minimum(min_dist, cfg.discomfort_dist) - cfg.discomfort_dist) * (cfg.discomfort_penalty_factor * self.time_step)
+        gap = (_minimum(min_dist, cfg.discomfort_dist) - cfg.discomfort_dist) * (
+            cfg.discomfort_penalty_factor * self.time_step
+        )
         # "+ 0.0" turns the -0.0 of 0 * a negative number into 0.0
         return {
             "success": success * cfg.success_reward + 0.0,

@@ -112,7 +112,9 @@ class Scenario:
             vs = tuple(_point(f"polygon {i} vertex", v) for v in poly)
             if len(vs) < 3:
                 raise ScenarioError(f"polygon {i} needs at least 3 vertices, got {len(vs)}")
-            area2 = sum(vs[k][0] * vs[(k + 1) % len(vs)][1] - vs[(k + 1) % len(vs)][0] * vs[k][1] for k in range(len(vs)))
+            area2 = sum(
+                vs[k][0] * vs[(k + 1) % len(vs)][1] - vs[(k + 1) % len(vs)][0] * vs[k][1] for k in range(len(vs))
+            )
             if area2 < 0:
                 vs = vs[::-1]
             turns = [_cross(vs[k], vs[(k + 1) % len(vs)], vs[(k + 2) % len(vs)]) for k in range(len(vs))]

@@ -95,7 +95,14 @@ def assert_same_rollout(a, b):
                 assert u == v
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"scenario": "square_crossing", "randomize_attributes": True}, {"action_type": "continuous", "robot_visible": True}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"scenario": "square_crossing", "randomize_attributes": True},
+        {"action_type": "continuous", "robot_visible": True},
+    ],
+)
 def test_two_envs_same_seed_identical_episodes(kwargs):
     for seed in (0, 1, 2):
         a = rollout(gym.make("CrowdCircle-v0", **kwargs), seed, seed + 10)

@@ -45,7 +45,9 @@ def test_bad_settings_raise(kwargs, match):
 def test_dense_but_not_impossible_crowd_is_refused_at_construction_by_the_trial_placement():
     # 40 humans on a 4 m circle pass the area bound but jam: refused when the env is built.
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=r"human_num=40 .*too dense .*at most 24 in 8 trials.*could not place human \d+"):
+    with pytest.raises(
+        ConfigError, match=r"human_num=40 .*too dense .*at most 24 in 8 trials.*could not place human \d+"
+    ):
         gym.make("CrowdCircle-v0", human_num=40)
     assert time.perf_counter() - t0 < 5.0
 
@@ -55,10 +57,15 @@ def test_robot_num_belongs_to_the_parallel_env():
         gym.make("CrowdCircle-v0", robot_num=2)
 
 
-@pytest.mark.parametrize("kwargs", [{"human_num": 200, "circle_radius": 2.0}, {"scenario": "square_crossing", "human_num": 400, "square_width": 3.0}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"human_num": 200, "circle_radius": 2.0}, {"scenario": "square_crossing", "human_num": 400, "square_width": 3.0}],
+)
 def test_unplaceable_crowd_errors_quickly(kwargs):
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=r"(could not place human \d+ .* after 1000 attempts|cannot fit) .* lower human_num"):
+    with pytest.raises(
+        ConfigError, match=r"(could not place human \d+ .* after 1000 attempts|cannot fit) .* lower human_num"
+    ):
         gym.make("CrowdCircle-v0", **kwargs)
     assert time.perf_counter() - t0 < 10.0
 

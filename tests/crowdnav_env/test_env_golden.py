@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import place, straight_to_goal_action
+
 from crowdnav_env.gym_env import CrowdNavEnv
 
 
@@ -122,7 +122,9 @@ def test_discrete_action_table_speeds_and_order():
     t = env.action_table
     assert t.shape == (81, 2) and np.all(t[0] == 0)
     speeds = np.hypot(t[1:6, 0], t[1:6, 1])
-    np.testing.assert_allclose(speeds, [0.12885, 0.28623, 0.47845, 0.71324, 1.0], atol=1e-5)  # (e^((i+1)/5) - 1) / (e - 1)
+    np.testing.assert_allclose(
+        speeds, [0.12885, 0.28623, 0.47845, 0.71324, 1.0], atol=1e-5
+    )  # (e^((i+1)/5) - 1) / (e - 1)
     np.testing.assert_allclose(np.degrees(np.arctan2(t[1 + 5 * 3, 1], t[1 + 5 * 3, 0])), 67.5)
 
 

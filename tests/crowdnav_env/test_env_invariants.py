@@ -53,7 +53,9 @@ def test_square_spawn_keeps_clearance_and_crosses():
         assert np.all(np.abs(humans.position) <= 10.0) and np.all(np.abs(humans.goal) <= 10.0)
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"randomize_attributes": True}, {"human_policy": "orca_decentralized", "robot_visible": True}])
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"randomize_attributes": True}, {"human_policy": "orca_decentralized", "robot_visible": True}]
+)
 def test_humans_never_exceed_their_v_pref(kwargs):
     env = CrowdNavEnv(human_num=10, **kwargs)
     rng = np.random.default_rng(0)

@@ -29,10 +29,27 @@ KINDS = [("discrete", "holonomic"), ("discrete", "unicycle"), ("continuous", "ho
 
 # ---------------------------------------------------------------------- action strategies
 EXTREME_FLOATS = st.sampled_from(
-    [0.0, -0.0, 1.0, -1.0, 1.0 + 1e-7, -1.0 - 1e-7, 1.0 + 1e-3, 2.0, 1e300, -1e300, 5e-324, float("nan"), float("inf"), -float("inf")]
+    [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        1.0 + 1e-7,
+        -1.0 - 1e-7,
+        1.0 + 1e-3,
+        2.0,
+        1e300,
+        -1e300,
+        5e-324,
+        float("nan"),
+        float("inf"),
+        -float("inf"),
+    ]
 )
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True) | EXTREME_FLOATS
-DTYPES = st.sampled_from([np.float16, np.float32, np.float64, np.int8, np.int32, np.int64, np.uint8, np.uint64, np.bool_, np.complex64])
+DTYPES = st.sampled_from(
+    [np.float16, np.float32, np.float64, np.int8, np.int32, np.int64, np.uint8, np.uint64, np.bool_, np.complex64]
+)
 
 
 def arrays_of_any_dtype() -> st.SearchStrategy:
@@ -45,9 +62,30 @@ def arrays_of_any_dtype() -> st.SearchStrategy:
 
 
 JUNK = st.sampled_from(
-    [None, "3", "up", b"\x01", {}, {"robot_0": 1}, [], [1, 2, 3], [[1.0, 2.0], [3.0]], [0.5, None], (0.1, 0.2),
-     1j, [1j, 0.0], object(), slice(1), True, False, torch.tensor([0.1, 0.2]), torch.tensor(3), torch.tensor([float("nan"), 0.0]),
-     np.array(["0.1", "0.2"]), np.array([0.1, 0.2], dtype=object)]
+    [
+        None,
+        "3",
+        "up",
+        b"\x01",
+        {},
+        {"robot_0": 1},
+        [],
+        [1, 2, 3],
+        [[1.0, 2.0], [3.0]],
+        [0.5, None],
+        (0.1, 0.2),
+        1j,
+        [1j, 0.0],
+        object(),
+        slice(1),
+        True,
+        False,
+        torch.tensor([0.1, 0.2]),
+        torch.tensor(3),
+        torch.tensor([float("nan"), 0.0]),
+        np.array(["0.1", "0.2"]),
+        np.array([0.1, 0.2], dtype=object),
+    ]
 )
 
 
@@ -55,7 +93,12 @@ def any_action(space) -> st.SearchStrategy:
     """Mostly garbage, sometimes a valid sample of ``space`` (so that episodes advance)."""
     valid = st.integers(0, 2**31 - 1).map(lambda s: (space.seed(s), space.sample())[1])
     ints = st.integers(-(2**70), 2**70) | st.sampled_from([-1, 0, 80, 81, 2**63, -(2**63)])
-    scalars = ints | ANY_FLOAT | st.builds(lambda x: np.float32(x), st.floats(width=32)) | st.builds(np.int64, st.integers(-5, 90))
+    scalars = (
+        ints
+        | ANY_FLOAT
+        | st.builds(lambda x: np.float32(x), st.floats(width=32))
+        | st.builds(np.int64, st.integers(-5, 90))
+    )
     return st.one_of(valid, valid, valid, scalars, arrays_of_any_dtype(), JUNK)
 
 
@@ -139,7 +182,8 @@ COMMON_BAD = [np.nan, np.inf, -np.inf, None, "up", [], [[0.1], [0.2]], np.zeros(
               np.array([np.nan, 0.0]), np.array([0.0, np.inf])]
 BAD = {
     "discrete": COMMON_BAD + [81, -1, 2**64, 0.5, 80.5, np.float32(np.nan), np.array([3, 4]), True, np.bool_(False)],
-    "continuous": COMMON_BAD + [0.5, 3, np.array([0.0, 2.0]), np.array([-1.01, 0.0]), np.array([1e300, 0.0]), np.array([[0.1, 0.2]])],
+    "continuous": COMMON_BAD
+    + [0.5, 3, np.array([0.0, 2.0]), np.array([-1.01, 0.0]), np.array([1e300, 0.0]), np.array([[0.1, 0.2]])],
 }
 
 

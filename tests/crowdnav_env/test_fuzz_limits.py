@@ -11,13 +11,12 @@ from __future__ import annotations
 import math
 
 import pytest
+from fuzz_support import FUZZ, run_gym_episode
 from hypothesis import event, given
 from hypothesis import strategies as st
 
 from crowdnav_env import ConfigError
 from crowdnav_env.gym_env import CrowdNavEnv
-
-from fuzz_support import FUZZ, run_gym_episode
 
 FLOAT_SETTINGS = [
     "time_step", "circle_radius", "square_width", "robot_radius", "robot_v_pref", "human_radius", "human_v_pref",
@@ -37,10 +36,15 @@ def extreme_value(draw):
 def one_extreme_setting(draw) -> tuple[str, dict]:
     name = draw(st.sampled_from(FLOAT_SETTINGS + ["orca." + k for k in ORCA_SETTINGS] + INT_SETTINGS))
     if name in INT_SETTINGS:
-        value = draw(st.integers(-10, 10) | st.integers(10**6, 10**12).map(lambda v: v * draw(st.sampled_from([1, -1]))))
+        value = draw(
+            st.integers(-10, 10) | st.integers(10**6, 10**12).map(lambda v: v * draw(st.sampled_from([1, -1])))
+        )
     else:
         value = draw(extreme_value())
-    kwargs: dict = {"human_num": draw(st.integers(0, 6)), "scenario": draw(st.sampled_from(["circle_crossing", "square_crossing"]))}
+    kwargs: dict = {
+        "human_num": draw(st.integers(0, 6)),
+        "scenario": draw(st.sampled_from(["circle_crossing", "square_crossing"])),
+    }
     if name.startswith("orca."):
         kwargs["orca"] = {name[5:]: value}
     else:

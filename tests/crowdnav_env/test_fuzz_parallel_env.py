@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from fuzz_support import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 from hypothesis import event, given
 from hypothesis import strategies as st
-from fuzz_support import FUZZ, Budget, RespawnError, assert_finite_obs, env_settings
 
 import crowdnav_env
 from crowdnav_env import ConfigError

@@ -12,9 +12,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from fuzz_support import FUZZ
 from hypothesis import event, given
 from hypothesis import strategies as st
-from fuzz_support import FUZZ
 
 import crowdnav_env
 from crowdnav_env import ConfigError
@@ -86,12 +86,23 @@ def test_unplaceable_crowd_errors_quickly_parallel(kwargs):
 
 def test_error_names_the_agent_and_the_setting():
     # dense enough to jam the placement, not so dense that the area bound rejects them up front
-    with pytest.raises(ConfigError, match=r"too dense .*could not place robot \d+ in the circle_crossing scenario .*robot_num=14.*circle_radius=2.0"):
+    with pytest.raises(
+        ConfigError,
+        match=r"too dense .*could not place robot \d+ in the circle_crossing scenario "
+        r".*robot_num=14.*circle_radius=2.0",
+    ):
         crowdnav_env.parallel_env(robot_num=14, human_num=0, circle_radius=2.0)
-    with pytest.raises(ConfigError, match=r"could not place human \d+ in the square_crossing scenario .*square_width=3.0.*raise square_width"):
+    with pytest.raises(
+        ConfigError,
+        match=r"could not place human \d+ in the square_crossing scenario .*square_width=3.0.*raise square_width",
+    ):
         CrowdNavEnv(scenario="square_crossing", human_num=20, square_width=3.0)
     # impossible whatever the draws: the area bound names the counts, the size and the areas
-    with pytest.raises(ConfigError, match=r"60 humans and 1 robot\(s\) cannot fit .*circle_radius=4.0.*need at least 61 m\^2, the spawn area holds 56 m\^2"):
+    with pytest.raises(
+        ConfigError,
+        match=r"60 humans and 1 robot\(s\) cannot fit .*circle_radius=4.0.*need at least 61 m\^2, "
+        r"the spawn area holds 56 m\^2",
+    ):
         CrowdNavEnv(human_num=60)
 
 
@@ -140,7 +151,9 @@ def test_large_overfull_area_gives_up_quickly():
     )
     t0 = time.perf_counter()
     try:
-        r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=8 + 4)  # + import time
+        r = subprocess.run(
+            [sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=8 + 4
+        )  # + import time
     except subprocess.TimeoutExpired:
         pytest.fail(f"reset had not given up after {time.perf_counter() - t0:.0f} s")
     assert r.stdout.strip() == "config_error", r.stderr

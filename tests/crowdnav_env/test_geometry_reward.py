@@ -74,7 +74,9 @@ def test_reward_terms_and_precedence():
 
 
 def test_reward_reads_its_configuration():
-    cfg = CrowdNavConfig(success_reward=2.0, collision_penalty=-1.0, discomfort_dist=0.5, discomfort_penalty_factor=1.0, time_step=0.5)
+    cfg = CrowdNavConfig(
+        success_reward=2.0, collision_penalty=-1.0, discomfort_dist=0.5, discomfort_penalty_factor=1.0, time_step=0.5
+    )
     f = RewardFunction.from_config(cfg)
     assert f(-0.01, True) == -1.0
     assert f(1.0, True) == 2.0

@@ -31,7 +31,9 @@ def test_full_episodes_equal_the_golden_file_bit_for_bit(env_id):
     for seed in golden.GOLDEN_SEEDS:
         record = golden.episode(env, seed)
         for key, value in record.items():
-            np.testing.assert_array_equal(value, stored[f"{env_id}/{seed}/{key}"], err_msg=f"{env_id} seed {seed} {key}")
+            np.testing.assert_array_equal(
+                value, stored[f"{env_id}/{seed}/{key}"], err_msg=f"{env_id} seed {seed} {key}"
+            )
 
 
 def test_digests_of_hundreds_of_seeds_and_variants_are_unchanged():

@@ -62,7 +62,9 @@ def test_legacy_resets_run_each_case_exactly():
     env = CrowdNavEnv()
     kw = next(iter(crowdnav_env.legacy_resets("val")))
     obs, _ = env.reset(**kw)
-    np.testing.assert_allclose(obs["humans"][:, :2], [h.start for h in crowdnav_env.legacy_case(0, "val").humans], atol=1e-6)
+    np.testing.assert_allclose(
+        obs["humans"][:, :2], [h.start for h in crowdnav_env.legacy_case(0, "val").humans], atol=1e-6
+    )
 
 
 def test_legacy_time_limit_is_117_steps_with_timeout_before_success():
@@ -83,7 +85,9 @@ def test_legacy_time_limit_is_117_steps_with_timeout_before_success():
 def test_legacy_settings_are_one_group_off_by_default():
     assert CrowdNavConfig().legacy == crowdnav_env.LegacySettings()
     on = CrowdNavConfig.from_kwargs(legacy=True).legacy
-    assert on.previous_velocity_collision and on.early_time_limit and on.uncapped_human_speed and on.float64_observations
+    assert (
+        on.previous_velocity_collision and on.early_time_limit and on.uncapped_human_speed and on.float64_observations
+    )
     env = CrowdNavEnv(legacy={"float64_observations": True})
     obs, _ = env.reset(seed=0)
     assert obs["robot"].dtype == np.float64 and env.observation_space["humans"].dtype == np.float64

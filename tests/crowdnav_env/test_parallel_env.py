@@ -7,13 +7,13 @@ import time
 
 import numpy as np
 import pytest
+from conftest import REPO
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import crowdnav_env
 from crowdnav_env import ConfigError
 from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.parallel_env import CrowdNavParallelEnv
-from conftest import REPO
 
 # Discrete indices 1 + h*5 + s at full speed (s = 4): heading 0 = +x, heading 8 = -x.
 EAST, WEST, STOP = 1 + 0 * 5 + 4, 1 + 8 * 5 + 4, 0
@@ -60,7 +60,9 @@ def test_parallel_api_test():
 
 
 def test_parallel_api_test_continuous_unicycle():
-    parallel_api_test(_APIProbeEnv(robot_num=2, human_num=2, action_type="continuous", kinematics="unicycle"), num_cycles=200)
+    parallel_api_test(
+        _APIProbeEnv(robot_num=2, human_num=2, action_type="continuous", kinematics="unicycle"), num_cycles=200
+    )
 
 
 def test_parallel_seed_test():
@@ -295,7 +297,6 @@ def test_render_rgb_array():
 
 def test_multi_robot_example_runs(capsys):
     import runpy
-    from pathlib import Path
 
     example = runpy.run_path(str(REPO / "examples" / "multi_robot.py"))
     example["main"](["--robots", "2", "--humans", "3", "--episodes", "1"])

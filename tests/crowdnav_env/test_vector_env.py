@@ -63,7 +63,9 @@ def test_make_vec_matches_the_single_env(mode):
 
 def test_make_vec_async_forkserver():
     # Workers that import nothing from the parent still build the env from its entry point.
-    envs = gym.make_vec("CrowdCircle-v0", num_envs=2, vectorization_mode="async", vector_kwargs={"context": "forkserver"})
+    envs = gym.make_vec(
+        "CrowdCircle-v0", num_envs=2, vectorization_mode="async", vector_kwargs={"context": "forkserver"}
+    )
     try:
         obs, _ = envs.reset(seed=3)
         single, _ = CrowdNavEnv().reset(seed=4)
@@ -72,7 +74,9 @@ def test_make_vec_async_forkserver():
         envs.close()
 
 
-@pytest.mark.parametrize("make", [lambda: CrowdNavEnv(human_num=4, robot_visible=True), lambda: gym.make("CrowdCircle-v0")])
+@pytest.mark.parametrize(
+    "make", [lambda: CrowdNavEnv(human_num=4, robot_visible=True), lambda: gym.make("CrowdCircle-v0")]
+)
 def test_pickle_round_trip_mid_episode(make):
     env = make()
     env.reset(seed=9)
