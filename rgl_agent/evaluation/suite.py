@@ -124,7 +124,8 @@ def suite_png(result: dict[str, Any], worlds: Sequence[World]) -> bytes:
 
     names = [w.name for w in worlds]
     rows = list(result["rows"])
-    fig, axes = plt.subplots(len(SUITE_METRICS), 1, figsize=(1.2 * len(names) + 3, 1.0 + 0.45 * len(rows) * 4.2))
+    height = len(SUITE_METRICS) * (1.6 + 0.3 * len(rows))  # inches: tick labels and titles, then one band a row
+    fig, axes = plt.subplots(len(SUITE_METRICS), 1, figsize=(1.2 * len(names) + 3, height))
     for ax, (metric, digits, cmap) in zip(np.atleast_1d(axes), SUITE_METRICS):
         grid = np.array([[result["rows"][r].get(n, {}).get("mean", {}).get(metric, np.nan) for n in names]
                          for r in rows], dtype=float)
