@@ -279,3 +279,30 @@ def test_ray_evaluation_equals_local_evaluation_record_for_record(sweep_2x2):
     assert len(strip) == 60 and [r["seed"] for r in strip[:30]] == seeds
 
 
+
+
+def test_a_sweep_killed_mid_way_resumes_to_the_table_of_the_uninterrupted_one(sweep_2x2, tmp_path):
+    """The 2 x 2 sweep run by the command in its own process group, SIGKILLed (driver, Ray and
+    trials) as soon as its first trial is done, then run again: the finished trial is skipped, the
+    others resume or start, and the gathered table equals the uninterrupted sweep's."""
+    import os
+    import signal
+    import time
+
+    _, _, report, _ = sweep_2x2
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "rgl_agent.sweep", "--out", str(out), "--methods", "rgl-linear", "mp-rgl-onestep",
+           "--seeds", "0", "1", *TINY_ARGS, "--eval-split", "val", "--eval-episodes", "3", "--num-cpus", "2",
+           "--cpus-per-trial", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and not list(out.glob(f"*/{DONE_MARKER}")):
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert list(out.glob(f"*/{DONE_MARKER}")) and not (out / "table.json").exists(), "not killed mid-way"
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert "skipped (finished before)" in rerun.stderr + rerun.stdout, rerun.stderr[-2000:]
+    rows = json.loads((out / "table.json").read_text())["tables"][0]["rows"]
+    assert json.dumps(rows, sort_keys=True) == json.dumps(report["table"]["tables"][0]["rows"], sort_keys=True)
