@@ -184,13 +184,16 @@ class _Graph:
 
 
 class NumpyKernel:
-    """Base of the NumPy evaluators: holds the module, rebinds the views when storage moves."""
+    """Base of the NumPy evaluators of a network made of a relational graph and a head MLP (``net.graph``,
+    ``net.head``): holds the module, rebinds the views when storage moves."""
 
-    __slots__ = ("_ptrs", "_params", "module", "usable")
+    __slots__ = ("_ptrs", "_params", "module", "usable", "graph", "head")
 
-    def __init__(self, module: nn.Module, params: list[torch.Tensor]) -> None:
-        self.module = module
-        self._params = params
+    def __init__(self, net: nn.Module) -> None:
+        self.module = net
+        self.graph = _Graph(net.graph)
+        self.head = NumpyMLP(net.head)
+        self._params = self.graph.parameters() + self.head.parameters()
         self._ptrs = self._pointers()
         self.usable = True
 
@@ -207,35 +210,18 @@ class NumpyKernel:
             self._ptrs = ptrs
             self.usable = all(p.device.type == "cpu" and p.dtype == torch.float32 for p in self._params)
             if self.usable:
-                self._bind()
+                self.graph.bind()
+                self.head.bind()
         if self.usable:
-            for mlp in self._mlps():
+            for mlp in (self.graph.f_r, self.graph.f_h, self.head):
                 mlp.sync()
         return self.usable
-
-    def _bind(self) -> None:
-        raise NotImplementedError
-
-    def _mlps(self) -> tuple[NumpyMLP, ...]:
-        raise NotImplementedError
 
 
 class NumpyMPRGLValue(NumpyKernel):
     """MP-RGL's f_V (:class:`~rgl_agent.nets.MPRGLValueNetwork`) on M nodes x K robot states."""
 
-    __slots__ = ("graph", "head")
-
-    def __init__(self, net: MPRGLValueNetwork) -> None:
-        self.graph = _Graph(net.graph)
-        self.head = NumpyMLP(net.head)
-        super().__init__(net, self.graph.parameters() + self.head.parameters())
-
-    def _bind(self) -> None:
-        self.graph.bind()
-        self.head.bind()
-
-    def _mlps(self) -> tuple[NumpyMLP, ...]:
-        return self.graph.f_r, self.graph.f_h, self.head
+    __slots__ = ()
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K).
@@ -276,19 +262,7 @@ class NumpyMotion(NumpyKernel):
     K is small here (1 at the root, w below), so the graphs are evaluated whole, (M K) relation
     matrices of (N + 1) x (N + 1): fewer NumPy calls than the factored form of f_V, where K = 81."""
 
-    __slots__ = ("graph", "head")
-
-    def __init__(self, net: MotionNetwork) -> None:
-        self.graph = _Graph(net.graph)
-        self.head = NumpyMLP(net.head)
-        super().__init__(net, self.graph.parameters() + self.head.parameters())
-
-    def _bind(self) -> None:
-        self.graph.bind()
-        self.head.bind()
-
-    def _mlps(self) -> tuple[NumpyMLP, ...]:
-        return self.graph.f_r, self.graph.f_h, self.head
+    __slots__ = ()
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> the humans' next states
@@ -325,19 +299,7 @@ class NumpyRGLLinearValue(NumpyKernel):
     robot states. Its human features are robot-centric, so no node is shared between the states:
     each of the M K graphs is evaluated whole ((N + 1) x (N + 1) relation matrices)."""
 
-    __slots__ = ("graph", "head")
-
-    def __init__(self, net: RGLLinearValueNetwork) -> None:
-        self.graph = _Graph(net.graph)
-        self.head = NumpyMLP(net.head)
-        super().__init__(net, self.graph.parameters() + self.head.parameters())
-
-    def _bind(self) -> None:
-        self.graph.bind()
-        self.head.bind()
-
-    def _mlps(self) -> tuple[NumpyMLP, ...]:
-        return self.graph.f_r, self.graph.f_h, self.head
+    __slots__ = ()
 
     def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K)."""
