@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 from typing import Callable, NoReturn, Sequence
 
-__all__ = ["CLIError", "ArgumentParser", "run", "writable_dir", "writable_file", "existing_file", "int_at_least"]
+__all__ = ["CLIError", "ArgumentParser", "run", "writable_dir", "writable_file", "existing_file", "int_at_least",
+           "json_value"]
 
 
 class CLIError(Exception):
@@ -82,6 +83,20 @@ def existing_file(path: str | os.PathLike, option: str) -> Path:
     if not os.access(path, os.R_OK):
         raise CLIError(f"{option} {path}: not readable")
     return path
+
+
+def json_value(option: str, text: str, kind: type, what: str):
+    """``text`` parsed as JSON, which must be a ``kind`` (dict, list, ...), else CLIError naming
+    ``option`` and ``what`` it should be."""
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise CLIError(f"{option} {text!r} is not valid JSON: {e}") from None
+    if not isinstance(value, kind):
+        raise CLIError(f"{option} must be {what}, got {text!r}")
+    return value
 
 
 def int_at_least(low: int) -> Callable[[str], int]:

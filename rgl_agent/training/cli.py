@@ -18,7 +18,7 @@ import json
 import sys
 import typing
 
-from ..cli_common import ArgumentParser, CLIError, run, writable_dir
+from ..cli_common import ArgumentParser, CLIError, json_value, run, writable_dir
 from .config import METHODS, TrainConfig
 
 __all__ = ["main", "build_parser"]
@@ -81,21 +81,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     if args.env:
         from crowdnav_env import CrowdNavConfig
 
-        try:
-            env = json.loads(args.env)
-        except json.JSONDecodeError as e:
-            raise CLIError(f"--env {args.env!r} is not valid JSON: {e}") from None
-        if not isinstance(env, dict):
-            raise CLIError(f"--env must be a JSON object of env settings, got {args.env!r}")
-        d["env"] = CrowdNavConfig.from_kwargs(**env)
+        d["env"] = CrowdNavConfig.from_kwargs(**json_value("--env", args.env, dict, "a JSON object of env settings"))
     if args.worlds:
-        try:
-            worlds = json.loads(args.worlds)
-        except json.JSONDecodeError as e:
-            raise CLIError(f"--worlds {args.worlds!r} is not valid JSON: {e}") from None
-        if not isinstance(worlds, list):
-            raise CLIError(f"--worlds must be a JSON list of [weight, settings] pairs, got {args.worlds!r}")
-        d["worlds"] = worlds
+        d["worlds"] = json_value("--worlds", args.worlds, list, "a JSON list of [weight, settings] pairs")
     return TrainConfig(**d)
 
 
