@@ -650,6 +650,21 @@ def _check_version(path: Path, saved: Any) -> None:
         warnings.warn(f"{path}: saved by rgl_agent {saved}, loading with rgl_agent {ours}", UserWarning, stacklevel=3)
 
 
+def read_safetensors(path: Path, what: str) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+    """(header metadata, tensors) of the safetensors file at ``path`` (no code runs: safetensors
+    holds data only). FileNotFoundError naming ``what`` when there is no such file; PolicyFileError
+    when it is not a readable safetensors file."""
+    from safetensors import SafetensorError, safe_open
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such {what}")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            return f.metadata() or {}, {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
+        raise PolicyFileError(f"{path}: not a readable safetensors file (corrupt or truncated?): {e}") from e
+
+
 def load_policy(
     path: str | os.PathLike,
     device: str | torch.device = "cpu",
@@ -658,17 +673,8 @@ def load_policy(
     expect_class: type[CrowdNavPolicy] | None = None,
 ) -> CrowdNavPolicy:
     """Load any policy saved by :meth:`CrowdNavPolicy.save` (see there for the checks)."""
-    from safetensors import SafetensorError, safe_open
-
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such policy file")
-    try:
-        with safe_open(str(path), framework="pt", device="cpu") as f:
-            header = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
-        raise PolicyFileError(f"{path}: not a readable safetensors file (corrupt or truncated?): {e}") from e
+    header, tensors = read_safetensors(path, "policy file")
     if _META_KEY not in header:
         raise PolicyFileError(f"{path}: not an rgl_agent policy file (no {_META_KEY!r} metadata in the header)")
     try:

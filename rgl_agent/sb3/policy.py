@@ -123,19 +123,12 @@ def load_sb3_weights(path: str | os.PathLike, method: str | None = None, device:
     the env it will act in, when its crowd size differs (the graph extractor takes any number of
     humans)."""
     import gymnasium as gym
-    from safetensors import SafetensorError, safe_open
 
+    from ..policies import read_safetensors
     from .train import SB3TrainConfig, algo_kwargs, policy_kwargs
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such SB3 weights file")
-    try:
-        with safe_open(str(path), framework="pt", device="cpu") as f:
-            meta = f.metadata() or {}
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
-    except (SafetensorError, OSError, RuntimeError, ValueError) as e:
-        raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
+    meta, tensors = read_safetensors(path, "SB3 weights file")
     if _CONFIG_KEY not in meta:
         raise ValueError(f"{path}: not an SB3 weights file of rgl_agent (no {_CONFIG_KEY!r} metadata)")
     config = SB3TrainConfig(**json.loads(meta[_CONFIG_KEY]))
