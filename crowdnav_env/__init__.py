@@ -3,7 +3,8 @@
 ``import crowdnav_env`` registers ``CrowdCircle-v0`` (the MP-RGL paper's benchmark),
 ``CrowdSquare-v0`` and the worlds with static obstacles ``CrowdCorridor-v0``, ``CrowdDoorway-v0``
 and ``CrowdObstacles-v0`` (docs/worlds.md); ``gym.make("crowdnav_env:CrowdCircle-v0")`` works
-without the import.
+without the import. Each id's ``vector_entry_point`` is :class:`crowdnav_env.batched.BatchedCrowdEnv`
+(``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``).
 """
 
 from __future__ import annotations
@@ -68,7 +69,10 @@ def register_envs() -> None:
 
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="crowdnav_env.gym_env:CrowdNavEnv", kwargs=dict(kwargs))
+            gym.register(
+                id=env_id, entry_point="crowdnav_env.gym_env:CrowdNavEnv", kwargs=dict(kwargs),
+                vector_entry_point="crowdnav_env.batched:BatchedCrowdEnv",
+            )
 
 
 register_envs()

@@ -17,7 +17,7 @@ from gymnasium import spaces
 
 from .kinematics import UNICYCLE_MAX_TURN, normalized_to_action
 
-__all__ = ["ActionCheck", "validate_action"]
+__all__ = ["ActionCheck", "validate_action", "validate_actions"]
 
 #: Slack of the continuous Box for float32 rounding (the same as validate_action's).
 BOX_TOLERANCE = 1e-6
@@ -50,6 +50,46 @@ def validate_action(
     low, high = action_space.low, action_space.high
     if np.any(a < low - BOX_TOLERANCE) or np.any(a > high + BOX_TOLERANCE):
         raise ValueError(f"action {a.tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]")
+    a = np.minimum(np.maximum(a, low), high)  # the 1e-6 tolerance must not exceed the speed limits
+    return normalized_to_action(kinematics, a, v_pref)
+
+
+def validate_actions(
+    actions: Any, action_space: spaces.Space, table: np.ndarray, kinematics: str, v_pref: float, num_envs: int
+) -> np.ndarray:
+    """:func:`validate_action` of a batch: ``num_envs`` actions of the single ``action_space`` (an integer
+    array of shape (num_envs,) for ``Discrete``, a real array of shape (num_envs, 2) for the Box) as
+    (num_envs, 2) float64 physical actions, the same numbers row by row, or a ValueError naming the
+    first bad sub-env and its action."""
+    if isinstance(action_space, spaces.Discrete):
+        n = int(action_space.n)
+        a = _as_array(actions, None, f"an integer array of shape ({num_envs},) with values in [0, {n})")
+        integral = np.issubdtype(a.dtype, np.integer) or (a.size and _is_integral_float(a))
+        if a.shape != (num_envs,) or not integral:
+            raise ValueError(
+                f"actions must be an integer array of shape ({num_envs},) with values in [0, {n}), got shape "
+                f"{a.shape} of {a.dtype}"
+            )
+        bad = np.flatnonzero((a < 0) | (a >= n))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"action of sub-env {i} must be an integer in [0, {n}), got {a[i]!r}")
+        return table[a.astype(np.intp)]
+    shape = (num_envs, *action_space.shape)
+    a = _as_array(actions, np.float64, f"a finite array of real numbers of shape {shape}")
+    if a.shape != shape:
+        raise ValueError(f"actions must have shape {shape}, got shape {a.shape}")
+    low, high = action_space.low, action_space.high
+    bad = ~np.isfinite(a).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"action of sub-env {i} must be finite, got {a[i].tolist()}")
+    bad = ((a < low - BOX_TOLERANCE) | (a > high + BOX_TOLERANCE)).any(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"action of sub-env {i} {a[i].tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]"
+        )
     a = np.minimum(np.maximum(a, low), high)  # the 1e-6 tolerance must not exceed the speed limits
     return normalized_to_action(kinematics, a, v_pref)
 

@@ -17,8 +17,8 @@ from .config import CrowdNavConfig
 from .state import AgentArrays
 
 __all__ = [
-    "CentralizedORCA", "DecentralizedORCA", "cap_speed", "cap_speed_rows", "make_human_policy", "preferred_velocity",
-    "preferred_velocity_rows",
+    "CentralizedORCA", "DecentralizedORCA", "cap_speed", "cap_speed_rows", "make_human_policy", "orca_step_crowds",
+    "preferred_velocity", "preferred_velocity_rows",
 ]
 
 
@@ -222,6 +222,41 @@ class DecentralizedORCA(_ORCABase):
             sim.do_step()
             out.append(sim.get_agent_velocity(0).to_tuple())
         return cap_speed_rows(out, v_pref) if self._cap else out
+
+
+def orca_step_crowds(policies: list[CentralizedORCA], position: list, pref: list, fixes: dict, robots: list | None) -> list:
+    """One RVO2 step of several crowds, each in its own :class:`CentralizedORCA` simulation (the batched
+    env's humans): every human's position and preferred velocity is written, ``do_step`` runs, and the
+    new velocities are read back uncapped (the caller applies :func:`cap_speed`).
+
+    policies: C policies whose simulations were built by ``reset`` for this episode. position, pref:
+    C lists of n (x, y) positions in m and n preferred velocities in m/s. fixes: crowd number ->
+    [(human index, (vx, vy)), ...], the velocities (m/s) to write because the simulation does not
+    hold them already (RVO2 keeps the velocity it computed, which is the state's unless it was capped
+    or the human re-spawned, so writing it again would change nothing). robots: None, or C pairs
+    (position, velocity) of the visible robot, an extra agent whose preferred velocity is its velocity
+    (as :meth:`CentralizedORCA.velocity_rows`). Returns C * n (vx, vy) pairs, crowd after crowd, the
+    numbers :meth:`CentralizedORCA.velocity_rows` reads before capping.
+    """
+    out: list = []
+    for c, (policy, p_rows, w_rows) in enumerate(zip(policies, position, pref)):
+        sim = policy._sim
+        n = policy._n
+        set_p, set_w = sim.set_agent_position, sim.set_agent_pref_velocity
+        for i, (p, w) in enumerate(zip(p_rows, w_rows)):
+            set_p(i, p)
+            set_w(i, w)
+        for i, v in fixes.get(c, ()):
+            sim.set_agent_velocity(i, v)
+        if robots is not None and policy._visible.size:
+            p, v = robots[c]
+            set_p(n, p)
+            sim.set_agent_velocity(n, v)
+            set_w(n, v)
+        sim.do_step()
+        get = sim.get_agent_velocity
+        out += [get(i).to_tuple() for i in range(n)]
+    return out
 
 
 def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:

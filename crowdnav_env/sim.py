@@ -119,6 +119,11 @@ class CrowdSim:
         return self.step_count * self.config.time_step
 
     @property
+    def spawn_rules(self):
+        """The current episode's spawn rules (what nonstop re-spawns keep clear of); None before the first reset."""
+        return getattr(self, "_rules", None)
+
+    @property
     def scenario(self) -> Scenario | None:
         """The current episode's initial state (None before the first reset)."""
         if self._scenario is None and self._initial is not None:
