@@ -225,9 +225,10 @@ class BatchedCrowdEnv(VectorEnv):
         and then left as they were). Returns (reward, event codes, terms, min_dist, terminated, truncated)."""
         cfg, dt = self.config, self.config.time_step
         robot, human = self._robot, self._human
-        rows = np.arange(self.num_envs) if stepped is None else np.flatnonzero(stepped)
+        index = np.arange(self.num_envs) if stepped is None else np.flatnonzero(stepped)
+        rows = slice(None) if stepped is None else index  # a slice keeps the writes below views, not copies
         pos, vel, rad = human[:, :, 0:2], human[:, :, 2:4], human[:, :, 4]
-        human_vel = self._human_velocities(rows)  # 1.
+        human_vel = self._human_velocities(index)  # 1.
         robot_vel, robot_theta = action_to_velocity(cfg.kinematics, physical, robot[:, 8], robot[:, 7])  # 2.
         # 3. closest approach over the step; the originals tested with the humans' previous velocities
         seen = vel if cfg.legacy.previous_velocity_collision else human_vel
@@ -261,7 +262,7 @@ class BatchedCrowdEnv(VectorEnv):
         human[rows, :, 2:4] = human_vel[rows]
         self._step_count[rows] = count[rows]
         if cfg.nonstop_human and cfg.human_num:
-            self._respawn(rows)
+            self._respawn(index)
         return reward, event, terms, min_dist, terminated, truncated & ~terminated
 
     def _human_velocities(self, rows: np.ndarray) -> np.ndarray:
@@ -296,8 +297,7 @@ class BatchedCrowdEnv(VectorEnv):
         if cfg.robot_visible:
             r = self._robot if all_rows else self._robot[rows]
             robots = list(zip(r[:, 0:2].tolist(), r[:, 2:4].tolist()))
-        raw = orca_step_crowds([crowds[i].human_policy for i in sel], pos.tolist(), pref.tolist(), fixes, robots)
-        v = np.array(raw, dtype=np.float64).reshape(-1, n, 2)
+        v = orca_step_crowds([crowds[i].human_policy for i in sel], pos, pref, fixes, robots)
         if not cfg.legacy.uncapped_human_speed:
             capped = cap_speed(v.reshape(-1, 2).copy(), v_pref.reshape(-1)).reshape(-1, n, 2)
             self._stale[rows] = (capped != v).any(axis=2)

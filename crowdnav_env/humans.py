@@ -10,6 +10,9 @@ env is built on reset (so per-episode radii and speeds are never stale) and reus
 
 from __future__ import annotations
 
+from collections import deque
+from itertools import chain, islice
+
 import numpy as np
 import pyrvo
 
@@ -224,28 +227,35 @@ class DecentralizedORCA(_ORCABase):
         return cap_speed_rows(out, v_pref) if self._cap else out
 
 
-def orca_step_crowds(policies: list[CentralizedORCA], position: list, pref: list, fixes: dict, robots: list | None) -> list:
+def orca_step_crowds(policies: list[CentralizedORCA], position: np.ndarray, pref: np.ndarray, fixes: dict,
+                     robots: list | None) -> np.ndarray:
     """One RVO2 step of several crowds, each in its own :class:`CentralizedORCA` simulation (the batched
     env's humans): every human's position and preferred velocity is written, ``do_step`` runs, and the
     new velocities are read back uncapped (the caller applies :func:`cap_speed`).
 
-    policies: C policies whose simulations were built by ``reset`` for this episode. position, pref:
-    C lists of n (x, y) positions in m and n preferred velocities in m/s. fixes: crowd number ->
+    policies: C policies whose simulations were built by ``reset`` for this episode, n humans each.
+    position, pref: (C, n, 2) positions in m and preferred velocities in m/s. fixes: crowd number ->
     [(human index, (vx, vy)), ...], the velocities (m/s) to write because the simulation does not
     hold them already (RVO2 keeps the velocity it computed, which is the state's unless it was capped
     or the human re-spawned, so writing it again would change nothing). robots: None, or C pairs
     (position, velocity) of the visible robot, an extra agent whose preferred velocity is its velocity
-    (as :meth:`CentralizedORCA.velocity_rows`). Returns C * n (vx, vy) pairs, crowd after crowd, the
-    numbers :meth:`CentralizedORCA.velocity_rows` reads before capping.
+    (as :meth:`CentralizedORCA.velocity_rows`). Returns (C, n, 2) velocities in m/s, the numbers
+    :meth:`CentralizedORCA.velocity_rows` reads before capping.
     """
+    c_num, n = position.shape[0], position.shape[1]
+    # (x, y) pairs from flat lists through zip (which reuses its tuple): no list per agent
+    px, py = position.reshape(-1, 2).T.tolist()
+    wx, wy = pref.reshape(-1, 2).T.tolist()
+    p_pairs, w_pairs = zip(px, py), zip(wx, wy)
     out: list = []
-    for c, (policy, p_rows, w_rows) in enumerate(zip(policies, position, pref)):
+    to_tuple = pyrvo.Vector2.to_tuple
+    agents = range(n)
+    # map() over the bound methods: the calls themselves, without a Python loop around each
+    for c, policy in enumerate(policies):
         sim = policy._sim
-        n = policy._n
         set_p, set_w = sim.set_agent_position, sim.set_agent_pref_velocity
-        for i, (p, w) in enumerate(zip(p_rows, w_rows)):
-            set_p(i, p)
-            set_w(i, w)
+        deque(map(set_p, agents, islice(p_pairs, n)), 0)
+        deque(map(set_w, agents, islice(w_pairs, n)), 0)
         for i, v in fixes.get(c, ()):
             sim.set_agent_velocity(i, v)
         if robots is not None and policy._visible.size:
@@ -254,9 +264,8 @@ def orca_step_crowds(policies: list[CentralizedORCA], position: list, pref: list
             sim.set_agent_velocity(n, v)
             set_w(n, v)
         sim.do_step()
-        get = sim.get_agent_velocity
-        out += [get(i).to_tuple() for i in range(n)]
-    return out
+        out += map(to_tuple, map(sim.get_agent_velocity, agents))
+    return np.fromiter(chain.from_iterable(out), np.float64, 2 * n * c_num).reshape(c_num, n, 2)
 
 
 def make_human_policy(config: CrowdNavConfig) -> CentralizedORCA | DecentralizedORCA:
