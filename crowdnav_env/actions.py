@@ -73,7 +73,7 @@ def validate_actions(
         bad = np.flatnonzero((a < 0) | (a >= n))
         if bad.size:
             i = int(bad[0])
-            raise ValueError(f"action of sub-env {i} must be an integer in [0, {n}), got {a[i]!r}")
+            raise ValueError(f"action of sub-env {i} must be an integer in [0, {n}), got {a[i].item()!r}")
         return table[a.astype(np.intp)]
     shape = (num_envs, *action_space.shape)
     a = _as_array(actions, np.float64, f"a finite array of real numbers of shape {shape}")
