@@ -16,7 +16,7 @@ default; ``--humans 5 10 20`` for more), measured in one process:
 Every configuration runs ``--repeats`` times, interleaved (floor, single, batched B = 1, 8, ...),
 and the best run of each is kept: on a shared machine the ratios are the headline.
 
-    python benchmarks/bench_vector_env.py [--crowd-steps 12800] [--repeats 3] [--humans 5]
+    python benchmarks/bench_vector_env.py [--crowd-steps 12800] [--min-calls 300] [--repeats 3] [--humans 5]
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # bench_env, beside this file, from any working directory
 
-import crowdnav_env  # noqa: E402  (registers the ids)
 from bench_env import env_run, floor_run  # noqa: E402
+
+import crowdnav_env  # noqa: E402  (registers the ids)
 from crowdnav_env.atomic import atomic_write  # noqa: E402
 from rgl_agent.evaluation.provenance import git_rev, machine  # noqa: E402
 
@@ -44,17 +45,18 @@ RESULTS = HERE / "results"
 BATCH_SIZES = (1, 8, 64, 256)
 
 
-def batched_run(human_num: int, num_envs: int, crowd_steps: int, seed: int = 0) -> dict[str, float]:
-    """Seconds per crowd-step of the batched env over about ``crowd_steps`` transitions (resets
-    included), and the mean episode length in steps."""
+def batched_run(human_num: int, num_envs: int, crowd_steps: int, min_calls: int, seed: int = 0) -> dict[str, float]:
+    """Seconds per crowd-step of the batched env over about ``crowd_steps`` transitions, at least
+    ``min_calls`` steps of the whole batch (so that every sub-env ends several episodes; autoresets
+    included, the first reset not, as in ``bench_env.env_run``), and the mean episode length in steps."""
     envs = gym.make_vec("CrowdCircle-v0", num_envs=num_envs, vectorization_mode="vector_entry_point",
                         human_num=human_num)
-    calls = max(crowd_steps // num_envs, 1)
+    calls = max(crowd_steps // num_envs, min_calls)
     envs.action_space.seed(seed)
     actions = [envs.action_space.sample() for _ in range(calls)]
     clock = time.perf_counter
-    t0 = clock()
     envs.reset(seed=seed)
+    t0 = clock()
     resetting = np.zeros(num_envs, dtype=bool)
     transitions = episodes = 0
     for a in actions:
@@ -67,14 +69,15 @@ def batched_run(human_num: int, num_envs: int, crowd_steps: int, seed: int = 0) 
     return {"per_crowd_step_s": total / transitions, "mean_episode_steps": transitions / max(episodes, 1)}
 
 
-def measure(human_num: int, crowd_steps: int, floor_steps: int, single_steps: int, repeats: int) -> list[dict]:
+def measure(human_num: int, crowd_steps: int, min_calls: int, floor_steps: int, single_steps: int,
+            repeats: int) -> list[dict]:
     best: dict[int, dict[str, float]] = {}
     floor: dict[int, float] = {}
     single = float("inf")
     for _ in range(repeats):  # interleaved; the best of the repeats is kept
         single = min(single, env_run(human_num, "discrete", "gym.make", single_steps)["total_per_step_s"])
         for b in BATCH_SIZES:
-            r = batched_run(human_num, b, crowd_steps)
+            r = batched_run(human_num, b, crowd_steps, min_calls)
             if b not in best or r["per_crowd_step_s"] < best[b]["per_crowd_step_s"]:
                 best[b] = r
             f = floor_run(human_num, floor_steps, r["mean_episode_steps"])
@@ -101,7 +104,8 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
         (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start), "
          f"Python {m['python']}  "),
         (f"Commit of the crowdnav_env measured: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved "
-         f"runs; about {meta['crowd_steps']} crowd-steps per batched run."),
+         f"runs; about {meta['crowd_steps']} crowd-steps (at least {meta['min_calls']} batched steps) per batched "
+         "run."),
         "",
         ("Random `Discrete(81)` actions, episodes end naturally, resets included everywhere. *batched*: "
          "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`, time per crowd-step (one sub-env "
@@ -126,25 +130,26 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--crowd-steps", type=int, default=12800, help="crowd-steps per batched run")
+    ap.add_argument("--min-calls", type=int, default=300, help="at least this many batched steps per run")
     ap.add_argument("--floor-steps", type=int, default=3000, help="steps per floor run")
     ap.add_argument("--single-steps", type=int, default=2000, help="steps per single-env run")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved runs per configuration (best kept)")
     ap.add_argument("--humans", type=int, nargs="+", default=[5])
     ap.add_argument("--out", type=Path, default=RESULTS, help="output folder (default: benchmarks/results)")
     args = ap.parse_args(argv)
-    for name in ("crowd_steps", "floor_steps", "single_steps", "repeats"):
+    for name in ("crowd_steps", "min_calls", "floor_steps", "single_steps", "repeats"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     meta = {
         "command": ("python benchmarks/bench_vector_env.py " + " ".join(argv if argv is not None else sys.argv[1:]))
         .strip(),
-        "machine": machine(), "crowd_steps": args.crowd_steps, "repeats": args.repeats,
+        "machine": machine(), "crowd_steps": args.crowd_steps, "min_calls": args.min_calls, "repeats": args.repeats,
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
         "date": time.strftime("%Y-%m-%d"), "git": git_rev(Path(crowdnav_env.__file__).resolve().parent),
     }
     rows = []
     for n in args.humans:
-        rows += measure(n, args.crowd_steps, args.floor_steps, args.single_steps, args.repeats)
+        rows += measure(n, args.crowd_steps, args.min_calls, args.floor_steps, args.single_steps, args.repeats)
         print(f"N={n} done", flush=True)
     write(rows, meta, args.out)
     return 0

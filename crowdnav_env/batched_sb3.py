@@ -24,7 +24,8 @@ from gymnasium.vector import AutoresetMode
 from .batched import BatchedCrowdEnv
 from .optional import require
 
-_vec_env = require("stable_baselines3.common.vec_env", "crowdnav_env.batched_sb3 (SB3 VecEnv of the batched env)", "sb3")
+_vec_env = require("stable_baselines3.common.vec_env", "crowdnav_env.batched_sb3 (SB3's VecEnv of BatchedCrowdEnv)",
+                   "sb3")
 
 __all__ = ["SB3BatchedVecEnv"]
 

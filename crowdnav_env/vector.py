@@ -70,7 +70,9 @@ def make_sb3_vec_env(
         raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     if vec_env_cls == "batched":
         if start_method is not None:
-            raise ValueError(f"start_method is for vec_env_cls='subproc' (no worker processes here), got {start_method!r}")
+            raise ValueError(
+                f"start_method is for vec_env_cls='subproc' (no worker processes here), got {start_method!r}"
+            )
         from .batched_sb3 import SB3BatchedVecEnv
 
         venv = SB3BatchedVecEnv(n_envs, env_id, **env_kwargs)
