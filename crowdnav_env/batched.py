@@ -38,7 +38,7 @@ from .gym_env import make_action_space, reset_options
 from .humans import CentralizedORCA, cap_speed, orca_step_crowds, preferred_velocity
 from .kinematics import action_table, action_to_velocity
 from .observation import observation_dtype, observation_slots, observation_space
-from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT
+from .reward import EVENT_COLLISION, EVENT_NONE, EVENT_SUCCESS, EVENT_TIMEOUT, RewardFunction
 from .scenarios import respawn_human
 from .sim import CrowdSim
 from .state import HUMAN_STATE_DIM, ROBOT_STATE_DIM, AgentArrays
@@ -252,7 +252,7 @@ class BatchedCrowdEnv(VectorEnv):
         else:
             min_dist_reward = min_dist
         terms = self._terms_of(min_dist_reward, reached)  # 6.
-        reward = terms["success"] + terms["collision"] + terms["discomfort"]
+        reward = RewardFunction.total(terms)
         collided = min_dist_reward < 0.0
         event = np.where(collided, _COLLISION, np.where(reached, _SUCCESS, np.where(truncated, _TIMEOUT, _NONE)))
         terminated = collided | reached
@@ -337,19 +337,23 @@ class BatchedCrowdEnv(VectorEnv):
         ``mask``; their masks are ``clock_mask`` (default: every sub-env, whose reset reports them too)."""
         b = self.num_envs
         clock = np.ones(b, dtype=bool) if clock_mask is None else clock_mask
+        count = int(np.count_nonzero(mask))
         info: dict[str, Any] = {}
-        if mask.any():
-            events = np.full(b, None, dtype=object)
-            events[mask] = _EVENTS[event[mask]]
+        if count:
+            # every sub-env stepped (the common case): the step's arrays are new, no masking needed
+            kept = (lambda x: x) if count == b else (lambda x: np.where(mask, x, 0))
+            events = _EVENTS[event]
+            if count < b:
+                events[~mask] = None
             terms_info: dict[str, Any] = {}
             for name in _TERM_NAMES:
-                terms_info[name] = np.where(mask, terms[name], 0.0)
+                terms_info[name] = kept(terms[name])
                 terms_info[f"_{name}"] = mask.copy()
             info.update({
                 "is_success": mask & (event == _SUCCESS), "_is_success": mask.copy(),
                 "event": events, "_event": mask.copy(),
                 "reward_terms": terms_info, "_reward_terms": mask.copy(),
-                "min_dist": np.where(mask, min_dist, 0.0), "_min_dist": mask.copy(),
+                "min_dist": kept(min_dist), "_min_dist": mask.copy(),
             })
         info.update({"time": np.where(mask, time, 0.0), "_time": clock.copy(), "step": np.where(mask, step, 0),
                      "_step": clock.copy()})
