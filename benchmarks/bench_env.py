@@ -33,7 +33,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -61,9 +61,11 @@ def _floor_sim(cfg: CrowdNavConfig, positions: np.ndarray, radius: float, max_sp
     return sim
 
 
-def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int = 0) -> float:
+def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int = 0,
+              clock: Callable[[], float] = time.perf_counter) -> float:
     """Seconds per step of the bare pyrvo loop; ``episode_steps``: start a new episode (new
-    simulator, humans back at their spawn) every that many steps on average (None: never)."""
+    simulator, humans back at their spawn) every that many steps on average (None: never).
+    ``clock``: the timer (wall time by default; ``time.process_time`` for this process's CPU time)."""
     cfg = CrowdNavConfig(human_num=human_num)
     _, humans = spawn(cfg, np.random.default_rng(seed))
     radius = float(humans.radius[0]) + cfg.orca.radius_margin
@@ -73,7 +75,6 @@ def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int
     resets = set()
     if episode_steps is not None:
         resets = {round(k * episode_steps) for k in range(1, int(steps / episode_steps) + 1)}
-    clock = time.perf_counter
     t0 = clock()
     sim = _floor_sim(cfg, start, radius, max_speed)
     pos = start.copy()
@@ -93,16 +94,17 @@ def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int
     return (clock() - t0) / steps
 
 
-def env_run(human_num: int, action_type: str, front: str, steps: int, seed: int = 0) -> dict[str, float]:
+def env_run(human_num: int, action_type: str, front: str, steps: int, seed: int = 0,
+            clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
     """One env under seeded random actions: mean step time (s, resets excluded), time per step
-    with resets included (s), mean reset time (s), number of episodes ended."""
+    with resets included (s), mean reset time (s), number of episodes ended. ``clock``: as in
+    :func:`floor_run`."""
     if front == "gym.make":
         env = gym.make("CrowdCircle-v0", human_num=human_num, action_type=action_type)
     else:
         env = CrowdNavEnv(human_num=human_num, action_type=action_type)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
-    clock = time.perf_counter
     env.reset(seed=seed)
     episode, step_time, reset_time, resets = seed, 0.0, 0.0, 0
     t_start = clock()

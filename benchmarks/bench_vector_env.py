@@ -13,8 +13,10 @@ default; ``--humans 5 10 20`` for more), measured in one process:
 - single env: :func:`bench_env.env_run` of ``gym.make("CrowdCircle-v0")`` (its time per step with
   resets included), the same random-action protocol.
 
-Every configuration runs ``--repeats`` times, interleaved (floor, single, batched B = 1, 8, ...),
-and the best run of each is kept: on a shared machine the ratios are the headline.
+Every configuration runs ``--repeats`` times, interleaved (single, batched B = 1, floor, batched
+B = 8, floor, ...), and the best run of each is kept. Times are this process's CPU time
+(``time.process_time``, for all three): on a shared, loaded machine wall time mostly measures the
+other processes, CPU time does not (cache contention remains); the ratios are the headline.
 
     python benchmarks/bench_vector_env.py [--crowd-steps 12800] [--min-calls 300] [--repeats 3] [--humans 5]
 """
@@ -45,6 +47,9 @@ RESULTS = HERE / "results"
 BATCH_SIZES = (1, 8, 64, 256)
 
 
+CLOCK = time.process_time
+
+
 def batched_run(human_num: int, num_envs: int, crowd_steps: int, min_calls: int, seed: int = 0) -> dict[str, float]:
     """Seconds per crowd-step of the batched env over about ``crowd_steps`` transitions, at least
     ``min_calls`` steps of the whole batch (so that every sub-env ends several episodes; autoresets
@@ -54,7 +59,7 @@ def batched_run(human_num: int, num_envs: int, crowd_steps: int, min_calls: int,
     calls = max(crowd_steps // num_envs, min_calls)
     envs.action_space.seed(seed)
     actions = [envs.action_space.sample() for _ in range(calls)]
-    clock = time.perf_counter
+    clock = CLOCK
     envs.reset(seed=seed)
     t0 = clock()
     resetting = np.zeros(num_envs, dtype=bool)
@@ -75,12 +80,12 @@ def measure(human_num: int, crowd_steps: int, min_calls: int, floor_steps: int, 
     floor: dict[int, float] = {}
     single = float("inf")
     for _ in range(repeats):  # interleaved; the best of the repeats is kept
-        single = min(single, env_run(human_num, "discrete", "gym.make", single_steps)["total_per_step_s"])
+        single = min(single, env_run(human_num, "discrete", "gym.make", single_steps, clock=CLOCK)["total_per_step_s"])
         for b in BATCH_SIZES:
             r = batched_run(human_num, b, crowd_steps, min_calls)
             if b not in best or r["per_crowd_step_s"] < best[b]["per_crowd_step_s"]:
                 best[b] = r
-            f = floor_run(human_num, floor_steps, r["mean_episode_steps"])
+            f = floor_run(human_num, floor_steps, r["mean_episode_steps"], clock=CLOCK)
             floor[b] = min(floor.get(b, f), f)
     rows = []
     for b, r in best.items():
@@ -107,7 +112,8 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
          f"runs; about {meta['crowd_steps']} crowd-steps (at least {meta['min_calls']} batched steps) per batched "
          "run."),
         "",
-        ("Random `Discrete(81)` actions, episodes end naturally, resets included everywhere. *batched*: "
+        ("Times are this process's CPU time (`time.process_time`). "
+         "Random `Discrete(81)` actions, episodes end naturally, resets included everywhere. *batched*: "
          "`gym.make_vec(..., vectorization_mode=\"vector_entry_point\")`, time per crowd-step (one sub-env "
          "transition). *floor*: `bench_env.floor_run`, one bare pyrvo simulator with the same humans, a new one "
          "at the batched run's mean episode length. *single*: `gym.make(\"CrowdCircle-v0\")`, time per step."),
@@ -145,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         .strip(),
         "machine": machine(), "crowd_steps": args.crowd_steps, "min_calls": args.min_calls, "repeats": args.repeats,
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
-        "date": time.strftime("%Y-%m-%d"), "git": git_rev(Path(crowdnav_env.__file__).resolve().parent),
+        "clock": "time.process_time", "date": time.strftime("%Y-%m-%d"),
+        "git": git_rev(Path(crowdnav_env.__file__).resolve().parent),
     }
     rows = []
     for n in args.humans:
