@@ -10,6 +10,7 @@ ValueError that names the fault, so the fast path only decides sooner, never dif
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -63,33 +64,37 @@ def validate_actions(
     first bad sub-env and its action."""
     if isinstance(action_space, spaces.Discrete):
         n = int(action_space.n)
-        a = _as_array(actions, None, f"an integer array of shape ({num_envs},) with values in [0, {n})")
-        integral = np.issubdtype(a.dtype, np.integer) or (a.size and _is_integral_float(a))
+        a = actions
+        if not (type(a) is np.ndarray and a.dtype.kind in "iu"):  # the common case skips the conversion
+            a = _as_array(actions, None, f"an integer array of shape ({num_envs},) with values in [0, {n})")
+        integral = a.dtype.kind in "iu" or (a.size and _is_integral_float(a))
         if a.shape != (num_envs,) or not integral:
             raise ValueError(
                 f"actions must be an integer array of shape ({num_envs},) with values in [0, {n}), got shape "
                 f"{a.shape} of {a.dtype}"
             )
-        bad = np.flatnonzero((a < 0) | (a >= n))
-        if bad.size:
-            i = int(bad[0])
+        if np.minimum.reduce(a) < 0 or np.maximum.reduce(a) >= n:
+            i = int(np.flatnonzero((a < 0) | (a >= n))[0])
             raise ValueError(f"action of sub-env {i} must be an integer in [0, {n}), got {a[i].item()!r}")
         return table[a.astype(np.intp)]
     shape = (num_envs, *action_space.shape)
-    a = _as_array(actions, np.float64, f"a finite array of real numbers of shape {shape}")
+    if type(actions) is np.ndarray and actions.dtype.char in "fd":  # the common case skips the conversion check
+        a = actions.astype(np.float64)
+    else:
+        a = _as_array(actions, np.float64, f"a finite array of real numbers of shape {shape}")
     if a.shape != shape:
         raise ValueError(f"actions must have shape {shape}, got shape {a.shape}")
     low, high = action_space.low, action_space.high
-    bad = ~np.isfinite(a).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"action of sub-env {i} must be finite, got {a[i].tolist()}")
-    bad = ((a < low - BOX_TOLERANCE) | (a > high + BOX_TOLERANCE)).any(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(
-            f"action of sub-env {i} {a[i].tolist()} is outside the action space [{low.tolist()}, {high.tolist()}]"
-        )
+    # one comparison per bound: NaN fails both, so the loop below runs only for bad input
+    inside = (a >= low - BOX_TOLERANCE) & (a <= high + BOX_TOLERANCE)
+    if np.count_nonzero(inside) != inside.size:
+        for i, row in enumerate(a.tolist()):
+            if not all(map(math.isfinite, row)):
+                raise ValueError(f"action of sub-env {i} must be finite, got {row}")
+            if not inside[i].all():
+                raise ValueError(
+                    f"action of sub-env {i} {row} is outside the action space [{low.tolist()}, {high.tolist()}]"
+                )
     a = np.minimum(np.maximum(a, low), high)  # the 1e-6 tolerance must not exceed the speed limits
     return normalized_to_action(kinematics, a, v_pref)
 

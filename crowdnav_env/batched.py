@@ -115,6 +115,7 @@ class BatchedCrowdEnv(VectorEnv):
                 "gym.make_vec(..., vectorization_mode='sync') for them"
             )
         self._centralized = isinstance(self._crowds[0].human_policy, CentralizedORCA)
+        self._policies = [crowd.human_policy for crowd in self._crowds]  # one object per crowd for good
         self.single_action_space = make_action_space(cfg)
         self._slots = observation_slots(cfg.human_num, 1)
         self._dtype = observation_dtype(cfg)
@@ -122,6 +123,7 @@ class BatchedCrowdEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, b)
         self.observation_space = batch_space(self.single_observation_space, b)
         self._table = action_table(cfg.kinematics, cfg.robot_v_pref)
+        self._ones = np.ones((b, self._slots), dtype=self._dtype)  # the observation's mask with humans
         self._terms_of = self._crowds[0].reward_fn.terms
 
         n = cfg.human_num
@@ -173,7 +175,7 @@ class BatchedCrowdEnv(VectorEnv):
         cfg, b = self.config, self.num_envs
         physical = validate_actions(actions, self.single_action_space, self._table, cfg.kinematics,
                                     cfg.robot_v_pref, b)
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and np.count_nonzero(self._autoreset):
             stepped = ~self._autoreset
             for i in np.flatnonzero(self._autoreset).tolist():
                 self._reset_crowd(i, None)
@@ -194,7 +196,7 @@ class BatchedCrowdEnv(VectorEnv):
         obs = self._observation()
         not_done = ~done
         info = self._step_info(not_done, event, terms, min_dist, time, step)
-        if done.any():
+        if np.count_nonzero(done):
             ended = np.flatnonzero(done).tolist()
             final_obs = np.full(b, None, dtype=object)
             for i in ended:
@@ -289,7 +291,7 @@ class BatchedCrowdEnv(VectorEnv):
         pref = preferred_velocity(pos.reshape(-1, 2), goal.reshape(-1, 2), v_pref.reshape(-1)).reshape(-1, n, 2)
         fixes: dict[int, list] = {}
         stale = self._stale if all_rows else self._stale[rows]
-        if stale.any():
+        if np.count_nonzero(stale):
             vel = human[:, :, 2:4] if all_rows else human[rows, :, 2:4]
             for c, j in zip(*np.nonzero(stale)):
                 fixes.setdefault(int(c), []).append((int(j), tuple(vel[c, j].tolist())))
@@ -297,7 +299,8 @@ class BatchedCrowdEnv(VectorEnv):
         if cfg.robot_visible:
             r = self._robot if all_rows else self._robot[rows]
             robots = list(zip(r[:, 0:2].tolist(), r[:, 2:4].tolist()))
-        v = orca_step_crowds([crowds[i].human_policy for i in sel], pos, pref, fixes, robots)
+        policies = self._policies if all_rows else [self._policies[i] for i in sel]
+        v = orca_step_crowds(policies, pos, pref, fixes, robots)
         if not cfg.legacy.uncapped_human_speed:
             capped = cap_speed(v.reshape(-1, 2).copy(), v_pref.reshape(-1)).reshape(-1, n, 2)
             self._stale[rows] = (capped != v).any(axis=2)
@@ -324,7 +327,7 @@ class BatchedCrowdEnv(VectorEnv):
         dtype, b = self._dtype, self.num_envs
         if self.config.human_num:
             humans = self._human.astype(dtype)
-            mask = np.ones((b, self._slots), dtype=dtype)
+            mask = self._ones.copy()
         else:
             humans = np.zeros((b, 1, HUMAN_STATE_DIM), dtype=dtype)
             mask = np.zeros((b, 1), dtype=dtype)

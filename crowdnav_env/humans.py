@@ -10,7 +10,6 @@ env is built on reset (so per-episode radii and speeds are never stale) and reus
 
 from __future__ import annotations
 
-from collections import deque
 from itertools import chain, islice
 
 import numpy as np
@@ -146,7 +145,10 @@ class CentralizedORCA(_ORCABase):
     """
 
     def _build(self, radii: np.ndarray, max_speeds: np.ndarray) -> None:
-        self._sim = self._new_sim(radii, max_speeds)
+        self._sim = sim = self._new_sim(radii, max_speeds)
+        # the bound methods orca_step_crowds calls, looked up once per episode rather than per step
+        self._calls = (sim.set_agent_position, sim.set_agent_pref_velocity, sim.set_agent_velocity, sim.do_step,
+                       sim.get_agent_velocity)
 
     def velocities(self, humans: AgentArrays, robots: AgentArrays, robot_active: np.ndarray) -> np.ndarray:
         """(n_humans, 2) velocities for the next step, m/s."""
@@ -250,21 +252,23 @@ def orca_step_crowds(policies: list[CentralizedORCA], position: np.ndarray, pref
     out: list = []
     to_tuple = pyrvo.Vector2.to_tuple
     agents = range(n)
-    # map() over the bound methods: the calls themselves, without a Python loop around each
+    visible = robots is not None
+    # map() over the bound methods: the calls themselves, without a Python loop around each; any()
+    # consumes a map of setters (they return None) without building anything
     for c, policy in enumerate(policies):
-        sim = policy._sim
-        set_p, set_w = sim.set_agent_position, sim.set_agent_pref_velocity
-        deque(map(set_p, agents, islice(p_pairs, n)), 0)
-        deque(map(set_w, agents, islice(w_pairs, n)), 0)
-        for i, v in fixes.get(c, ()):
-            sim.set_agent_velocity(i, v)
-        if robots is not None and policy._visible.size:
+        set_p, set_w, set_v, do_step, get = policy._calls
+        any(map(set_p, agents, islice(p_pairs, n)))
+        any(map(set_w, agents, islice(w_pairs, n)))
+        if fixes:
+            for i, v in fixes.get(c, ()):
+                set_v(i, v)
+        if visible and policy._visible.size:
             p, v = robots[c]
             set_p(n, p)
-            sim.set_agent_velocity(n, v)
+            set_v(n, v)
             set_w(n, v)
-        sim.do_step()
-        out += map(to_tuple, map(sim.get_agent_velocity, agents))
+        do_step()
+        out += map(to_tuple, map(get, agents))
     return np.fromiter(chain.from_iterable(out), np.float64, 2 * n * c_num).reshape(c_num, n, 2)
 
 
