@@ -242,9 +242,7 @@ class BatchedCrowdEnv(VectorEnv):
             min_dist = np.full(self.num_envs, math.inf)
         end = rpos + robot_vel * dt  # 4.
         goal = robot[:, 5:7]
-        # math.hypot, as the single env's step (np.hypot may round differently in the last bit)
-        reached = np.array([math.hypot(x, y) < r for (x, y), r in
-                            zip((end - goal).tolist(), robot[:, 4].tolist())], dtype=bool)
+        reached = _within(end - goal, robot[:, 4])
         count = self._step_count.copy()  # 5.
         count[rows] += 1
         truncated = count >= cfg.max_steps
@@ -270,13 +268,13 @@ class BatchedCrowdEnv(VectorEnv):
     def _human_velocities(self, rows: np.ndarray) -> np.ndarray:
         """(B, N, 2) ORCA velocities in m/s of the crowds in ``rows`` (zeros elsewhere), capped as the single env's."""
         cfg, b, n = self.config, self.num_envs, self.config.human_num
-        out = np.zeros((b, n, 2))
         if n == 0 or rows.size == 0:
-            return out
+            return np.zeros((b, n, 2))
         human, crowds = self._human, self._crowds
         sel = rows.tolist()
         all_rows = rows.size == b
-        if not self._centralized:  # one RVO2 simulation per human: the crowd's own policy, crowd by crowd
+        if not self._centralized:
+            out = np.zeros((b, n, 2))  # one RVO2 simulation per human: the crowd's own policy, crowd by crowd
             for i in sel:
                 hv = self._human_views[i]
                 v = crowds[i].human_policy.velocity_rows(
@@ -303,10 +301,13 @@ class BatchedCrowdEnv(VectorEnv):
         v = orca_step_crowds(policies, pos, pref, fixes, robots)
         if not cfg.legacy.uncapped_human_speed:
             capped = cap_speed(v.reshape(-1, 2).copy(), v_pref.reshape(-1)).reshape(-1, n, 2)
-            self._stale[rows] = (capped != v).any(axis=2)
+            self._stale[rows] = np.logical_or.reduce(capped != v, axis=2)
             v = capped
         else:
             self._stale[rows] = False
+        if all_rows:
+            return v
+        out = np.zeros((b, n, 2))
         out[rows] = v
         return out
 
@@ -358,9 +359,23 @@ class BatchedCrowdEnv(VectorEnv):
                 "reward_terms": terms_info, "_reward_terms": mask.copy(),
                 "min_dist": kept(min_dist), "_min_dist": mask.copy(),
             })
-        info.update({"time": np.where(mask, time, 0.0), "_time": clock.copy(), "step": np.where(mask, step, 0),
-                     "_step": clock.copy()})
+        if count == b:
+            info.update({"time": time, "_time": clock.copy(), "step": step, "_step": clock.copy()})
+        else:
+            info.update({"time": np.where(mask, time, 0.0), "_time": clock.copy(), "step": np.where(mask, step, 0),
+                         "_step": clock.copy()})
         return info
+
+
+def _within(offset: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """(B,) bools: |offset| < radius for offsets (B, 2) and radii (B,) in m, decided by ``math.hypot`` as
+    the single env's step decides its goal test. ``np.hypot`` may differ from it in the last bit, which
+    can only matter within a few ulp of the radius, so ``math.hypot`` re-decides just those rows."""
+    dist = np.hypot(offset[:, 0], offset[:, 1])
+    inside = dist < radius
+    for i in np.flatnonzero(np.abs(dist - radius) <= 1e-12 * radius).tolist():
+        inside[i] = math.hypot(offset[i, 0], offset[i, 1]) < radius[i]
+    return inside
 
 
 def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
