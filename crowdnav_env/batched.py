@@ -243,8 +243,11 @@ class BatchedCrowdEnv(VectorEnv):
         end = rpos + robot_vel * dt  # 4.
         goal = robot[:, 5:7]
         reached = _within(end - goal, robot[:, 4])
-        count = self._step_count.copy()  # 5.
-        count[rows] += 1
+        if stepped is None:  # 5.
+            count = self._step_count + 1
+        else:
+            count = self._step_count.copy()
+            count[rows] += 1
         truncated = count >= cfg.max_steps
         if cfg.legacy.early_time_limit:  # the originals checked their time limit before collision and success
             min_dist_reward = np.where(truncated, math.inf, min_dist)
@@ -373,8 +376,10 @@ def _within(offset: np.ndarray, radius: np.ndarray) -> np.ndarray:
     can only matter within a few ulp of the radius, so ``math.hypot`` re-decides just those rows."""
     dist = np.hypot(offset[:, 0], offset[:, 1])
     inside = dist < radius
-    for i in np.flatnonzero(np.abs(dist - radius) <= 1e-12 * radius).tolist():
-        inside[i] = math.hypot(offset[i, 0], offset[i, 1]) < radius[i]
+    close = np.abs(dist - radius) <= 1e-12 * radius
+    if np.count_nonzero(close):
+        for i in np.flatnonzero(close).tolist():
+            inside[i] = math.hypot(offset[i, 0], offset[i, 1]) < radius[i]
     return inside
 
 
