@@ -83,6 +83,20 @@ def test_batched_env_equals_single_envs_bit_for_bit_in_other_settings(kwargs):
         run_both(3, 250, mode, **kwargs)
 
 
+def test_goal_test_decides_like_math_hypot_where_np_hypot_rounds_differently():
+    import math
+
+    from crowdnav_env.batched import _within
+
+    rng = np.random.default_rng(0)
+    offset = rng.normal(size=(50_000, 2))
+    # radii within a few ulp of the distance: where np.hypot and math.hypot (the single env's) can disagree
+    radius = np.hypot(offset[:, 0], offset[:, 1]) * (1.0 + rng.integers(-2, 3, len(offset)) * 1e-16)
+    expected = [math.hypot(x, y) < r for (x, y), r in zip(offset.tolist(), radius.tolist())]
+    assert (np.hypot(offset[:, 0], offset[:, 1]) < radius).tolist() != expected  # the case exists
+    assert _within(offset, radius).tolist() == expected
+
+
 def test_reset_scenario_option_applies_to_that_reset_only_as_in_the_single_env():
     env = CrowdNavEnv()
     env.reset(seed=5)
