@@ -3,8 +3,8 @@
 ``import crowdnav_env`` registers ``CrowdCircle-v0`` (the MP-RGL paper's benchmark),
 ``CrowdSquare-v0`` and the worlds with static obstacles ``CrowdCorridor-v0``, ``CrowdDoorway-v0``
 and ``CrowdObstacles-v0`` (docs/worlds.md); ``gym.make("crowdnav_env:CrowdCircle-v0")`` works
-without the import. Each id's ``vector_entry_point`` is :class:`crowdnav_env.batched.BatchedCrowdEnv`
-(``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``).
+without the import. The ids without static obstacles have :class:`crowdnav_env.batched.BatchedCrowdEnv`
+as their ``vector_entry_point`` (``gym.make_vec(id, num_envs)``, Gymnasium's default mode for them).
 """
 
 from __future__ import annotations
@@ -69,9 +69,12 @@ def register_envs() -> None:
 
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in gym.registry:
+            # the batched env steps crowds without static obstacles; the obstacle worlds' make_vec
+            # default stays Gymnasium's "sync"
+            batched = kwargs["scenario"] in ("circle_crossing", "square_crossing")
             gym.register(
                 id=env_id, entry_point="crowdnav_env.gym_env:CrowdNavEnv", kwargs=dict(kwargs),
-                vector_entry_point="crowdnav_env.batched:BatchedCrowdEnv",
+                vector_entry_point="crowdnav_env.batched:BatchedCrowdEnv" if batched else None,
             )
 
 

@@ -25,7 +25,7 @@ from .batched import BatchedCrowdEnv
 from .optional import require
 
 _vec_env = require("stable_baselines3.common.vec_env", "crowdnav_env.batched_sb3 (SB3's VecEnv of BatchedCrowdEnv)",
-                   "sb3")
+                   None)
 
 __all__ = ["SB3BatchedVecEnv"]
 

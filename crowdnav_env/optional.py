@@ -9,12 +9,12 @@ from types import ModuleType
 __all__ = ["require"]
 
 
-def require(module: str, needed_for: str, extra: str) -> ModuleType:
+def require(module: str, needed_for: str, extra: str | None) -> ModuleType:
     """``importlib.import_module(module)``, or ImportError: ``"<needed_for> needs <module>: pip
-    install 'crowdnav-rgl[<extra>]'"`` (with the original error)."""
+    install 'crowdnav-rgl[<extra>]'"`` (with the original error). ``extra=None``: a dependency of
+    the full package that ``crowdnav_env`` alone does not import (``pip install crowdnav-rgl``)."""
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        raise ImportError(
-            f"{needed_for} needs {module.split('.')[0]}: pip install 'crowdnav-rgl[{extra}]' ({exc})"
-        ) from None
+        target = "crowdnav-rgl" if extra is None else f"'crowdnav-rgl[{extra}]'"
+        raise ImportError(f"{needed_for} needs {module.split('.')[0]}: pip install {target} ({exc})") from None

@@ -115,8 +115,15 @@ def test_reset_seed_list_and_none_seed_each_sub_env_like_the_single_env():
         env.reset(seed=[1, 2])
 
 
+def test_make_vec_defaults_to_the_batched_env_only_in_worlds_without_obstacles():
+    assert isinstance(gym.make_vec("CrowdSquare-v0", num_envs=2).unwrapped, BatchedCrowdEnv)
+    envs = gym.make_vec("CrowdCorridor-v0", num_envs=2)
+    assert isinstance(envs, gym.vector.SyncVectorEnv)
+    envs.close()
+
+
 def test_make_vec_with_vector_entry_point_returns_the_batched_env_with_the_kwargs():
-    for env_id in crowdnav_env.ENV_IDS:
+    for env_id in ("CrowdCircle-v0", "CrowdSquare-v0"):
         assert gym.spec(env_id).vector_entry_point == "crowdnav_env.batched:BatchedCrowdEnv"
     envs = gym.make_vec("CrowdCircle-v0", num_envs=64, vectorization_mode="vector_entry_point", human_num=7,
                         action_type="continuous")
@@ -187,7 +194,7 @@ def test_bad_actions_raise_one_clear_error_naming_the_sub_env():
 
 def test_unbatchable_settings_raise_one_clear_error():
     with pytest.raises(ValueError, match="does not batch worlds with static obstacles .scenario='corridor'"):
-        gym.make_vec("CrowdCorridor-v0", num_envs=2, vectorization_mode="vector_entry_point")
+        BatchedCrowdEnv(2, scenario="corridor", circle_radius=5.0)
     with pytest.raises(ValueError, match="does not render"):
         BatchedCrowdEnv(2, render_mode="rgb_array")
     with pytest.raises(ValueError, match=r"autoreset_mode must be one of \['NextStep', 'SameStep'\]"):
