@@ -12,16 +12,31 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["inside_convex", "path_clearance", "point_segment_distance", "points_clearance"]
+from .geometry import array_namespace
+
+__all__ = ["inside_convex", "path_clearance", "paths_clearance", "point_segment_distance", "points_clearance",
+           "segment_offsets"]
+
+
+def segment_offsets(points, edges):
+    """The vector in m from each edge's closest point to each point: points (..., 2) and edges
+    (..., 4) (x1, y1, x2, y2) broadcast together -> (..., 2); its length is the point-to-segment
+    distance. NumPy arrays or PyTorch tensors (the agents' obstacle features); a zero-length edge
+    is its first endpoint."""
+    xp = array_namespace(points)
+    a, b = edges[..., 0:2], edges[..., 2:4]
+    ab = b - a
+    ap = points - a
+    if xp is np:
+        t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
+    else:  # float32 tensors: 1e-300 would round to 0 (and 0 / 0 to NaN) there
+        t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp(min=xp.finfo(ab.dtype).tiny)).clamp(0.0, 1.0)
+    return ap - t[..., None] * ab
 
 
 def point_segment_distance(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(B, M) distances in m from points (B, 2) to edges (M, 4)."""
-    a, b = edges[None, :, 0:2], edges[None, :, 2:4]
-    ab = b - a
-    ap = points[:, None, :] - a
-    t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
-    d = ap - t[..., None] * ab
+    d = segment_offsets(points[:, None, :], edges[None, :, :])
     return np.hypot(d[..., 0], d[..., 1])
 
 
@@ -35,18 +50,48 @@ def path_clearance(start: np.ndarray, end: np.ndarray, radius: float, edges: np.
     if edges.shape[0] == 0:
         return float("inf")
     p, q = np.asarray(start, np.float64), np.asarray(end, np.float64)
-    a, b = edges[:, 0:2], edges[:, 2:4]
-    ends = np.stack([p, q])
+    return float(_edge_clearance(p, q, edges).min()) - float(radius)
+
+
+def paths_clearance(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges: np.ndarray,
+                    edge_real: np.ndarray | None = None) -> np.ndarray:
+    """:func:`path_clearance` of many paths at once, in float64: discs of ``radius`` (...) m moving
+    from ``start`` to ``end`` (..., 2) against edges (..., M, 4) (x1, y1, x2, y2, m), all leading
+    axes broadcast together; ``edge_real`` (..., M) bool leaves out padding edges. Returns (...)
+    gaps in m, negative where the swept disc touches an edge, ``inf`` with no (real) edge. Each
+    path's number equals :func:`path_clearance` on its real edges bit for bit (the same
+    operations per edge, and a min)."""
+    p = np.asarray(start, np.float64)[..., None, :]
+    q = np.asarray(end, np.float64)[..., None, :]
+    edges = np.asarray(edges, np.float64)
+    d = _edge_clearance(p, q, edges)  # (..., M)
+    if edge_real is not None:
+        d = np.where(edge_real, d, np.inf)
+    lead = np.broadcast_shapes(p.shape[:-2], q.shape[:-2], np.shape(radius), edges.shape[:-2])
+    if d.shape[-1] == 0:
+        return np.full(lead, np.inf)
+    return np.broadcast_to(d.min(axis=-1) - np.asarray(radius, np.float64), lead)
+
+
+def _edge_clearance(p: np.ndarray, q: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Distance in m between the path segment p -> q ((..., 2), or (..., 1, 2) against several
+    edges) and each edge (..., M, 4), broadcast: (..., M); 0 where they cross."""
+    a, b = edges[..., 0:2], edges[..., 2:4]
+    path = np.concatenate(np.broadcast_arrays(p, q), axis=-1)  # the path as an "edge"
     d = np.minimum(
-        point_segment_distance(ends, edges).min(axis=0),
-        point_segment_distance(np.concatenate([a, b]), np.concatenate([p, q])[None]).reshape(2, -1).min(axis=0),
+        np.minimum(_distance(p, edges), _distance(q, edges)),
+        np.minimum(_distance(a, path), _distance(b, path)),
     )
     # proper crossings of the path with an edge: distance 0
-    d1, d2 = _cross(a, b, p[None]), _cross(a, b, q[None])
-    d3, d4 = _cross(p[None], q[None], a), _cross(p[None], q[None], b)
+    d1, d2 = _cross(a, b, p), _cross(a, b, q)
+    d3, d4 = _cross(p, q, a), _cross(p, q, b)
     crossing = (d1 * d2 < 0.0) & (d3 * d4 < 0.0)
-    d = np.where(crossing, 0.0, d)
-    return float(d.min()) - float(radius)
+    return np.where(crossing, 0.0, d)
+
+
+def _distance(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    d = segment_offsets(points, edges)
+    return np.hypot(d[..., 0], d[..., 1])
 
 
 def inside_convex(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from crowdnav_env.geometry import array_namespace
+from crowdnav_env.obstacle_geometry import segment_offsets
 
 __all__ = [
     "SELF_DIM",
@@ -25,6 +26,9 @@ __all__ = [
     "LOCAL_MAP_CELLS",
     "LOCAL_MAP_CHANNELS",
     "LOCAL_MAP_DIM",
+    "OBSTACLE_DIM",
+    "OBSTACLE_DISTANCE",
+    "obstacle_features",
     "robot_frame_features",
     "robot_frame",
     "humans_to_robot_frame",
@@ -42,6 +46,12 @@ JOINT_DIM = SELF_DIM + HUMAN_DIM
 LOCAL_MAP_CELLS = 4
 LOCAL_MAP_CHANNELS = 3
 LOCAL_MAP_DIM = LOCAL_MAP_CHANNELS * LOCAL_MAP_CELLS * LOCAL_MAP_CELLS  # 48
+#: Robot-centric per-edge features of an obstacle node: x1', y1', x2', y2' (both endpoints), cx', cy'
+#: (the edge's closest point to the robot), distance (robot centre to the edge), clearance (distance
+#: minus the robot's radius), all in m.
+OBSTACLE_DIM = 8
+#: Index of the centre-to-edge distance among the :data:`OBSTACLE_DIM` features (the sensing range reads it).
+OBSTACLE_DISTANCE = 6
 
 
 def robot_frame_features(
@@ -112,6 +122,34 @@ def humans_from_robot_frame(robot: torch.Tensor, humans: torch.Tensor) -> torch.
     x, y, vx, vy = humans[..., 0], humans[..., 1], humans[..., 2], humans[..., 3]
     return torch.stack([origin[:, None, 0] + x * c - y * s, origin[:, None, 1] + x * s + y * c,
                         vx * c - vy * s, vx * s + vy * c, humans[..., 4]], dim=-1)
+
+
+def obstacle_features(robot: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
+    """The :data:`OBSTACLE_DIM` features of obstacle edges seen from robot states, in the
+    robot-centric frame of :func:`robot_frame_features` (origin at the robot, x axis towards its goal).
+
+    robot (B, 9); edges (B, O, 4) x1, y1, x2, y2 (m, world frame) -> (B, O, 8): x1', y1', x2', y2',
+    cx', cy' (closest point, :func:`crowdnav_env.obstacle_geometry.segment_offsets`), distance,
+    clearance (distance - robot radius). Padding rows give features too (the graph masks them)."""
+    origin, c, s = robot_frame(robot)
+    c, s = c[:, None], s[:, None]
+    o = origin[:, None, :]
+    offset = segment_offsets(o, edges)  # closest point -> robot
+    dist = torch.sqrt(offset[..., 0] ** 2 + offset[..., 1] ** 2)
+
+    def rotate(x: torch.Tensor, y: torch.Tensor) -> list[torch.Tensor]:
+        return [x * c + y * s, y * c - x * s]
+
+    return torch.stack(
+        [
+            *rotate(edges[..., 0] - o[..., 0], edges[..., 1] - o[..., 1]),
+            *rotate(edges[..., 2] - o[..., 0], edges[..., 3] - o[..., 1]),
+            *rotate(-offset[..., 0], -offset[..., 1]),
+            dist,
+            dist - robot[:, None, 4],
+        ],
+        dim=-1,
+    )
 
 
 def robot_centric(robot: torch.Tensor, humans: torch.Tensor, unicycle: bool = False) -> torch.Tensor:

@@ -182,9 +182,9 @@ class LeanMotion:
 
 
 def lean_value(net: nn.Module) -> LeanMPRGLValue | None:
-    """The lean evaluator of a value network, or None when there is none for its type (the
-    planner then calls the module itself)."""
-    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
+    """The lean evaluator of a value network, or None when there is none for its type or it has
+    obstacle nodes (the planner then calls the module itself)."""
+    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2 and not net.obstacle_nodes:
         return LeanMPRGLValue(net)
     return None
 

@@ -327,9 +327,9 @@ class NumpyRGLLinearValue(NumpyKernel):
 
 
 def numpy_value(net: nn.Module) -> NumpyMPRGLValue | NumpyRGLLinearValue | None:
-    """The NumPy evaluator of a value network, or None when there is none for its type or its
-    parameters are not float32 on the CPU."""
-    if not isinstance(net, nn.Module) or not _check_cpu_float32(net):
+    """The NumPy evaluator of a value network, or None when there is none for its type, its
+    parameters are not float32 on the CPU or it has obstacle nodes (no kernel reads them)."""
+    if not isinstance(net, nn.Module) or not _check_cpu_float32(net) or getattr(net, "obstacle_nodes", False):
         return None
     if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
         return NumpyMPRGLValue(net)

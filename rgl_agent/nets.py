@@ -12,10 +12,16 @@ Every value network takes world-frame states (``crowdnav_env`` observation layou
 and returns values (M, K) plus, from :meth:`explain`, what a visualisation shows (the relation
 matrix A, SARL attention weights). Padded humans are excluded from every softmax, mean and sum,
 so they change nothing; zero real humans is valid.
+
+With ``obstacle_nodes`` (RGL-Linear's and MP-RGL's value networks) the static obstacle edges of
+worlds with obstacles are nodes of the value graph too: ``obstacles`` (M, O, 4) x1, y1, x2, y2
+(m, world frame) and ``obstacle_mask`` (M, O) (1.0 real edge, 0.0 padding) are two more, optional
+arguments; see :meth:`RelationalGraph.forward_obstacles` and docs/agents.md ("Obstacle nodes").
 """
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import torch
@@ -25,10 +31,13 @@ from .features import (
     HUMAN_DIM,
     JOINT_DIM,
     LOCAL_MAP_DIM,
+    OBSTACLE_DIM,
+    OBSTACLE_DISTANCE,
     SELF_DIM,
     humans_from_robot_frame,
     humans_to_robot_frame,
     local_map,
+    obstacle_features,
     robot_frame_features,
 )
 
@@ -44,7 +53,10 @@ __all__ = [
     "ROBOT_STATE_DIM",
     "HUMAN_STATE_DIM",
     "GRAPH_INITS",
+    "DEFAULT_OBSTACLE_RANGE",
+    "check_obstacle_options",
     "init_relational_graphs",
+    "obstacle_nodes_of",
 ]
 
 ROBOT_STATE_DIM = 9
@@ -53,6 +65,9 @@ HUMAN_STATE_DIM = 5
 #: sqrt(2 / (2 x_dim)) = 0.18 for x_dim 32; this package's default) or ``normal`` (standard normal,
 #: std 1, as RGL's code: ``Parameter(torch.randn(X_dim, X_dim))``).
 GRAPH_INITS = ("xavier", "normal")
+#: Sensing range of the obstacle nodes in m (robot centre to the nearest point of an edge): an edge
+#: farther than this from a robot state is masked out of that state's graph, as padding is.
+DEFAULT_OBSTACLE_RANGE = 3.0
 
 
 def mlp(input_dim: int, dims: Sequence[int], last_relu: bool = False) -> nn.Sequential:
@@ -87,6 +102,28 @@ def _node_mask(mask: torch.Tensor) -> torch.Tensor:
     return torch.cat([torch.ones_like(real[..., :1]), real], dim=-1)
 
 
+def _block_softmax(
+    logits_p: torch.Tensor, real_p: torch.Tensor, logits_o: torch.Tensor, real_o: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Row softmax over two column blocks (people, obstacles) restricted to their real entries
+    (bool masks, broadcastable), returned as the two blocks of the weights.
+
+    Written so that obstacle columns that are all masked (or absent, zero columns) leave the people
+    block bit for bit as without them: the row max takes max(m_p, lowest) = m_p, the denominator
+    adds an exact 0 (every people row has the always-real robot column, so m_p is finite and the
+    denominator >= 1)."""
+    low = torch.finfo(logits_p.dtype).min
+    zp = logits_p.masked_fill(~real_p, low)
+    zo = logits_o.masked_fill(~real_o, low)
+    top = zp.amax(dim=-1, keepdim=True)
+    if zo.shape[-1]:
+        top = torch.maximum(top, zo.amax(dim=-1, keepdim=True))
+    ep = torch.exp(zp - top) * real_p.to(zp.dtype)
+    eo = torch.exp(zo - top) * real_o.to(zo.dtype)
+    den = ep.sum(dim=-1, keepdim=True) + eo.sum(dim=-1, keepdim=True)
+    return ep / den, eo / den
+
+
 class RelationalGraph(nn.Module):
     """The relational graph model of MP-RGL (paper section III-B; docs/agents.md).
 
@@ -94,9 +131,12 @@ class RelationalGraph(nn.Module):
     A = row-softmax(X W_a X^T) (embedded Gaussian; padded humans' columns excluded), then
     ``num_layers`` GCN layers H(l+1) = relu(A H(l) W(l)) + H(l) with H(0) = X.
     f_r: robot_dim -> 64 -> x_dim, f_h: human_dim -> 64 -> x_dim (ReLU after each layer).
+    ``obstacle_dim``: also f_o: obstacle_dim -> 64 -> x_dim, the embedding of obstacle-edge nodes
+    (:meth:`forward_obstacles`); None (the paper's graph) has no f_o and the same parameters.
     """
 
-    def __init__(self, robot_dim: int, human_dim: int, x_dim: int = 32, hidden: int = 64, num_layers: int = 2) -> None:
+    def __init__(self, robot_dim: int, human_dim: int, x_dim: int = 32, hidden: int = 64, num_layers: int = 2,
+                 obstacle_dim: int | None = None) -> None:
         super().__init__()
         self.robot_dim, self.human_dim, self.x_dim, self.num_layers = robot_dim, human_dim, x_dim, num_layers
         self.f_r = mlp(robot_dim, [hidden, x_dim], last_relu=True)
@@ -104,6 +144,49 @@ class RelationalGraph(nn.Module):
         self.w_a = nn.Parameter(torch.empty(x_dim, x_dim))
         self.w = nn.ParameterList([nn.Parameter(torch.empty(x_dim, x_dim)) for _ in range(num_layers)])
         self.init_relation_weights("xavier")
+        # drawn last, so that the graph's other parameters are those of the graph without obstacle nodes
+        self.obstacle_dim = obstacle_dim
+        if obstacle_dim is not None:
+            self.f_o = mlp(obstacle_dim, [hidden, x_dim], last_relu=True)
+
+    def forward_obstacles(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, obstacles: torch.Tensor,
+        obstacle_real: torch.Tensor, robot_row_only: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The graph with obstacle nodes: X = [f_r(robot); f_h(humans); f_o(obstacles)].
+
+        robot (*L, robot_dim); humans (*Lh, N, human_dim), mask (*Lh, N) as in :meth:`forward`;
+        obstacles (*L, O, obstacle_dim) edge features and obstacle_real (*L, O) bool (False: padding
+        or beyond the sensing range), O >= 0. The obstacle nodes join A and every layer's message
+        passing like humans. Returns H of the robot and human nodes (*L, N + 1, x_dim) (the robot
+        row (*L, 1, x_dim) when ``robot_row_only``) and A (*L, N + 1 + O, N + 1 + O).
+
+        The robot and human rows and the obstacle rows are separate products, and the obstacle
+        columns enter as added blocks (:func:`_block_softmax`, A_po H_o W): masked obstacles add
+        exact zeros, so with every obstacle masked (far away) the result equals O = 0 bit for bit."""
+        lead = robot.shape[:-1]
+        xh = self.f_h(humans)
+        xp = torch.cat([self.f_r(robot)[..., None, :], xh.expand(*lead, *xh.shape[-2:])], dim=-2)  # (*L, N+1, x)
+        xo = self.f_o(obstacles)  # (*L, O, x)
+        real_p = _node_mask(mask)[..., None, :]  # (*Lh, 1, N+1)
+        real_o = obstacle_real[..., None, :]  # (*L, 1, O)
+        qp, qo = xp @ self.w_a, xo @ self.w_a
+        xpt, xot = xp.transpose(-1, -2), xo.transpose(-1, -2)
+        a_pp, a_po = _block_softmax(qp @ xpt, real_p, qp @ xot, real_o)
+        a_op, a_oo = _block_softmax(qo @ xpt, real_p, qo @ xot, real_o)
+        hp, ho = xp, xo
+        for i, w in enumerate(self.w):
+            last = i == self.num_layers - 1
+            if robot_row_only and last:
+                hp = torch.relu(a_pp[..., :1, :] @ (hp @ w) + a_po[..., :1, :] @ (ho @ w)) + hp[..., :1, :]
+                continue
+            wp, wo = hp @ w, ho @ w
+            if not last:  # the obstacle rows of the last layer feed nothing
+                ho = torch.relu(a_op @ wp + a_oo @ wo) + ho
+            hp = torch.relu(a_pp @ wp + a_po @ wo) + hp
+        a = torch.cat([torch.cat([a_pp.expand(*lead, *a_pp.shape[-2:]), a_po], dim=-1),
+                       torch.cat([a_op.expand(*lead, *a_op.shape[-2:]), a_oo], dim=-1)], dim=-2)
+        return hp, a
 
     @torch.no_grad()
     def init_relation_weights(self, scheme: str, generator: torch.Generator | None = None) -> None:
@@ -192,22 +275,81 @@ def init_relational_graphs(module: nn.Module, scheme: str, generator: torch.Gene
     return len(graphs)
 
 
-class MPRGLValueNetwork(nn.Module):
-    """f_V of MP-RGL: relational graph on raw world-frame states, value head on the robot row
-    (32 -> 32 -> 100 -> 100 -> 1, RGL's code)."""
+def check_obstacle_options(obstacle_nodes: bool, obstacle_range: float) -> tuple[bool, float]:
+    """The validated (obstacle_nodes, obstacle_range in m) of a value network; ValueError otherwise."""
+    if not isinstance(obstacle_nodes, bool):
+        raise ValueError(f"obstacle_nodes must be True or False, got {obstacle_nodes!r}")
+    if (isinstance(obstacle_range, bool) or not isinstance(obstacle_range, (int, float))
+            or not (math.isfinite(obstacle_range) and obstacle_range > 0)):
+        raise ValueError(f"obstacle_range must be a finite number > 0 (m), got {obstacle_range!r}")
+    return obstacle_nodes, float(obstacle_range)
 
-    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1)) -> None:
-        super().__init__()
-        self.graph = RelationalGraph(ROBOT_STATE_DIM, HUMAN_STATE_DIM, x_dim)
+
+def obstacle_nodes_of(
+    robot: torch.Tensor, obstacles: torch.Tensor | None, obstacle_mask: torch.Tensor | None, obstacle_range: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The obstacle nodes of K robot states per node: robot (M, K, 9), obstacles (M, O, 4) edges
+    x1, y1, x2, y2 (m, world frame) and obstacle_mask (M, O), or both None (no obstacles: O = 0).
+
+    Returns the edge features (M, K, O, OBSTACLE_DIM) (:func:`~rgl_agent.features.obstacle_features`)
+    and which are real (M, K, O) bool: a real edge (mask > 0.5) within ``obstacle_range`` m of the
+    robot state (centre to the edge's nearest point)."""
+    m, k, _ = robot.shape
+    if (obstacles is None) != (obstacle_mask is None):
+        raise ValueError("obstacles and obstacle_mask must be given together")
+    if obstacles is None:
+        return robot.new_zeros((m, k, 0, OBSTACLE_DIM)), torch.zeros((m, k, 0), dtype=torch.bool, device=robot.device)
+    o = obstacles.shape[1]
+    edges = obstacles[:, None].expand(m, k, o, obstacles.shape[-1]).reshape(m * k, o, -1)
+    feats = obstacle_features(robot.reshape(m * k, -1), edges).view(m, k, o, OBSTACLE_DIM)
+    real = (obstacle_mask > 0.5)[:, None, :] & (feats[..., OBSTACLE_DISTANCE] <= obstacle_range)
+    return feats, real
+
+
+class _ObstacleOptions:
+    """The obstacle-node settings shared by the value networks that can have them."""
+
+    obstacle_nodes: bool = False
+    obstacle_range: float = DEFAULT_OBSTACLE_RANGE
+
+    def _set_obstacle_options(self, obstacle_nodes: bool, obstacle_range: float) -> int | None:
+        """Store the validated options; returns the graph's ``obstacle_dim`` (None without nodes)."""
+        self.obstacle_nodes, self.obstacle_range = check_obstacle_options(obstacle_nodes, obstacle_range)
+        return OBSTACLE_DIM if self.obstacle_nodes else None
+
+
+class MPRGLValueNetwork(_ObstacleOptions, nn.Module):
+    """f_V of MP-RGL: relational graph on raw world-frame states, value head on the robot row
+    (32 -> 32 -> 100 -> 100 -> 1, RGL's code). ``obstacle_nodes``: obstacle edges within
+    ``obstacle_range`` m are nodes of the graph too (robot-centric edge features, f_o)."""
+
+    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1), obstacle_nodes: bool = False,
+                 obstacle_range: float = DEFAULT_OBSTACLE_RANGE) -> None:
+        nn.Module.__init__(self)
+        obstacle_dim = self._set_obstacle_options(obstacle_nodes, obstacle_range)
+        self.graph = RelationalGraph(ROBOT_STATE_DIM, HUMAN_STATE_DIM, x_dim, obstacle_dim=obstacle_dim)
         self.head = mlp(x_dim, value_dims)
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K)."""
-        return self.head(self.graph.robot_row_shared(robot, humans, mask))[..., 0]
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K); obstacles (M, O, 4),
+        obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
+        if not self.obstacle_nodes:
+            return self.head(self.graph.robot_row_shared(robot, humans, mask))[..., 0]
+        feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
+        h, _ = self.graph.forward_obstacles(robot, humans[:, None], mask[:, None], feats, real, robot_row_only=True)
+        return self.head(h[..., 0, :])[..., 0]
 
-    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        """robot (B, 9), humans (B, N, 5), mask (B, N) -> {"value": (B,), "relation": (B, N+1, N+1)}."""
-        h, a = self.graph(robot, humans, mask, robot_row_only=True)
+    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None
+                ) -> dict[str, torch.Tensor]:
+        """robot (B, 9), humans (B, N, 5), mask (B, N) -> {"value": (B,), "relation": (B, N+1, N+1)};
+        with obstacle nodes the relation is (B, N+1+O, N+1+O), the obstacle nodes last."""
+        if self.obstacle_nodes:
+            feats, real = obstacle_nodes_of(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
+            h, a = self.graph.forward_obstacles(robot, humans, mask, feats[:, 0], real[:, 0], robot_row_only=True)
+        else:
+            h, a = self.graph(robot, humans, mask, robot_row_only=True)
         return {"value": self.head(h[..., 0, :])[..., 0], "relation": a}
 
 
@@ -288,15 +430,18 @@ class RobotCentricMotionNetwork(nn.Module):
         return self.forward_frame(robot, humans, mask)[0], humans_to_robot_frame(robot, next_humans)
 
 
-class RGLLinearValueNetwork(nn.Module):
+class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
     """RGL-Linear's value network: the relational graph on robot-centric features (robot node
     6 self features, human nodes 7 features each, :func:`~rgl_agent.features.robot_frame_features`)
-    and the value head 32 -> 32 -> 100 -> 100 -> 1 on the robot row."""
+    and the value head 32 -> 32 -> 100 -> 100 -> 1 on the robot row. ``obstacle_nodes``: as
+    :class:`MPRGLValueNetwork`."""
 
-    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1), unicycle: bool = False) -> None:
-        super().__init__()
+    def __init__(self, x_dim: int = 32, value_dims: Sequence[int] = (32, 100, 100, 1), unicycle: bool = False,
+                 obstacle_nodes: bool = False, obstacle_range: float = DEFAULT_OBSTACLE_RANGE) -> None:
+        nn.Module.__init__(self)
         self.unicycle = unicycle
-        self.graph = RelationalGraph(SELF_DIM, HUMAN_DIM, x_dim)
+        obstacle_dim = self._set_obstacle_options(obstacle_nodes, obstacle_range)
+        self.graph = RelationalGraph(SELF_DIM, HUMAN_DIM, x_dim, obstacle_dim=obstacle_dim)
         self.head = mlp(x_dim, value_dims)
 
     def _features(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -307,16 +452,30 @@ class RGLLinearValueNetwork(nn.Module):
         self_f, human_f = robot_frame_features(r, hs, self.unicycle)
         return self_f.view(m, k, SELF_DIM), human_f.view(m, k, n, HUMAN_DIM)
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K)."""
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K); obstacles (M, O, 4),
+        obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
         self_f, human_f = self._features(robot, humans)
-        h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
+        if not self.obstacle_nodes:
+            h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
+        else:
+            feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
+            h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
-    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        """robot (B, 9) ... -> {"value": (B,), "relation": (B, N+1, N+1)}."""
+    def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None
+                ) -> dict[str, torch.Tensor]:
+        """robot (B, 9) ... -> {"value": (B,), "relation": (B, N+1, N+1)} (with obstacle nodes
+        (B, N+1+O, N+1+O), the obstacle nodes last)."""
         self_f, human_f = self._features(robot[:, None], humans)
-        h, a = self.graph(self_f[:, 0], human_f[:, 0], mask, robot_row_only=True)
+        if self.obstacle_nodes:
+            feats, real = obstacle_nodes_of(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
+            h, a = self.graph.forward_obstacles(self_f[:, 0], human_f[:, 0], mask, feats[:, 0], real[:, 0],
+                                                robot_row_only=True)
+        else:
+            h, a = self.graph(self_f[:, 0], human_f[:, 0], mask, robot_row_only=True)
         return {"value": self.head(h[..., 0, :])[..., 0], "relation": a}
 
 

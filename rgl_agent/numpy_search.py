@@ -10,7 +10,9 @@ arithmetic:
   (f_P from each child's robot state) are one kernel call over (parent, w children) that embeds
   those humans once;
 - the rewards' closest-approach geometry is laid out (M, N, K) so that the min over the humans
-  runs over a leading axis.
+  runs over a leading axis;
+- in worlds with obstacles, the observation's real edges are shared by every node of its tree
+  (the obstacle gaps of :mod:`rgl_agent.obstacle_reward`, as in the planner's other paths).
 
 It makes the same network calls as the planner's other paths (one motion call and the chunked
 value calls per level), so ``forward_calls`` is the same number.
@@ -27,6 +29,7 @@ from crowdnav_env.reward import RewardFunction
 
 from .lean_numpy import NumpyKernel, NumpyMotion
 from .models import RobotKinematics
+from .obstacle_reward import obstacle_gaps, reward_distance
 
 __all__ = ["NumpyExpansion", "NumpySearch"]
 
@@ -64,6 +67,7 @@ class NumpySearch:
         self.chunk_graphs = int(chunk_graphs)
         self.calls = 0
         self._table: tuple | None = None  # (v_pref, velocities, their displacements, velocities component first)
+        self._edges: np.ndarray | None = None  # (1, O_real, 4): the real obstacle edges of the observation planned
 
     # ------------------------------------------------------------------ one step
     def _values(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
@@ -134,6 +138,9 @@ class NumpySearch:
             min_dist = d.min(axis=1)
         else:
             min_dist = np.full(next_robot.shape[:2], np.inf, dtype=np.float32)
+        if self._edges is not None:
+            gaps = obstacle_gaps(robot[:, 0:2], next_robot[..., 0:2], robot[:, 4], self._edges, None)
+            min_dist = reward_distance(min_dist, gaps)
         gap = next_robot[..., 0:2] - robot[:, None, 5:7]  # the end position p + v dt minus the goal
         reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
         reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
@@ -189,14 +196,19 @@ class NumpySearch:
         parameter views if their storage moved); call before :meth:`plan`."""
         return self.value.refresh() & (self.motion is None or self.motion.refresh())
 
-    def plan(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, d: int, w: int):
-        """Search one observation: robot (9,), humans (N, 5), mask (N,) float32.
+    def plan(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, d: int, w: int,
+             obstacles: np.ndarray | None = None, obstacle_mask: np.ndarray | None = None):
+        """Search one observation: robot (9,), humans (N, 5), mask (N,) float32; in worlds with
+        obstacles its edges obstacles (O, 4) and obstacle_mask (O,) (padding rows are dropped).
 
         Returns (action, action_values (K,), planned_values (K,), plan_actions (d,),
         predicted_humans (d, N, 5), forward calls): the fields of
         :class:`~rgl_agent.planner.PlanResult` without the batch axis. Padded slots of
         ``predicted_humans`` keep their observed rows, as f_P returns them."""
         self.calls = 0
+        if (obstacles is None) != (obstacle_mask is None):
+            raise ValueError("obstacles and obstacle_mask must be given together")
+        self._edges = None if obstacles is None else np.asarray(obstacles)[np.asarray(obstacle_mask) > 0.5][None]
         real = mask > 0.5
         all_real = bool(real.all())
         h = (humans if all_real else humans[real])[None]  # (1, N_real, 5)

@@ -16,6 +16,12 @@ continuous-time closest approach (:func:`crowdnav_env.geometry.min_boundary_dist
 moving with the candidate velocity and every real human moving from its current position with
 its *predicted* velocity (the simulator's convention: humans move with their new velocity during
 the step); the goal is reached when |p + v dt - g| < r_robot.
+
+In worlds with static obstacles, :meth:`Planner.plan` takes the observation's ``obstacles`` (B, O, 4)
+and ``obstacle_mask`` (B, O) too; every node of the search inherits its observation's edges. R_hat
+then follows the env's rule (:mod:`rgl_agent.obstacle_reward`): a candidate step whose swept robot
+disc touches an obstacle edge is a collision; discomfort reads the humans only. A value network with
+obstacle nodes (``obstacle_nodes``) also reads the edges; other value networks ignore them.
 """
 
 from __future__ import annotations
@@ -34,8 +40,13 @@ from .lean import lean_motion, lean_value, node_padding
 from .lean_numpy import numpy_motion, numpy_value
 from .models import LearnedModel, LinearModel, TransitionModel
 from .numpy_search import NumpySearch
+from .obstacle_reward import obstacle_gaps, reward_distance
 
-__all__ = ["MAX_TREE_STATES", "Expansion", "PlanResult", "Planner"]
+__all__ = ["MAX_TREE_STATES", "Expansion", "NodeObstacles", "PlanResult", "Planner"]
+
+#: The static obstacle edges of M search nodes: (edges (M, O, 4) x1, y1, x2, y2 in m, mask (M, O)),
+#: or None in a world without obstacles.
+NodeObstacles = tuple[torch.Tensor, torch.Tensor] | None
 
 
 #: Largest search tree accepted: successor states evaluated per observation and decision,
@@ -181,11 +192,13 @@ class Planner:
         mask: torch.Tensor,
         next_humans: torch.Tensor,
         vel: torch.Tensor,
+        obstacles: NodeObstacles = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """R_hat and predicted terminal flags, both (M, K).
 
         robot (M, 9), humans (M, N, 5) at the node, mask (M, N), next_humans (M, N, 5) predicted,
-        vel (M, K, 2) the robot's velocity for each candidate action."""
+        vel (M, K, 2) the robot's velocity for each candidate action; obstacles: the nodes' edges
+        (:data:`NodeObstacles`)."""
         dt = self.time_step
         d = min_boundary_distance(
             robot[:, None, None, 0:2], vel[:, :, None, :], robot[:, None, None, 4],
@@ -195,17 +208,31 @@ class Planner:
         d = d.masked_fill(~(mask > 0.5)[:, None, :], math.inf)
         min_dist = d.min(dim=-1).values if d.shape[-1] else torch.full(vel.shape[:2], math.inf)
         end = robot[:, None, 0:2] + vel * dt
+        if obstacles is not None:
+            gaps = self._obstacle_gaps(robot, end, obstacles)
+            min_dist = torch.from_numpy(reward_distance(min_dist.cpu().numpy(), gaps)).to(min_dist.device)
         gap = end - robot[:, None, 5:7]
         reached = torch.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
         return self.reward_fn(min_dist, reached), (min_dist < 0.0) | reached
 
-    def expand(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
-        """One-step look-ahead of M nodes: robot (M, 9), humans (M, N, 5), mask (M, N), through
-        the modules' own ``forward`` (the reference path; autograd follows the caller's mode)."""
+    @staticmethod
+    def _obstacle_gaps(robot: torch.Tensor, end: torch.Tensor, obstacles: tuple[torch.Tensor, torch.Tensor]
+                       ) -> np.ndarray:
+        """The swept-disc obstacle gaps (M, K) (float64 NumPy, m) of the steps robot (M, 9) -> end
+        (M, K, 2) against the nodes' edges (:func:`~rgl_agent.obstacle_reward.obstacle_gaps`)."""
+        edges, edge_mask = (t.detach().cpu().numpy() for t in obstacles)
+        r = robot.detach().cpu().numpy()
+        return obstacle_gaps(r[:, 0:2], end.detach().cpu().numpy(), r[:, 4], edges, edge_mask > 0.5)
+
+    def expand(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+               obstacles: NodeObstacles = None) -> Expansion:
+        """One-step look-ahead of M nodes: robot (M, 9), humans (M, N, 5), mask (M, N), obstacles
+        (:data:`NodeObstacles`), through the modules' own ``forward`` (the reference path; autograd
+        follows the caller's mode)."""
         next_humans = self.model.predict_humans(robot, humans, mask)
         next_robot, vel = self.model.step_robot(robot, self.actions)
-        reward, done = self.rewards(robot, humans, mask, next_humans, vel)
-        values = self._values(next_robot, next_humans, mask)
+        reward, done = self.rewards(robot, humans, mask, next_humans, vel, obstacles)
+        values = self._values(next_robot, next_humans, mask, obstacles=obstacles)
         self._calls += self.model.network_calls
         score = reward + self.gamma_step * self._bootstrap(values, done)
         return Expansion(reward, done, values, score, next_robot, next_humans)
@@ -235,27 +262,31 @@ class Planner:
         return self._numpy
 
     def _plan_numpy(self, search: NumpySearch, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
-                    d: int, w: int):
-        """One observation, robot (9,), humans (N, 5), mask (N,) float32 arrays, through
+                    d: int, w: int, obstacles: np.ndarray | None = None, obstacle_mask: np.ndarray | None = None):
+        """One observation, robot (9,), humans (N, 5), mask (N,) float32 arrays (obstacles (O, 4),
+        obstacle_mask (O,) in worlds with obstacles), through
         :class:`~rgl_agent.numpy_search.NumpySearch` (see :meth:`NumpySearch.plan`)."""
         search.mask_terminal = self.mask_terminal
-        out = search.plan(robot, humans, mask, d, w)
+        out = search.plan(robot, humans, mask, d, w, obstacles, obstacle_mask)
         self._calls = out[-1]
         return out
 
-    def plan_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> int | None:
+    def plan_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, obstacles: np.ndarray | None = None,
+                 obstacle_mask: np.ndarray | None = None) -> int | None:
         """The action index for one observation, robot (9,), humans (N, 5), mask (N,) float32
-        NumPy arrays, with the planner's depth and width, through the NumPy search; None where it
-        does not apply (reference planner, no NumPy kernels for these networks), so that the
-        caller goes through :meth:`plan`. The policies' ``predict`` uses it to skip the tensors."""
+        NumPy arrays (and its obstacles (O, 4), obstacle_mask (O,) where the world has them), with
+        the planner's depth and width, through the NumPy search; None where it does not apply
+        (reference planner, no NumPy kernels for these networks), so that the caller goes through
+        :meth:`plan`. The policies' ``predict`` uses it to skip the tensors."""
         if self.reference:
             return None
         search = self._numpy_search()
         if search is None or not search.ready():
             return None
-        return self._plan_numpy(search, robot, humans, mask, self.depth, self.width)[0]
+        return self._plan_numpy(search, robot, humans, mask, self.depth, self.width, obstacles, obstacle_mask)[0]
 
-    def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Expansion:
+    def _expand_lean(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                     obstacles: NodeObstacles = None) -> Expansion:
         """:meth:`expand` through the lean kernels; call under ``torch.inference_mode()``."""
         value, motion = self._lean_evaluators()
         pad = node_padding(mask) if value is not None or motion is not None else None
@@ -265,19 +296,20 @@ class Planner:
             next_humans = self.model.predict_humans(robot, humans, mask)
         next_robot, vel = self.model.step_robot(robot, self.actions)
         if robot.device.type == "cpu" and vel.shape[0] * vel.shape[1] * humans.shape[1] <= NUMPY_REWARD_MAX:
-            reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None)
+            reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None, obstacles)
         else:
-            reward, done = self.rewards(robot, humans, mask, next_humans, vel)
+            reward, done = self.rewards(robot, humans, mask, next_humans, vel, obstacles)
         if value is not None:
             values = self._values(next_robot, next_humans, pad, value)
         else:
-            values = self._values(next_robot, next_humans, mask)
+            values = self._values(next_robot, next_humans, mask, obstacles=obstacles)
         self._calls += self.model.network_calls
         score = reward + self.gamma_step * self._bootstrap(values, done)
         return Expansion(reward, done, values, score, next_robot, next_humans)
 
     def _rewards_numpy(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor,
-                       vel: torch.Tensor, all_real: bool) -> tuple[torch.Tensor, torch.Tensor]:
+                       vel: torch.Tensor, all_real: bool, obstacles: NodeObstacles = None
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`rewards` on the tensors' NumPy views (CPU only): the same geometry and reward
         function, with NumPy's lower per-op cost on these (M, K, N) arrays. float32 throughout
         (Python scalars do not widen NumPy arrays); the reward is exactly a float32 number (one
@@ -292,61 +324,73 @@ class Planner:
         if not all_real:
             d = np.where((mask.numpy() > 0.5)[:, None, :], d, np.float32(np.inf))
         min_dist = d.min(axis=-1) if d.shape[-1] else np.full(v.shape[:2], np.inf, dtype=np.float32)
-        gap = r[:, None, 0:2] + v * dt - r[:, None, 5:7]
+        end = r[:, None, 0:2] + v * dt
+        if obstacles is not None:
+            min_dist = reward_distance(min_dist, self._obstacle_gaps(robot, torch.from_numpy(end), obstacles))
+        gap = end - r[:, None, 5:7]
         reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < r[:, None, 4]
         reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
         return torch.from_numpy(reward), torch.from_numpy((min_dist < 0.0) | reached)
 
     def _values(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor | None,
-                net=None) -> torch.Tensor:
+                net=None, obstacles: NodeObstacles = None) -> torch.Tensor:
         """V of successors robot (M, K, 9), humans (M, N, 5) -> (M, K), chunked by node. ``mask``
         (M, N) goes to ``net`` (default: the value module); a lean evaluator takes the node
-        padding of :func:`~rgl_agent.lean.node_padding` (M, 1, N + 1) or None instead."""
+        padding of :func:`~rgl_agent.lean.node_padding` (M, 1, N + 1) or None instead.
+        ``obstacles`` (:data:`NodeObstacles`) go to a value module with obstacle nodes only."""
         net = self.value_net if net is None else net
+        if not getattr(net, "obstacle_nodes", False):
+            obstacles = None
         m, k = robot.shape[:2]
         step = max(1, self.chunk_graphs // max(k, 1))
         if m <= step:
             self._calls += 1
-            return net(robot, humans, mask)
+            return net(robot, humans, mask) if obstacles is None else net(robot, humans, mask, *obstacles)
         parts = []
         for i in range(0, m, step):
             self._calls += 1
             part_mask = None if mask is None else mask[i : i + step]
-            parts.append(net(robot[i : i + step], humans[i : i + step], part_mask))
+            part = (robot[i : i + step], humans[i : i + step], part_mask)
+            if obstacles is not None:
+                part += tuple(t[i : i + step] for t in obstacles)
+            parts.append(net(*part))
         return torch.cat(parts, dim=0)
 
     def _bootstrap(self, values: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
         return values.masked_fill(done, 0.0) if self.mask_terminal else values
 
     # ------------------------------------------------------------------ search
-    def _select(self, e: Expansion, mask: torch.Tensor, top: torch.Tensor):
-        """The successors of the top actions (M, w) as M * w nodes."""
+    def _select(self, e: Expansion, mask: torch.Tensor, top: torch.Tensor, obstacles: NodeObstacles = None):
+        """The successors of the top actions (M, w) as M * w nodes (each inherits its parent's
+        obstacles)."""
         m, w = top.shape
         n = e.next_humans.shape[1]
         robot = e.next_robot.gather(1, top[..., None].expand(m, w, e.next_robot.shape[-1])).reshape(m * w, -1)
         humans = e.next_humans[:, None].expand(m, w, n, e.next_humans.shape[-1]).reshape(m * w, n, -1)
         sel_mask = mask[:, None].expand(m, w, n).reshape(m * w, n)
-        return robot, humans, sel_mask, e.values.gather(1, top).reshape(-1)
+        if obstacles is not None:
+            obstacles = tuple(t.repeat_interleave(w, dim=0) for t in obstacles)
+        return robot, humans, sel_mask, e.values.gather(1, top).reshape(-1), obstacles
 
     def _value_d(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, v1: torch.Tensor, d: int, width: int,
-        expand=None,
+        expand=None, obstacles: NodeObstacles = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """V^d of M nodes given their V^1 (M,). Returns (V^d (M,), the predicted humans (M, d-1,
         N, 5) and actions (M, d-1) along each node's best continuation). ``expand``: the
-        one-step look-ahead to use (default :meth:`expand`)."""
+        one-step look-ahead to use (default :meth:`expand`); obstacles: the nodes' edges."""
         expand = self.expand if expand is None else expand
         m, n = humans.shape[:2]
         if d == 1:
             return v1, humans.new_zeros((m, 0, n, humans.shape[-1])), torch.zeros((m, 0), dtype=torch.long)
-        e = expand(robot, humans, mask)
+        e = expand(robot, humans, mask, obstacles)
         if d == 2:  # the max over the top-w one-step scores is the max over all of them
             best, idx = e.score.max(dim=1)
             path_h, path_a = e.next_humans[:, None], idx[:, None]
         else:
             _, top = e.score.topk(width, dim=1)  # (M, w)
-            c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
-            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d - 1, width, expand)
+            c_robot, c_humans, c_mask, c_v1, c_obs = self._select(e, mask, top, obstacles)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d - 1, width, expand, c_obs)
             vd = vd.view(m, width)
             q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
             best, j = q.max(dim=1)
@@ -364,8 +408,11 @@ class Planner:
         depth: int | None = None,
         width: int | None = None,
         reference: bool | None = None,
+        obstacles: torch.Tensor | None = None,
+        obstacle_mask: torch.Tensor | None = None,
     ) -> PlanResult:
-        """Choose an action for each of B states: robot (B, 9), humans (B, N, 5), mask (B, N).
+        """Choose an action for each of B states: robot (B, 9), humans (B, N, 5), mask (B, N);
+        in worlds with obstacles also their edges, obstacles (B, O, 4) and obstacle_mask (B, O).
 
         ``depth`` / ``width`` / ``reference`` override the planner's settings for this call.
         The lean path (``reference`` False) runs under ``torch.inference_mode``: its tensors
@@ -374,34 +421,40 @@ class Planner:
         reference = self.reference if reference is None else reference
         if not isinstance(reference, bool):
             raise TypeError(f"reference must be True or False, got {reference!r}")
+        if (obstacles is None) != (obstacle_mask is None):
+            raise ValueError("obstacles and obstacle_mask must be given together")
+        node_obstacles = None if obstacles is None else (obstacles.float(), obstacle_mask.float())
         if reference:
-            return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand)
+            return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand, node_obstacles)
         if robot.shape[0] == 1 and robot.device.type == "cpu":
             search = self._numpy_search()
             if search is not None and search.ready():
-                arrays = (t.detach().float()[0].numpy() for t in (robot, humans, mask))
-                action, score, planned, path_a, path_h, calls = self._plan_numpy(search, *arrays, d, w)
+                arrays = [t.detach().float()[0].numpy() for t in (robot, humans, mask)]
+                if node_obstacles is not None:
+                    arrays += [t.detach()[0].numpy() for t in node_obstacles]
+                action, score, planned, path_a, path_h, calls = self._plan_numpy(search, *arrays[:3], d, w,
+                                                                                 *arrays[3:])
                 return PlanResult(
                     torch.tensor([action]), torch.from_numpy(score[None].copy()),
                     torch.from_numpy(planned[None].copy()), torch.from_numpy(np.asarray(path_a, dtype=np.int64)[None]),
                     torch.from_numpy(path_h[None].copy()), calls,
                 )
         with torch.inference_mode():
-            return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean)
+            return self._search(robot.float(), humans.float(), mask.float(), d, w, self._expand_lean, node_obstacles)
 
     def _search(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, d: int, w: int,
-                expand) -> PlanResult:
+                expand, obstacles: NodeObstacles = None) -> PlanResult:
         self._calls = 0
         b = robot.shape[0]
-        e = expand(robot, humans, mask)
+        e = expand(robot, humans, mask, obstacles)
         if d == 1:
             action = e.score.argmax(dim=1)
             planned = e.score
             path_h, path_a = e.next_humans[:, None], action[:, None]
         else:
             _, top = e.score.topk(w, dim=1)  # (B, w)
-            c_robot, c_humans, c_mask, c_v1 = self._select(e, mask, top)
-            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d, w, expand)
+            c_robot, c_humans, c_mask, c_v1, c_obs = self._select(e, mask, top, obstacles)
+            vd, ph, pa = self._value_d(c_robot, c_humans, c_mask, c_v1, d, w, expand, c_obs)
             vd = vd.view(b, w)
             q = e.reward.gather(1, top) + self.gamma_step * self._bootstrap(vd, e.done.gather(1, top))
             j = q.argmax(dim=1)

@@ -38,7 +38,15 @@ from crowdnav_env.reward import RewardFunction
 from crowdnav_env.state import HUMAN_STATE_FIELDS, ROBOT_STATE_FIELDS
 
 from .models import LearnedModel, LinearModel, TransitionModel
-from .nets import MotionNetwork, MPRGLValueNetwork, RGLLinearValueNetwork, RobotCentricMotionNetwork, SARLValueNetwork
+from .nets import (
+    DEFAULT_OBSTACLE_RANGE,
+    MotionNetwork,
+    MPRGLValueNetwork,
+    RGLLinearValueNetwork,
+    RobotCentricMotionNetwork,
+    SARLValueNetwork,
+    check_obstacle_options,
+)
 from .planner import Planner, PlanResult
 
 __all__ = [
@@ -141,6 +149,15 @@ class CrowdNavPolicy(BasePolicy):
             robot, humans, mask = robot[None], humans[None], mask[None]
         return robot, humans, mask
 
+    @staticmethod
+    def obstacle_tensors(observation: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The static obstacle edges of one observation or a batch: (obstacles (B, O, 4), obstacle_mask
+        (B, O)), or None where the observation has none (a world without obstacles)."""
+        if "obstacles" not in observation:
+            return None
+        edges, mask = _as_tensor(observation["obstacles"]), _as_tensor(observation["obstacle_mask"])
+        return (edges[None], mask[None]) if edges.ndim == 2 else (edges, mask)
+
     def settings(self) -> dict[str, Any]:
         """Constructor keywords (besides spaces and config) that rebuild this policy."""
         return {"seed": self.seed}
@@ -171,7 +188,8 @@ class CrowdNavPolicy(BasePolicy):
                 raise ValueError(f"observation[{k!r}] has shape {a.shape}; expected {shape} or (n_envs, *{shape})")
         if self.training:
             self.set_training_mode(False)
-        fast = None if vectorized else self._predict_one(arrays["robot"], arrays["humans"], arrays["mask"])
+        fast = None if vectorized else self._predict_one(arrays["robot"], arrays["humans"], arrays["mask"],
+                                                         arrays.get("obstacles"), arrays.get("obstacle_mask"))
         if fast is not None:
             if isinstance(self.action_space, spaces.Box):
                 fast = np.clip(fast, self.action_space.low, self.action_space.high)
@@ -185,10 +203,12 @@ class CrowdNavPolicy(BasePolicy):
             actions = actions.squeeze(axis=0)
         return actions, state
 
-    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, obstacles: np.ndarray | None = None,
+                     obstacle_mask: np.ndarray | None = None) -> np.ndarray | None:
         """The env action for one observation (float32 arrays robot (9,), humans (N, 5), mask
-        (N,)) computed without torch tensors, or None (the default) to go through
-        :meth:`_predict`. Must equal what :meth:`_predict` returns for the batch of one."""
+        (N,), and obstacles (O, 4), obstacle_mask (O,) in worlds with obstacles) computed without
+        torch tensors, or None (the default) to go through :meth:`_predict`. Must equal what
+        :meth:`_predict` returns for the batch of one."""
         return None
 
     def _to_env_actions(self, index: torch.Tensor) -> torch.Tensor:
@@ -211,6 +231,9 @@ class CrowdNavPolicy(BasePolicy):
             "observation_layout": {
                 **OBSERVATION_LAYOUT,
                 "slots": int(self.observation_space["humans"].shape[0]),
+                # worlds with obstacles only: the rows of the obstacles key (a loaded policy reads them)
+                **({"obstacle_slots": int(self.observation_space["obstacles"].shape[0])}
+                   if "obstacles" in self.observation_space.spaces else {}),
             },
             "action_space": _action_space_to_json(self.action_space),
         }
@@ -381,12 +404,18 @@ class PlanningPolicy(CrowdNavPolicy):
 
     depth, width: planning depth and clipping width (None = all actions); change them later
     with :meth:`set_planning` or per call of :meth:`plan`. mask_terminal: see :class:`Planner`.
+    obstacle_nodes (RGL-Linear, MP-RGL): the value network's graph has obstacle-edge nodes within
+    ``obstacle_range`` m (see :class:`~rgl_agent.nets.MPRGLValueNetwork`; docs/agents.md,
+    "Obstacle nodes"); off by default, the paper's networks. In worlds with obstacles the planner's
+    reward model counts obstacle contacts as collisions whatever this setting.
     Hooks for training: :meth:`value_of_actions` (batched one-step scores of all 81 actions),
     :meth:`plan` (the full search), :meth:`act` (epsilon-greedy with the policy's own RNG).
     """
 
     default_depth: ClassVar[int] = 1
     default_width: ClassVar[int | None] = None
+    #: whether the value network can have obstacle nodes (the relational-graph ones)
+    supports_obstacle_nodes: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -397,8 +426,14 @@ class PlanningPolicy(CrowdNavPolicy):
         depth: int | None = None,
         width: int | None = -1,
         mask_terminal: bool = False,
+        obstacle_nodes: bool = False,
+        obstacle_range: float = DEFAULT_OBSTACLE_RANGE,
     ) -> None:
         super().__init__(observation_space, action_space, config, seed)
+        self.obstacle_nodes, self.obstacle_range = check_obstacle_options(obstacle_nodes, obstacle_range)
+        if self.obstacle_nodes and not self.supports_obstacle_nodes:
+            raise ValueError(f"{self.method} has no obstacle nodes (obstacle_nodes=True applies to rgl-linear and "
+                             f"the mp-rgl methods)")
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(self.np_random.integers(2**62)))
             self.value_net = self._build_value_net()
@@ -439,7 +474,8 @@ class PlanningPolicy(CrowdNavPolicy):
 
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "depth": self.planner.depth, "width": self.planner.width,
-                "mask_terminal": self.planner.mask_terminal}
+                "mask_terminal": self.planner.mask_terminal, "obstacle_nodes": self.obstacle_nodes,
+                "obstacle_range": self.obstacle_range}
 
     @property
     def forward_calls_per_decision(self) -> int:
@@ -450,14 +486,17 @@ class PlanningPolicy(CrowdNavPolicy):
     def plan(self, observation: dict[str, Any], depth: int | None = None, width: int | None = None) -> PlanResult:
         """The search for one observation or a batch (dict of NumPy arrays or tensors)."""
         robot, humans, mask = self.observation_tensors(observation)
+        obstacles = self.obstacle_tensors(observation)
+        edges, edge_mask = (None, None) if obstacles is None else (t.to(self.device) for t in obstacles)
         with torch.no_grad():
-            return self.planner.plan(robot.to(self.device), humans.to(self.device), mask.to(self.device), depth, width)
+            return self.planner.plan(robot.to(self.device), humans.to(self.device), mask.to(self.device), depth, width,
+                                     obstacles=edges, obstacle_mask=edge_mask)
 
     def value_of_actions(self, observation: dict[str, Any]) -> torch.Tensor:
         """One-step scores R_hat + gamma_step V(s') of all 81 actions, (B, 81) (batched)."""
         robot, humans, mask = self.observation_tensors(observation)
         with torch.no_grad():
-            return self.planner.expand(robot, humans, mask).score
+            return self.planner.expand(robot, humans, mask, self.obstacle_tensors(observation)).score
 
     def act(self, observation: dict[str, Any], epsilon: float = 0.0) -> np.ndarray:
         """Action indices (B,): the planner's, or with probability epsilon a uniformly random one
@@ -469,11 +508,15 @@ class PlanningPolicy(CrowdNavPolicy):
 
     def _predict(self, observation, deterministic: bool = False) -> torch.Tensor:
         robot, humans, mask = self.observation_tensors(observation)
-        return self._to_env_actions(self.planner.plan(robot, humans, mask).action)
+        obstacles = self.obstacle_tensors(observation)
+        edges, edge_mask = (None, None) if obstacles is None else obstacles
+        return self._to_env_actions(self.planner.plan(robot, humans, mask, obstacles=edges,
+                                                      obstacle_mask=edge_mask).action)
 
-    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+    def _predict_one(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, obstacles: np.ndarray | None = None,
+                     obstacle_mask: np.ndarray | None = None) -> np.ndarray | None:
         """The planner's NumPy search where it has one (see :meth:`Planner.plan_one`)."""
-        index = self.planner.plan_one(robot, humans, mask)
+        index = self.planner.plan_one(robot, humans, mask, obstacles, obstacle_mask)
         if index is None:
             return None
         return np.array(index, dtype=np.int64) if self.discrete else self._command_table_t[index].numpy().copy()
@@ -486,16 +529,22 @@ class PlanningPolicy(CrowdNavPolicy):
         ``predicted_humans`` (B, d, N, 5) along the chosen plan, ``value`` (B,) V(s) of the
         current state, ``forward_calls``; plus ``relation`` (B, N+1, N+1) for relational-graph
         value networks, ``attention`` (B, N) for SARL, ``motion_relation`` for MP-RGL's f_P.
+        With obstacle nodes ``relation`` is (B, N+1+O, N+1+O), the obstacle nodes last.
         All NumPy arrays.
         """
         robot, humans, mask = self.observation_tensors(observation)
+        obstacles = self.obstacle_tensors(observation)
+        edges, edge_mask = (None, None) if obstacles is None else obstacles
         with torch.no_grad():
-            r = self.planner.plan(robot, humans, mask)
+            r = self.planner.plan(robot, humans, mask, obstacles=edges, obstacle_mask=edge_mask)
             out: dict[str, Any] = {
                 "action": r.action, "action_values": r.action_values, "planned_values": r.planned_values,
                 "plan_actions": r.plan_actions, "predicted_humans": r.predicted_humans,
             }
-            out.update(self.value_net.explain(robot, humans, mask))
+            if self.obstacle_nodes:
+                out.update(self.value_net.explain(robot, humans, mask, edges, edge_mask))
+            else:
+                out.update(self.value_net.explain(robot, humans, mask))
             if self.motion_net is not None:
                 out["motion_relation"] = self.motion_net(robot, humans, mask)[1]
         out = {k: v.cpu().numpy() for k, v in out.items()}
@@ -507,6 +556,7 @@ class LMSARLLinearPolicy(PlanningPolicy):
     """LM-SARL-Linear: SARL value network with the local map, linear humans, one-step look-ahead."""
 
     method = "lm-sarl-linear"
+    supports_obstacle_nodes = False
 
     def _build_value_net(self) -> torch.nn.Module:
         return SARLValueNetwork(with_local_map=True, unicycle=self.config.kinematics == "unicycle")
@@ -519,7 +569,8 @@ class RGLLinearPolicy(PlanningPolicy):
     method = "rgl-linear"
 
     def _build_value_net(self) -> torch.nn.Module:
-        return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
+        return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle", obstacle_nodes=self.obstacle_nodes,
+                                     obstacle_range=self.obstacle_range)
 
 
 #: What MP-RGL's f_V reads: ``world`` (the paper's: raw world-frame states) or ``robot-centric``
@@ -547,22 +598,25 @@ class MPRGLPolicy(PlanningPolicy):
 
     def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
                  width: int | None = -1, mask_terminal: bool = False, value_frame: str = "world",
-                 motion_frame: str = "world") -> None:
+                 motion_frame: str = "world", obstacle_nodes: bool = False,
+                 obstacle_range: float = DEFAULT_OBSTACLE_RANGE) -> None:
         if value_frame not in VALUE_FRAMES:
             raise ValueError(f"value_frame must be one of {list(VALUE_FRAMES)}, got {value_frame!r}")
         if motion_frame not in MOTION_FRAMES:
             raise ValueError(f"motion_frame must be one of {list(MOTION_FRAMES)}, got {motion_frame!r}")
         self.value_frame = value_frame
         self.motion_frame = motion_frame
-        super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal)
+        super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal, obstacle_nodes,
+                         obstacle_range)
 
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "value_frame": self.value_frame, "motion_frame": self.motion_frame}
 
     def _build_value_net(self) -> torch.nn.Module:
         if self.value_frame == "robot-centric":
-            return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle")
-        return MPRGLValueNetwork()
+            return RGLLinearValueNetwork(unicycle=self.config.kinematics == "unicycle",
+                                         obstacle_nodes=self.obstacle_nodes, obstacle_range=self.obstacle_range)
+        return MPRGLValueNetwork(obstacle_nodes=self.obstacle_nodes, obstacle_range=self.obstacle_range)
 
     def _build_motion_net(self) -> MotionNetwork | RobotCentricMotionNetwork:
         if self.motion_frame == "robot-centric":
@@ -597,13 +651,14 @@ class MPRGLRobotCentricPolicy(MPRGLPolicy):
 
     def __init__(self, observation_space, action_space, config=None, seed=None, depth: int | None = None,
                  width: int | None = -1, mask_terminal: bool = False, value_frame: str = "robot-centric",
-                 motion_frame: str = "robot-centric") -> None:
+                 motion_frame: str = "robot-centric", obstacle_nodes: bool = False,
+                 obstacle_range: float = DEFAULT_OBSTACLE_RANGE) -> None:
         for name, frame in (("value_frame", value_frame), ("motion_frame", motion_frame)):
             if frame != "robot-centric":
                 raise ValueError(f"{self.method} reads the robot-centric frame in both networks: {name} must be "
                                  f"'robot-centric', got {frame!r} (use mp-rgl-multistep for other frames)")
         super().__init__(observation_space, action_space, config, seed, depth, width, mask_terminal,
-                         value_frame, motion_frame)
+                         value_frame, motion_frame, obstacle_nodes, obstacle_range)
 
 
 POLICY_CLASSES: dict[str, type[CrowdNavPolicy]] = {
@@ -617,8 +672,9 @@ def make_policy(name: str, observation_space: spaces.Dict, action_space: spaces.
     """Build the policy ``name`` (one of :data:`POLICY_NAMES`) for the given spaces.
 
     kwargs go to the policy's constructor: ``config`` (CrowdNavConfig), ``seed``; ``depth``,
-    ``width``, ``mask_terminal`` for the planning policies; ``value_frame``, ``motion_frame`` for
-    the MP-RGL ones; ``safety_margin`` for ORCA."""
+    ``width``, ``mask_terminal`` for the planning policies (``obstacle_nodes``, ``obstacle_range``
+    for RGL-Linear and MP-RGL); ``value_frame``, ``motion_frame`` for the MP-RGL ones;
+    ``safety_margin`` for ORCA."""
     if name not in POLICY_CLASSES:
         raise ValueError(f"unknown policy {name!r}; valid names are {list(POLICY_NAMES)}")
     return POLICY_CLASSES[name](observation_space, action_space, **kwargs)
@@ -717,7 +773,10 @@ def load_policy(
             slots = layout["slots"]
             if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
                 raise ValueError(f"slots must be an integer >= 1, got {slots!r}")
-            observation_space = make_observation_space(config, slots)
+            obstacle_slots = layout.get("obstacle_slots", 0)
+            if isinstance(obstacle_slots, bool) or not isinstance(obstacle_slots, int) or obstacle_slots < 0:
+                raise ValueError(f"obstacle_slots must be an integer >= 0, got {obstacle_slots!r}")
+            observation_space = make_observation_space(config, slots, obstacle_slots)
         if action_space is None:
             action_space = _action_space_from_json(meta["action_space"])
     except (KeyError, TypeError, ValueError) as e:

@@ -1,0 +1,41 @@
+"""The planner's reward model in worlds with static obstacles: the env's own rule on predicted steps.
+
+The env (``crowdnav_env.sim``) measures the robot's swept disc against every obstacle edge with
+:func:`crowdnav_env.obstacle_geometry.path_clearance` (exact, float64) and feeds the reward the
+agents' distance unless the obstacle gap is negative: touching an obstacle is a collision, and the
+discomfort term reads the humans (and other robots) only. The planner applies the same rule to each
+candidate action's straight step p -> p + v dt with
+:func:`~crowdnav_env.obstacle_geometry.paths_clearance`, the same geometry batched, on the CPU in
+float64 in every search path (torch reference, lean torch, NumPy), so all of them see the same
+obstacle gaps bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crowdnav_env.obstacle_geometry import paths_clearance
+
+__all__ = ["obstacle_gaps", "reward_distance"]
+
+_NEG_TINY = -np.finfo(np.float32).tiny
+
+
+def obstacle_gaps(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges: np.ndarray,
+                  edge_real: np.ndarray | None) -> np.ndarray:
+    """Smallest gap in m (float64) between each candidate step's swept robot disc and the obstacle
+    edges of its node: start (M, 2) robot positions, end (M, K, 2) end positions p + v dt, radius
+    (M,) m, edges (M, O, 4) (x1, y1, x2, y2, m) or (1, O, 4) shared by all nodes, edge_real (M, O)
+    or (1, O) bool (None: all real). Returns (M, K); ``inf`` with no real edge."""
+    real = None if edge_real is None else edge_real[:, None, :]
+    return paths_clearance(start[:, None, :], end, radius[:, None], edges[:, None], real)
+
+
+def reward_distance(agent_dist: np.ndarray, obstacle_gap: np.ndarray) -> np.ndarray:
+    """What the reward function reads, as the env: the agents' smallest distance ``agent_dist``
+    (M, K) float32 m, or a negative number where the obstacle gap (M, K) float64 m is negative
+    (a collision; its float32 value is kept below 0 so that rounding never makes it 0)."""
+    hit = obstacle_gap < 0.0
+    if not hit.any():
+        return agent_dist
+    return np.where(hit, np.minimum(obstacle_gap.astype(np.float32), np.float32(_NEG_TINY)), agent_dist)
