@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from crowdnav_env.geometry import array_namespace
 from crowdnav_env.obstacle_geometry import paths_clearance
 
 __all__ = ["obstacle_gaps", "reward_distance"]
@@ -31,11 +32,18 @@ def obstacle_gaps(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges:
     return paths_clearance(start[:, None, :], end, radius[:, None], edges[:, None], real)
 
 
-def reward_distance(agent_dist: np.ndarray, obstacle_gap: np.ndarray) -> np.ndarray:
+def reward_distance(agent_dist, obstacle_gap: np.ndarray):
     """What the reward function reads, as the env: the agents' smallest distance ``agent_dist``
-    (M, K) float32 m, or a negative number where the obstacle gap (M, K) float64 m is negative
-    (a collision; its float32 value is kept below 0 so that rounding never makes it 0)."""
+    (M, K) m (float32 NumPy array, or a torch tensor: the reference path keeps its autograd graph),
+    or a negative number where the obstacle gap (M, K) float64 m is negative (a collision; its
+    float32 value is kept below 0 so that rounding never makes it 0). Returns ``agent_dist`` itself
+    where no step touches an obstacle."""
     hit = obstacle_gap < 0.0
     if not hit.any():
         return agent_dist
-    return np.where(hit, np.minimum(obstacle_gap.astype(np.float32), np.float32(_NEG_TINY)), agent_dist)
+    contact = np.minimum(obstacle_gap.astype(np.float32), np.float32(_NEG_TINY))
+    xp = array_namespace(agent_dist)
+    if xp is np:
+        return np.where(hit, contact, agent_dist)
+    device = agent_dist.device
+    return xp.where(xp.from_numpy(hit).to(device), xp.from_numpy(contact).to(device), agent_dist)

@@ -210,7 +210,7 @@ class Planner:
         end = robot[:, None, 0:2] + vel * dt
         if obstacles is not None:
             gaps = self._obstacle_gaps(robot, end, obstacles)
-            min_dist = torch.from_numpy(reward_distance(min_dist.cpu().numpy(), gaps)).to(min_dist.device)
+            min_dist = reward_distance(min_dist, gaps)
         gap = end - robot[:, None, 5:7]
         reached = torch.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
         return self.reward_fn(min_dist, reached), (min_dist < 0.0) | reached

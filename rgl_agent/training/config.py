@@ -14,7 +14,7 @@ from typing import Any
 
 from crowdnav_env import CrowdNavConfig
 
-from ..nets import GRAPH_INITS
+from ..nets import DEFAULT_OBSTACLE_RANGE, GRAPH_INITS, check_obstacle_options
 from ..policies import MOTION_FRAMES, VALUE_FRAMES
 from .worlds import WorldsError, normalize_worlds
 
@@ -89,6 +89,12 @@ class TrainConfig:
     training episode's world is drawn (probability proportional to weight) from its episode seed;
     validation episode i plays world i % len(worlds); observations are padded to the largest human
     and obstacle counts of the mix (:mod:`rgl_agent.training.worlds`). Empty (the default): ``env``.
+    obstacle_nodes: RGL-Linear and the MP-RGL methods: the value network's relational graph gets
+    obstacle-edge nodes (:class:`rgl_agent.nets.MPRGLValueNetwork`; docs/agents.md, "Obstacle nodes"),
+    edges within ``obstacle_range`` m of the robot (centre to the edge's nearest point) joining the
+    graph; False (the default) is the paper's network. The fused update does not cover obstacle
+    nodes: with them the updates run on autograd (``fused_update`` is ignored). In worlds with
+    obstacles the replay memory stores each transition's obstacle edges whatever this setting.
     """
 
     method: str = "mp-rgl-multistep"
@@ -126,6 +132,8 @@ class TrainConfig:
     graph_init: str = "xavier"
     value_frame: str | None = None
     motion_frame: str | None = None
+    obstacle_nodes: bool = False
+    obstacle_range: float = DEFAULT_OBSTACLE_RANGE
     env: CrowdNavConfig = field(default_factory=CrowdNavConfig)
     worlds: tuple = ()
 
@@ -179,6 +187,12 @@ class TrainConfig:
             if v != own and self.method in _OWN_FRAME:
                 raise TrainConfigError(f"{self.method} reads the {own} frame in both networks: {name} must be "
                                        f"{own!r} or None, got {v!r}")
+        try:
+            check_obstacle_options(self.obstacle_nodes, self.obstacle_range)
+        except ValueError as e:
+            raise TrainConfigError(str(e)) from None
+        if self.obstacle_nodes and self.method == "lm-sarl-linear":
+            raise TrainConfigError("obstacle_nodes applies to rgl-linear and the mp-rgl methods, not 'lm-sarl-linear'")
         if not isinstance(self.env, CrowdNavConfig):
             raise TrainConfigError(f"env must be a crowdnav_env.CrowdNavConfig, got {type(self.env).__name__}")
         if self.env.action_type != "discrete":

@@ -103,7 +103,10 @@ def _first_layer_positions(g: RelationalGraph) -> tuple[int, int]:
 def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
     """True for MP-RGL (f_V and f_P graphs of one shape, or RGL-Linear's value network as f_V:
     graphs that differ only in their input features) and for RGL-Linear's value network alone
-    (no motion network), with plain Linear/ReLU MLPs everywhere."""
+    (no motion network), with plain Linear/ReLU MLPs everywhere. False for a value network with
+    obstacle nodes (the hand-written gradients do not cover f_o and the obstacle blocks)."""
+    if getattr(value_net, "obstacle_nodes", False):
+        return False
     graphs = _graphs(value_net, motion_net)
     if graphs is None:
         return False

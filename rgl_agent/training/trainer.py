@@ -70,6 +70,8 @@ def _make_policy(cfg: TrainConfig, env) -> tuple[PlanningPolicy, dict[str, Any]]
     for frame in ("value_frame", "motion_frame"):
         if getattr(cfg, frame) != "world":
             kwargs[frame] = getattr(cfg, frame)
+    if cfg.obstacle_nodes:  # left out otherwise: the paper's networks, as before the option existed
+        kwargs.update(obstacle_nodes=True, obstacle_range=cfg.obstacle_range)
     policy: PlanningPolicy = make_policy(cfg.method, env.observation_space, env.action_space, **kwargs)  # type: ignore[assignment]
     if cfg.graph_init != "xavier":
         g = torch.Generator().manual_seed(derive_seed(cfg.seed, PHASE_INIT, 0))
@@ -97,7 +99,9 @@ class Trainer:
         self.slots = int(self.envs[0].observation_space["humans"].shape[0])
         self.policy, policy_kwargs = _make_policy(config, self.envs[0])
         self.value_net, self.motion_net = self.policy.value_net, self.policy.motion_net
-        self.memory = ReplayMemory(config.memory_capacity, self.slots)
+        space = self.envs[0].observation_space
+        obstacle_slots = int(space["obstacles"].shape[0]) if "obstacles" in space.spaces else 0
+        self.memory = ReplayMemory(config.memory_capacity, self.slots, obstacle_slots)
         self.updater = Updater(self.policy, self.memory, config)
         self.gamma = config.env.gamma_step
         self.state, self.timing = TrainState(), Timing()

@@ -4,7 +4,9 @@ One Adam optimiser covers the value network f_V and (MP-RGL) the motion network 
 minimises the value loss (MSE to the targets) plus ``motion_loss_weight`` times the motion loss
 (masked MSE of the predicted next human states). With ``fused_update`` (MP-RGL, RGL-Linear) the
 losses and gradients come from :class:`~rgl_agent.training.fused.FusedGraphs` (no autograd
-graph); otherwise from autograd on the eager networks. The target network V_target is a frozen
+graph); otherwise from autograd on the eager networks (always with obstacle nodes, which the fused
+path does not cover: :func:`~rgl_agent.training.fused.can_fuse` is False for them; their value
+network reads the minibatch's obstacle edges from the memory). The target network V_target is a frozen
 copy of f_V; the replay memory caches V_target(s') per transition (see
 :meth:`Updater.sync_target`).
 """
@@ -80,16 +82,19 @@ class Updater:
 
     # ------------------------------------------------------------------ values and targets
     @staticmethod
-    def value(net: torch.nn.Module, robot, humans, mask) -> torch.Tensor:
-        """V of plain states robot (B, 9), humans (B, N, 5), mask (B, N) -> (B,)."""
+    def value(net: torch.nn.Module, robot, humans, mask, obstacles=None, obstacle_mask=None) -> torch.Tensor:
+        """V of plain states robot (B, 9), humans (B, N, 5), mask (B, N) -> (B,); obstacles (B, O, 4),
+        obstacle_mask (B, O) go to a value network with obstacle nodes (ignored otherwise)."""
+        if getattr(net, "obstacle_nodes", False):
+            return net(robot[:, None], humans, mask, obstacles, obstacle_mask)[:, 0]
         if isinstance(net, MPRGLValueNetwork):
             # one robot state per graph: the plain relational graph (robot row only) is the same
             # function as the planner's shared-human path and cheaper to differentiate
             return net.head(net.graph(robot, humans, mask, robot_row_only=True)[0][..., 0, :])[..., 0]
         return net(robot[:, None], humans, mask)[:, 0]
 
-    def _target_value(self, robot, humans, mask) -> torch.Tensor:
-        return self.value(self.target_net, robot, humans, mask)
+    def _target_value(self, robot, humans, mask, obstacles=None, obstacle_mask=None) -> torch.Tensor:
+        return self.value(self.target_net, robot, humans, mask, obstacles, obstacle_mask)
 
     def refresh_next_values(self, indices: torch.Tensor | None = None) -> None:
         """Recompute the memory's cached V_target(s') of ``indices`` (all rows by default)."""
@@ -106,15 +111,16 @@ class Updater:
         return td_targets(m.reward[idx], m.next_value[idx], m.done[idx], self.gamma)
 
     # ------------------------------------------------------------------ steps
-    def step(self, robot, humans, mask, target, next_humans) -> tuple[torch.Tensor, torch.Tensor]:
+    def step(self, robot, humans, mask, target, next_humans, obstacles=None) -> tuple[torch.Tensor, torch.Tensor]:
         """One Adam step on the value loss plus (MP-RGL) the motion loss; returns both losses
         (detached). Both networks' parameters are disjoint, so one optimiser over the sum
-        equals two separate updates."""
+        equals two separate updates. obstacles: (edges (B, O, 4), mask (B, O)) of the states, or
+        None (read by a value network with obstacle nodes only)."""
         if self.fused is not None:  # MP-RGL, RGL-Linear: the losses and their gradients by hand
             loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.motion_loss_weight)
             self.optimizer.step()
             return loss_v, loss_m
-        v = self.value(self.value_net, robot, humans, mask)
+        v = self.value(self.value_net, robot, humans, mask, *(obstacles or (None, None)))
         loss_v = torch.nn.functional.mse_loss(v, target)
         loss = loss_v
         if self.motion_net is not None:
@@ -137,10 +143,12 @@ class Updater:
         m = self.memory
         robot, humans, mask = m.robot[idx], m.humans[idx], m.mask[idx]
         nxt = m.next_humans[idx] if self.motion_net is not None else [None] * len(idx)
+        obstacles = self._obstacles(idx)
         target = target_fn(idx)
         lv, lm = [], []
         for u in range(len(idx)):
-            a, b = self.step(robot[u], humans[u], mask[u], target[u], nxt[u])
+            a, b = self.step(robot[u], humans[u], mask[u], target[u], nxt[u],
+                             None if obstacles is None else (obstacles[0][u], obstacles[1][u]))
             lv.append(a)
             lm.append(b)
         return lv, lm
@@ -149,4 +157,8 @@ class Updater:
         """One update on memory rows ``idx`` (B,) towards ``target`` (B,)."""
         m = self.memory
         return self.step(m.robot[idx], m.humans[idx], m.mask[idx], target,
-                         m.next_humans[idx] if self.motion_net is not None else None)
+                         m.next_humans[idx] if self.motion_net is not None else None, self._obstacles(idx))
+
+    def _obstacles(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The obstacle edges of memory rows ``idx`` where the value network reads them, else None."""
+        return self.memory.obstacles_of(idx) if getattr(self.value_net, "obstacle_nodes", False) else None
