@@ -29,7 +29,7 @@ from crowdnav_env.reward import RewardFunction
 
 from .lean_numpy import NumpyKernel, NumpyMotion
 from .models import RobotKinematics
-from .obstacle_reward import obstacle_gaps, reward_distance
+from .obstacle_reward import contact_gaps, reward_distance
 
 __all__ = ["NumpyExpansion", "NumpySearch"]
 
@@ -139,7 +139,7 @@ class NumpySearch:
         else:
             min_dist = np.full(next_robot.shape[:2], np.inf, dtype=np.float32)
         if self._edges is not None:
-            gaps = obstacle_gaps(robot[:, 0:2], next_robot[..., 0:2], robot[:, 4], self._edges, None)
+            gaps = contact_gaps(robot[:, 0:2], next_robot[..., 0:2], robot[:, 4], self._edges, None)
             min_dist = reward_distance(min_dist, gaps)
         gap = next_robot[..., 0:2] - robot[:, None, 5:7]  # the end position p + v dt minus the goal
         reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]

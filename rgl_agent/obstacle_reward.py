@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_env.geometry import array_namespace
-from crowdnav_env.obstacle_geometry import paths_clearance
+from crowdnav_env.obstacle_geometry import paths_clearance, segment_offsets
 
-__all__ = ["obstacle_gaps", "reward_distance"]
+__all__ = ["contact_gaps", "obstacle_gaps", "reward_distance"]
 
 _NEG_TINY = -np.finfo(np.float32).tiny
 
@@ -30,6 +30,28 @@ def obstacle_gaps(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges:
     or (1, O) bool (None: all real). Returns (M, K); ``inf`` with no real edge."""
     real = None if edge_real is None else edge_real[:, None, :]
     return paths_clearance(start[:, None, :], end, radius[:, None], edges[:, None], real)
+
+
+def contact_gaps(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges: np.ndarray,
+                 edge_real: np.ndarray | None) -> np.ndarray:
+    """:func:`obstacle_gaps` where it is negative (a contact: exactly the same number), and a number
+    >= 0 elsewhere (not necessarily the gap), which is all the reward reads; same arguments.
+
+    Skips the edges out of every step's reach: an edge farther from a node's start position than
+    radius + the node's longest step cannot be touched by any of its steps (every point of a step is
+    within that distance of the start), so the search tests only the few edges near the robot."""
+    start = np.asarray(start, np.float64)
+    reach = np.sqrt(((np.asarray(end, np.float64) - start[:, None, :]) ** 2).sum(-1)).max(axis=-1, initial=0.0)
+    reach += np.asarray(radius, np.float64) + 1e-9  # 1 nm for the rounding of the distances
+    edges = np.asarray(edges, np.float64)
+    offset = segment_offsets(start[:, None, :], edges)  # (M, O, 2)
+    near = np.hypot(offset[..., 0], offset[..., 1]) <= reach[:, None]
+    if edge_real is not None:
+        near &= edge_real
+    columns = near.any(axis=0)
+    if not columns.any():
+        return np.full(np.broadcast_shapes(end.shape[:-1], (start.shape[0], 1)), np.inf)
+    return obstacle_gaps(start, end, radius, edges[:, columns], near[:, columns])
 
 
 def reward_distance(agent_dist, obstacle_gap: np.ndarray):

@@ -40,7 +40,7 @@ from .lean import lean_motion, lean_value, node_padding
 from .lean_numpy import numpy_motion, numpy_value
 from .models import LearnedModel, LinearModel, TransitionModel
 from .numpy_search import NumpySearch
-from .obstacle_reward import obstacle_gaps, reward_distance
+from .obstacle_reward import contact_gaps, reward_distance
 
 __all__ = ["MAX_TREE_STATES", "Expansion", "NodeObstacles", "PlanResult", "Planner"]
 
@@ -209,20 +209,21 @@ class Planner:
         min_dist = d.min(dim=-1).values if d.shape[-1] else torch.full(vel.shape[:2], math.inf)
         end = robot[:, None, 0:2] + vel * dt
         if obstacles is not None:
-            gaps = self._obstacle_gaps(robot, end, obstacles)
+            gaps = self._contact_gaps(robot, end, obstacles)
             min_dist = reward_distance(min_dist, gaps)
         gap = end - robot[:, None, 5:7]
         reached = torch.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < robot[:, None, 4]
         return self.reward_fn(min_dist, reached), (min_dist < 0.0) | reached
 
     @staticmethod
-    def _obstacle_gaps(robot: torch.Tensor, end: torch.Tensor, obstacles: tuple[torch.Tensor, torch.Tensor]
-                       ) -> np.ndarray:
-        """The swept-disc obstacle gaps (M, K) (float64 NumPy, m) of the steps robot (M, 9) -> end
-        (M, K, 2) against the nodes' edges (:func:`~rgl_agent.obstacle_reward.obstacle_gaps`)."""
+    def _contact_gaps(robot: torch.Tensor, end: torch.Tensor, obstacles: tuple[torch.Tensor, torch.Tensor]
+                      ) -> np.ndarray:
+        """The swept-disc obstacle gaps (M, K) (float64 NumPy, m; exact where negative) of the steps
+        robot (M, 9) -> end (M, K, 2) against the nodes' edges
+        (:func:`~rgl_agent.obstacle_reward.contact_gaps`)."""
         edges, edge_mask = (t.detach().cpu().numpy() for t in obstacles)
         r = robot.detach().cpu().numpy()
-        return obstacle_gaps(r[:, 0:2], end.detach().cpu().numpy(), r[:, 4], edges, edge_mask > 0.5)
+        return contact_gaps(r[:, 0:2], end.detach().cpu().numpy(), r[:, 4], edges, edge_mask > 0.5)
 
     def expand(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
                obstacles: NodeObstacles = None) -> Expansion:
@@ -326,7 +327,7 @@ class Planner:
         min_dist = d.min(axis=-1) if d.shape[-1] else np.full(v.shape[:2], np.inf, dtype=np.float32)
         end = r[:, None, 0:2] + v * dt
         if obstacles is not None:
-            min_dist = reward_distance(min_dist, self._obstacle_gaps(robot, torch.from_numpy(end), obstacles))
+            min_dist = reward_distance(min_dist, self._contact_gaps(robot, torch.from_numpy(end), obstacles))
         gap = end - r[:, None, 5:7]
         reached = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2) < r[:, None, 4]
         reward = np.asarray(self.reward_fn(min_dist, reached), dtype=np.float32)
@@ -423,7 +424,11 @@ class Planner:
             raise TypeError(f"reference must be True or False, got {reference!r}")
         if (obstacles is None) != (obstacle_mask is None):
             raise ValueError("obstacles and obstacle_mask must be given together")
-        node_obstacles = None if obstacles is None else (obstacles.float(), obstacle_mask.float())
+        node_obstacles = None
+        if obstacles is not None:
+            # edge slots that are padding in every observation change nothing (masked exactly): dropped once
+            used = (obstacle_mask > 0.5).any(dim=0)
+            node_obstacles = (obstacles[:, used].float(), obstacle_mask[:, used].float())
         if reference:
             return self._search(robot.float(), humans.float(), mask.float(), d, w, self.expand, node_obstacles)
         if robot.shape[0] == 1 and robot.device.type == "cpu":

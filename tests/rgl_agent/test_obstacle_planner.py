@@ -13,6 +13,7 @@ import torch
 import crowdnav_env  # noqa: F401  (registers the ids)
 import rgl_agent
 from crowdnav_env import HumanSpec, RobotSpec, Scenario
+from rgl_agent.obstacle_reward import contact_gaps, obstacle_gaps
 from rgl_agent.pretrained import available
 
 MAX_STEPS = 25
@@ -97,7 +98,8 @@ def test_planner_reward_of_every_action_equals_the_env_reward_next_to_a_wall():
     assert 0 < collided.sum() < 81  # the wall stops some actions, not all
     np.testing.assert_array_equal(e.reward[0].numpy(), env_reward)
     np.testing.assert_array_equal(e.done[0].numpy(), collided)
-    gaps = policy.planner._obstacle_gaps(robot, e.next_robot[..., 0:2], (extra["obstacles"], extra["obstacle_mask"]))
+    gaps = obstacle_gaps(robot[:, 0:2].numpy(), e.next_robot[..., 0:2].numpy(), robot[:, 4].numpy(),
+                         extra["obstacles"].numpy(), extra["obstacle_mask"].numpy() > 0.5)
     np.testing.assert_allclose(gaps[0], env_gap, rtol=0, atol=1e-5)  # float32 observation vs the env's float64
     # without the obstacles the reward model sees no collision at all (the crowd is far away)
     blind = policy.planner.expand(robot, humans, mask)
@@ -181,3 +183,15 @@ def test_obstacles_without_their_mask_are_refused(obstacle_states):
     (robot, humans, mask), extra = _tensors(obstacle_states)
     with pytest.raises(ValueError, match="obstacles and obstacle_mask must be given together"):
         policy.planner.plan(robot, humans, mask, obstacles=extra["obstacles"])
+
+
+def test_contact_gaps_equal_the_exact_gaps_wherever_a_step_touches_an_edge(obstacle_states):
+    policy = _policy("rgl-linear", gym.make("CrowdObstacles-v0").observation_space)
+    (robot, humans, mask), extra = _tensors(obstacle_states)
+    e = policy.planner.expand(robot, humans, mask)
+    args = (robot[:, 0:2].numpy(), e.next_robot[..., 0:2].numpy(), robot[:, 4].numpy(), extra["obstacles"].numpy(),
+            extra["obstacle_mask"].numpy() > 0.5)
+    exact, fast = obstacle_gaps(*args), contact_gaps(*args)
+    hit = exact < 0.0
+    assert hit.any() and np.array_equal(fast < 0.0, hit)
+    np.testing.assert_array_equal(fast[hit], exact[hit])
