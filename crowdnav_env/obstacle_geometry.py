@@ -50,7 +50,7 @@ def path_clearance(start: np.ndarray, end: np.ndarray, radius: float, edges: np.
     if edges.shape[0] == 0:
         return float("inf")
     p, q = np.asarray(start, np.float64), np.asarray(end, np.float64)
-    return float(_edge_clearance(p, q, edges).min()) - float(radius)
+    return float(_edge_clearance(p[None], q[None], edges).min()) - float(radius)
 
 
 def paths_clearance(start: np.ndarray, end: np.ndarray, radius: np.ndarray, edges: np.ndarray,
@@ -77,11 +77,9 @@ def _edge_clearance(p: np.ndarray, q: np.ndarray, edges: np.ndarray) -> np.ndarr
     """Distance in m between the path segment p -> q ((..., 2), or (..., 1, 2) against several
     edges) and each edge (..., M, 4), broadcast: (..., M); 0 where they cross."""
     a, b = edges[..., 0:2], edges[..., 2:4]
-    path = np.concatenate(np.broadcast_arrays(p, q), axis=-1)  # the path as an "edge"
-    d = np.minimum(
-        np.minimum(_distance(p, edges), _distance(q, edges)),
-        np.minimum(_distance(a, path), _distance(b, path)),
-    )
+    ends = np.stack(np.broadcast_arrays(p, q))  # (2, ..., 2): both ends of the path, one product each
+    path = np.concatenate(list(ends), axis=-1)  # the path as an "edge"
+    d = np.minimum(_distance(ends, edges).min(axis=0), _distance(np.stack([a, b]), path).min(axis=0))
     # proper crossings of the path with an edge: distance 0
     d1, d2 = _cross(a, b, p), _cross(a, b, q)
     d3, d4 = _cross(p, q, a), _cross(p, q, b)
