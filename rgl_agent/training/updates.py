@@ -22,6 +22,7 @@ from ..policies import PlanningPolicy
 from .config import TrainConfig
 from .fused import FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
+from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
 
 __all__ = ["Updater", "flush_denormals"]
 
@@ -45,7 +46,11 @@ def flush_denormals():
 
 def _adam(params, lr: float) -> torch.optim.Adam:
     """Adam with the fused CPU kernel where this torch has it (one kernel for all parameters:
-    ~1 ms less per update than the per-parameter loop at these sizes)."""
+    ~1 ms less per update than the per-parameter loop at these sizes), called with one shared
+    step counter (:class:`~.shared_step_adam.SharedStepAdam`: bit for bit torch's fused Adam,
+    without its per-parameter Python work per step)."""
+    if shared_step_adam_supported():
+        return SharedStepAdam(params, lr=lr)
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError, ValueError):
