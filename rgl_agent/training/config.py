@@ -57,9 +57,10 @@ class TrainConfig:
     this process with the current weights, then its updates run.
     checkpoint_interval: RL episodes between resumable checkpoints.
     planning_depth / planning_width: None = the method's own (d, w) (multistep: 2, 2).
-    fused_update: MP-RGL and RGL-Linear: the updates run the relational graph(s) (MP-RGL's f_V
-    and f_P stacked in one pass) with hand-written gradients (same function, fewer ops;
-    :mod:`rgl_agent.training.fused`).
+    fused_update: the updates compute their gradients by hand, without autograd (same function,
+    fewer ops): MP-RGL and RGL-Linear run the relational graph(s) (MP-RGL's f_V and f_P stacked in
+    one pass, :mod:`rgl_agent.training.fused`), LM-SARL its value network
+    (:mod:`rgl_agent.training.sarl_grad`). False: autograd on the eager networks.
     mask_terminal: the planner drops the bootstrap after a predicted collision or success
     (consistent with the done-masked TD target).
     store_last_transition: False reproduces a bug of RGL's code for ablations: the last transition

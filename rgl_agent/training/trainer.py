@@ -125,7 +125,8 @@ class Trainer:
 
     @property
     def fused(self):
-        """The fused update (:class:`~rgl_agent.training.fused.FusedGraphs`), or None (eager)."""
+        """The hand-written update (:class:`~rgl_agent.training.fused.FusedGraphs` or
+        :class:`~rgl_agent.training.sarl_grad.SARLGradients`), or None (autograd)."""
         return self.updater.fused
 
     @property

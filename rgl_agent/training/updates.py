@@ -2,9 +2,10 @@
 
 One Adam optimiser covers the value network f_V and (MP-RGL) the motion network f_P; a step
 minimises the value loss (MSE to the targets) plus ``motion_loss_weight`` times the motion loss
-(masked MSE of the predicted next human states). With ``fused_update`` (MP-RGL, RGL-Linear) the
-losses and gradients come from :class:`~rgl_agent.training.fused.FusedGraphs` (no autograd
-graph); otherwise from autograd on the eager networks. The target network V_target is a frozen
+(masked MSE of the predicted next human states). With ``fused_update`` the losses and gradients
+come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
+:class:`~rgl_agent.training.sarl_grad.SARLGradients` (LM-SARL), without an autograd graph;
+otherwise from autograd on the eager networks. The target network V_target is a frozen
 copy of f_V; the replay memory caches V_target(s') per transition (see
 :meth:`Updater.sync_target`).
 """
@@ -22,6 +23,7 @@ from ..policies import PlanningPolicy
 from .config import TrainConfig
 from .fused import FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
+from .sarl_grad import SARLGradients, can_hand_differentiate
 from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
 
 __all__ = ["Updater", "flush_denormals"]
@@ -68,8 +70,11 @@ class Updater:
         self.gamma = config.env.gamma_step
         self.motion_loss_weight = config.motion_loss_weight
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
-        fuse = config.fused_update and can_fuse(self.value_net, self.motion_net)
-        self.fused = FusedGraphs(self.value_net, self.motion_net) if fuse else None
+        self.fused: FusedGraphs | SARLGradients | None = None
+        if config.fused_update and can_fuse(self.value_net, self.motion_net):
+            self.fused = FusedGraphs(self.value_net, self.motion_net)
+        elif config.fused_update and can_hand_differentiate(self.value_net, self.motion_net):
+            self.fused = SARLGradients(self.value_net)
         if self.fused is not None:
             params = self.fused.optimizer_params()
         else:
@@ -115,7 +120,7 @@ class Updater:
         """One Adam step on the value loss plus (MP-RGL) the motion loss; returns both losses
         (detached). Both networks' parameters are disjoint, so one optimiser over the sum
         equals two separate updates."""
-        if self.fused is not None:  # MP-RGL, RGL-Linear: the losses and their gradients by hand
+        if self.fused is not None:  # MP-RGL, RGL-Linear, LM-SARL: the losses and their gradients by hand
             loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.motion_loss_weight)
             self.optimizer.step()
             return loss_v, loss_m

@@ -378,11 +378,11 @@ def test_hand_written_gradients_equal_autograd(method):
 
 
 @pytest.mark.parametrize("method, value_frame", [("mp-rgl-multistep", "world"), ("rgl-linear", "world"),
-                                                 ("mp-rgl-multistep", "robot-centric")])
+                                                 ("mp-rgl-multistep", "robot-centric"), ("lm-sarl-linear", "world")])
 def test_fused_update_equals_the_eager_one(tmp_path, method, value_frame):
-    """The fused pass (MP-RGL: f_V + f_P stacked, also with the robot-centric f_V; RGL-Linear: its
-    value graph) computes the same losses and steps as the eager networks, and the policy's
-    modules (planner, save/load) see the optimised weights."""
+    """The hand-written update (MP-RGL: f_V + f_P stacked, also with the robot-centric f_V; RGL-Linear:
+    its value graph; LM-SARL: its value network) computes the same losses and steps as autograd on
+    the eager networks, and the policy's modules (planner, save/load) see the optimised weights."""
     cfg = tiny(method=method, il_epochs=0, rl_episodes=0, val_episodes=0, value_frame=value_frame)
     a = Trainer(cfg, None, progress=False).learn()
     b = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
