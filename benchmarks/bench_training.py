@@ -6,13 +6,20 @@ Writes ``training_speed.json`` into ``--out`` (default: ``benchmarks/results`` b
 
 Per method, interleaved in one process (one torch thread), so that the ratios survive a noisy
 shared machine: ``baseline`` (the first working version: per-minibatch gathering, V through the
-planner's shared-human path, per-parameter Adam loop, two separate graphs for MP-RGL) against
-``current`` (all minibatches of an episode gathered at once, plain graph for single states,
-fused Adam, MP-RGL's two graphs stacked into one pass and RGL-Linear's graph, both with
-hand-written gradients); for those two also ``fused_autograd`` (the same forward differentiated
-by autograd, the previous version for MP-RGL). Also: ORCA demonstration episodes/s,
-RL collection episodes/s with 1 and 4 envs (the planner batched across envs), and the
-projection of the paper's schedule (2000 IL + 10000 RL episodes x 100 updates) from them.
+planner's shared-human path, per-parameter Adam loop, two separate graphs for MP-RGL),
+``previous`` (the update path before SharedStepAdam and LM-SARL's hand-written gradients:
+``torch.optim.Adam(fused=True)``, autograd for LM-SARL) and ``current`` (all minibatches of an
+episode gathered at once, plain graph for single states, MP-RGL's two graphs stacked into one
+pass, hand-written gradients for MP-RGL, RGL-Linear and LM-SARL, torch's fused Adam kernel called
+once with one shared step counter); for MP-RGL and RGL-Linear also ``fused_autograd`` (the
+stacked forward differentiated by autograd). Every time is given as wall-clock ms and as this
+thread's CPU ms per update (``cpu_ms_...``: less sensitive to other processes on the machine).
+Also: ORCA demonstration episodes/s, RL collection episodes/s with 1 and 4 envs (the planner
+batched across envs), and per method the projection of the paper's schedule (45,450 IL + 1,000,000
+RL updates) from the method's shipped full-schedule ``timing.json`` with its update time scaled by
+the measured current / previous ratio (collection runs beside the updates: the slower counts).
+``--compiled`` adds ``compiled`` (the current update under ``torch.compile``, ``compile_update``)
+with the time its first update took (the compile) and its own projection.
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ import contextlib
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -31,7 +40,9 @@ import torch
 from crowdnav_env.atomic import atomic_write
 from rgl_agent.rollout import make_envs, orca_chooser, planner_chooser, run_episodes
 from rgl_agent.training.config import METHODS, TrainConfig
+from rgl_agent.training.fused import FusedGraphs
 from rgl_agent.training.memory import td_targets
+from rgl_agent.training.sarl_grad import SARLGradients
 from rgl_agent.training.trainer import Trainer
 
 __all__ = ["main"]
@@ -81,27 +92,54 @@ def _current_update(tr: Trainer, g: torch.Generator, n: int) -> None:
     tr._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], tr.gamma))
 
 
-def bench_method(method: str, updates: int, repeats: int) -> dict:
+def _previous_path(tr: Trainer) -> Trainer:
+    """``tr`` switched to the update path before SharedStepAdam and SARLGradients: the same
+    parameters under ``torch.optim.Adam(fused=True)``, and autograd for LM-SARL."""
+    up = tr.updater
+    params = list(up.optimizer.param_groups[0]["params"])
+    up.optimizer = torch.optim.Adam(params, lr=up.optimizer.param_groups[0]["lr"], fused=True)
+    if isinstance(up.fused, SARLGradients):
+        up.fused = None
+    return tr
+
+
+def _timed(fn, updates: int) -> tuple[float, float]:
+    """(wall-clock ms, this thread's CPU ms) per update of ``fn()``, which runs ``updates`` updates."""
+    t, c = time.perf_counter(), time.thread_time()
+    fn()
+    return 1000 * (time.perf_counter() - t) / updates, 1000 * (time.thread_time() - c) / updates
+
+
+def bench_method(method: str, updates: int, repeats: int, compiled: bool = False) -> dict:
     cfg = TrainConfig(method=method, il_episodes=40, il_epochs=0, rl_episodes=0, val_episodes=0, num_envs=8)
     cur = Trainer(cfg, None, progress=False).learn()
+    prev = _previous_path(Trainer(cfg, None, progress=False).learn())
     base = Trainer(cfg.replace(fused_update=False), None, progress=False).learn()
     base_params = list(base.value_net.parameters()) + (list(base.motion_net.parameters()) if base.motion_net else [])
     base_opt = torch.optim.Adam(base_params, lr=1e-3, foreach=False)
     g = torch.Generator().manual_seed(0)
+    paths = {"baseline": lambda: _baseline_update(base, base_opt, g, updates),
+             "previous": lambda: _current_update(prev, g, updates),
+             "current": lambda: _current_update(cur, g, updates)}
+    if isinstance(cur.fused, FusedGraphs):
+        paths["fused_autograd"] = lambda: _fused_autograd_update(prev, g, updates)
+    compile_s = None
+    if compiled:  # compile_update: the first update compiles (timed here), the rest run compiled
+        comp = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
+        t = time.perf_counter()
+        _current_update(comp, g, 1)
+        compile_s = time.perf_counter() - t
+        paths["compiled"] = lambda: _current_update(comp, g, updates)
     _baseline_update(base, base_opt, g, 10)
+    _current_update(prev, g, 10)
     _current_update(cur, g, 10)
-    tb, tc, ta = [], [], []
+    wall: dict[str, list[float]] = {k: [] for k in paths}
+    cpu: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
-        t = time.perf_counter()
-        _baseline_update(base, base_opt, g, updates)
-        tb.append(1000 * (time.perf_counter() - t) / updates)
-        if cur.fused is not None:
-            t = time.perf_counter()
-            _fused_autograd_update(cur, g, updates)
-            ta.append(1000 * (time.perf_counter() - t) / updates)
-        t = time.perf_counter()
-        _current_update(cur, g, updates)
-        tc.append(1000 * (time.perf_counter() - t) / updates)
+        for k, fn in paths.items():
+            w, c = _timed(fn, updates)
+            wall[k].append(w)
+            cpu[k].append(c)
     acting = {}
     for n_envs in (1, 4):
         envs = make_envs(cfg.env, n_envs)
@@ -113,10 +151,54 @@ def bench_method(method: str, updates: int, repeats: int) -> dict:
         dt = time.perf_counter() - t
         acting[f"envs_{n_envs}"] = {"episodes_per_s": len(eps) / dt,
                                     "ms_per_env_step": 1000 * dt / sum(e.steps for e in eps)}
-    autograd = {"ms_per_update_fused_autograd": float(np.median(ta))} if ta else {}
-    return {"ms_per_update_baseline": float(np.median(tb)), **autograd, "ms_per_update_current": float(np.median(tc)),
-            "speedup": float(np.median(tb) / np.median(tc)), "acting_epsilon_0.3": acting,
+    med = {k: float(np.median(v)) for k, v in wall.items()}
+    med_cpu = {k: float(np.median(v)) for k, v in cpu.items()}
+    # per repeat, current / previous: both ran back to back, so each ratio saw the same load
+    ratio = [c / p for c, p in zip(cpu["current"], cpu["previous"])]
+    compiled_ratio = {}
+    if compiled:
+        r = [c / p for c, p in zip(cpu["compiled"], cpu["previous"])]
+        compiled_ratio = {"cpu_compiled_over_previous": float(np.median(r)), "cpu_compiled_over_previous_per_repeat": r}
+    return {**{f"ms_per_update_{k}": v for k, v in med.items()},
+            **{f"cpu_ms_per_update_{k}": v for k, v in med_cpu.items()},
+            "speedup": med["baseline"] / med["current"],
+            "cpu_current_over_previous": float(np.median(ratio)),
+            "cpu_current_over_previous_per_repeat": ratio,
+            **compiled_ratio,
+            **({"compiled_first_update_s": compile_s} if compiled else {}),
+            "acting_epsilon_0.3": acting,
             "planning": {"depth": cur.policy.planner.depth, "width": cur.policy.planner.width}}
+
+
+#: The shipped full-schedule runs' timing.json files (one folder per method and seed).
+FULL_SCHEDULE_LOGS = Path(__file__).resolve().parent / "experiments" / "full_schedule" / "logs"
+
+
+def project_full_schedule(method: str, ratio: float, logs: Path = FULL_SCHEDULE_LOGS) -> dict | None:
+    """The paper's schedule for ``method`` projected from its fastest shipped full run with async
+    collection (``rl_worker_collect_s`` > 0): IL demonstrations, validation and the learner's
+    waits as measured; IL and RL update time times ``ratio`` (current / previous ms per update);
+    RL takes the longer of the updates and the worker's collection (they run side by side).
+    None if no such run is shipped."""
+    runs = []
+    for f in sorted(logs.glob(f"{method}-seed*/timing.json")):
+        t = json.loads(f.read_text())
+        if t.get("rl_worker_collect_s", 0) > 0:
+            runs.append((f.parent.name, t))
+    if not runs:
+        return None
+
+    def total_s(t: dict, r: float) -> float:
+        rl = max(t["rl_update_s"] * r, t["rl_worker_collect_s"])
+        return t["il_collect_s"] + t["il_train_s"] * r + rl + t["rl_collect_s"] + t["val_s"]
+
+    name, t = min(runs, key=lambda nt: total_s(nt[1], 1.0))
+    bound = "updates" if t["rl_update_s"] * ratio >= t["rl_worker_collect_s"] else "collection"
+    return {"reference_run": name, "reference_rl_ms_per_update": t["rl_ms_per_update"],
+            "reference_total_min": total_s(t, 1.0) / 60, "current_over_previous": ratio,
+            "projected_rl_ms_per_update": t["rl_ms_per_update"] * ratio,
+            "projected_total_min": total_s(t, ratio) / 60,
+            "projected_rl_bound_by": bound}
 
 
 def bench_value_frame(updates: int, repeats: int) -> dict:
@@ -187,6 +269,29 @@ def bench_demos(n: int = 40) -> float:
     return n / (time.perf_counter() - t)
 
 
+def _commit() -> str | None:
+    """The git commit of this checkout (with ``-dirty`` for uncommitted changes), or None outside git."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("-dirty" if dirty else "")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python benchmarks/bench_training.py",
                                 description=(__doc__ or "").split("\n\n")[0])
@@ -196,6 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=RESULTS, help="folder of training_speed.json (default: %(default)s)")
     p.add_argument("--denormal-checkpoint", type=Path, default=None,
                    help="a run's last.pt: also measure updates from its Adam state with and without flushing denormals")
+    p.add_argument("--compiled", action="store_true",
+                   help="also the current update under torch.compile (compile_update=True; compiles once per method)")
     p.add_argument("--value-frame", action="store_true",
                    help="also MP-RGL-Multistep with the robot-centric f_V (value_frame ablation): eager against fused")
     a = p.parse_args(argv)
@@ -204,8 +311,14 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     res = {"demos_episodes_per_s": bench_demos(), "methods": {}}
     for m in a.methods:
-        res["methods"][m] = bench_method(m, a.updates, a.repeats)
+        res["methods"][m] = bench_method(m, a.updates, a.repeats, a.compiled)
         print(m, json.dumps(res["methods"][m]), flush=True)
+    res["full_schedule_projection"] = {m: project_full_schedule(m, r["cpu_current_over_previous"])
+                                       for m, r in res["methods"].items()}
+    if a.compiled:
+        res["full_schedule_projection_compiled"] = {
+            m: project_full_schedule(m, r["cpu_compiled_over_previous"]) for m, r in res["methods"].items()}
+    print("full_schedule_projection", json.dumps(res["full_schedule_projection"], indent=2), flush=True)
     if a.value_frame:
         res["value_frame_robot_centric"] = bench_value_frame(a.updates, a.repeats)
         print("value_frame_robot_centric", json.dumps(res["value_frame_robot_centric"]), flush=True)
@@ -228,7 +341,10 @@ def main(argv: list[str] | None = None) -> int:
         proj["current_async_collection"] = {"il_s": proj["current"]["il_s"], "rl_s": rl,
                                             "total_min": (proj["current"]["il_s"] + rl) / 60}
         res["paper_schedule_projection_mp_rgl_multistep"] = proj
-    res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
+    res["command"] = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    res["commit"] = _commit()
+    res["machine"] = {"cpus": os.cpu_count(), "cpu_model": _cpu_model(), "platform": platform.platform(),
+                      "torch": torch.__version__,
                       "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
                       "note": "shared machine: other users' processes were running; "
                               "compare ratios, not absolute numbers"}

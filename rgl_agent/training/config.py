@@ -61,6 +61,11 @@ class TrainConfig:
     fewer ops): MP-RGL and RGL-Linear run the relational graph(s) (MP-RGL's f_V and f_P stacked in
     one pass, :mod:`rgl_agent.training.fused`), LM-SARL its value network
     (:mod:`rgl_agent.training.sarl_grad`). False: autograd on the eager networks.
+    compile_update: the hand-written update (``fused_update``) runs through ``torch.compile``
+    (inductor, CPU: needs a C++ compiler), for minibatches of ``batch_size`` (a smaller last IL
+    minibatch runs eagerly): fused elementwise kernels, fewer ops; equal to the eager update to
+    float32 rounding, not bit for bit. It compiles once per process (tens of seconds; a compile
+    failure warns and the run goes on eagerly). False (the default): eager.
     mask_terminal: the planner drops the bootstrap after a predicted collision or success
     (consistent with the done-masked TD target).
     store_last_transition: False reproduces a bug of RGL's code for ablations: the last transition
@@ -124,6 +129,7 @@ class TrainConfig:
     rl_store_timeouts: bool = True
     motion_loss_weight: float = 1.0
     fused_update: bool = True
+    compile_update: bool = False
     graph_init: str = "xavier"
     value_frame: str | None = None
     motion_frame: str | None = None
@@ -160,6 +166,11 @@ class TrainConfig:
                 raise TrainConfigError(f"{name} must be None or an integer >= 1, got {v!r}")
         if not isinstance(self.fused_update, bool):
             raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
+        if not isinstance(self.compile_update, bool):
+            raise TrainConfigError(f"compile_update must be True or False, got {self.compile_update!r}")
+        if self.compile_update and not self.fused_update:
+            raise TrainConfigError("compile_update=True compiles the hand-written update: it needs fused_update=True, "
+                                   "got fused_update=False")
         if not isinstance(self.async_collection, bool):
             raise TrainConfigError(f"async_collection must be True or False, got {self.async_collection!r}")
         for name in ("mask_terminal", "store_last_transition", "rl_store_timeouts"):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -75,6 +76,11 @@ class Updater:
             self.fused = FusedGraphs(self.value_net, self.motion_net)
         elif config.fused_update and can_hand_differentiate(self.value_net, self.motion_net):
             self.fused = SARLGradients(self.value_net)
+        #: the compiled hand-written update (``compile_update``), for minibatches of ``batch_size`` only
+        self._compiled: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
+        self._compiled_batch = config.batch_size
+        if config.compile_update and self.fused is not None:
+            self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
         if self.fused is not None:
             params = self.fused.optimizer_params()
         else:
@@ -121,7 +127,9 @@ class Updater:
         (detached). Both networks' parameters are disjoint, so one optimiser over the sum
         equals two separate updates."""
         if self.fused is not None:  # MP-RGL, RGL-Linear, LM-SARL: the losses and their gradients by hand
-            loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.motion_loss_weight)
+            args = (robot, humans, mask, target, next_humans, self.motion_loss_weight)
+            loss_v, loss_m = self._compiled_loss_and_grad(*args) if self._uses_compiled(robot) else \
+                self.fused.loss_and_grad(*args)
             self.optimizer.step()
             return loss_v, loss_m
         v = self.value(self.value_net, robot, humans, mask)
@@ -139,6 +147,22 @@ class Updater:
         loss.backward()
         self.optimizer.step()
         return loss_v.detach(), loss_m.detach()
+
+    def _uses_compiled(self, robot: torch.Tensor) -> bool:
+        # one compiled shape: other batch sizes (the last IL minibatch) would each compile again
+        return self._compiled is not None and robot.shape[0] == self._compiled_batch
+
+    def _compiled_loss_and_grad(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
+        """The compiled hand-written update; if compiling fails, a warning, and this run's
+        updates from here on are eager (the same function)."""
+        assert self._compiled is not None and self.fused is not None
+        try:
+            return self._compiled(*args)
+        except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
+            warnings.warn(f"compile_update: torch.compile of the update failed ({type(e).__name__}: {e}); "
+                          "the updates run eagerly", RuntimeWarning, stacklevel=2)
+            self._compiled = None
+            return self.fused.loss_and_grad(*args)
 
     def train_on(self, idx: torch.Tensor, target_fn: Callable[[torch.Tensor], torch.Tensor]) -> Losses:
         """Updates on the minibatches idx (U, B) of memory rows: every tensor of all U minibatches
