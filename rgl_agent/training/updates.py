@@ -157,7 +157,8 @@ class Updater:
         updates from here on are eager (the same function)."""
         assert self._compiled is not None and self.fused is not None
         try:
-            return self._compiled(*args)
+            with torch.no_grad():  # one grad mode at every call: a change would compile again
+                return self._compiled(*args)
         except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
             warnings.warn(f"compile_update: torch.compile of the update failed ({type(e).__name__}: {e}); "
                           "the updates run eagerly", RuntimeWarning, stacklevel=2)

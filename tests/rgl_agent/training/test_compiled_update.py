@@ -42,3 +42,24 @@ def test_compiled_update_steps_as_the_eager_one_and_other_batch_sizes_run_eagerl
     assert not a.updater._uses_compiled(a.memory.robot[small])
     torch.testing.assert_close(a.updater.update(small, a.memory.mc_value[small])[0],
                                b.updater.update(small, b.memory.mc_value[small])[0], rtol=1e-5, atol=1e-7)
+
+
+def test_a_failing_compile_warns_and_the_updates_run_eagerly():
+    """A compile error (a stand-in that raises, as inductor does without a C++ compiler) gives one
+    warning; that update and the later ones are the eager update's, bit for bit."""
+    cfg = _tiny("mp-rgl-multistep")
+    a = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
+    b = Trainer(cfg, None, progress=False).learn()
+
+    def broken(*args):
+        raise RuntimeError("no C++ compiler")
+
+    a.updater._compiled = broken
+    idx = torch.randint(0, len(a.memory), (3, 20), generator=torch.Generator().manual_seed(0))
+    with pytest.warns(RuntimeWarning, match="compile_update: torch.compile of the update failed .*no C\\+\\+ compiler"):
+        la, _ = a._train_on(idx, lambda i: a.memory.mc_value[i])
+    lb, _ = b._train_on(idx, lambda i: b.memory.mc_value[i])
+    assert a.updater._compiled is None
+    assert torch.equal(torch.stack(la), torch.stack(lb))
+    for (k, x), y in zip(a.policy.state_dict().items(), b.policy.state_dict().values()):
+        assert torch.equal(x, y), k
