@@ -1,6 +1,6 @@
 """Hand-written training gradients of LM-SARL's value network (:class:`~rgl_agent.nets.SARLValueNetwork`).
 
-The eager update differentiates the network's forward with autograd (about 60 autograd nodes
+The eager update differentiates the network's forward with autograd (about 90 autograd nodes
 per update at batch 100). :class:`SARLGradients` runs the same forward without an autograd graph,
 keeping the activations, then writes every gradient out: linear layers as ``g^T x`` (weights),
 ``sum g`` (biases) and ``g W`` (inputs, skipped for the first layer, whose input, the features,
