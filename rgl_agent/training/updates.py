@@ -2,9 +2,10 @@
 
 One Adam optimiser covers the value network f_V and (MP-RGL) the motion network f_P; a step
 minimises the value loss (MSE to the targets) plus ``motion_loss_weight`` times the motion loss
-(masked MSE of the predicted next human states). With ``fused_update`` (MP-RGL, RGL-Linear) the
-losses and gradients come from :class:`~rgl_agent.training.fused.FusedGraphs` (no autograd
-graph); otherwise from autograd on the eager networks (always with obstacle nodes, which the fused
+(masked MSE of the predicted next human states). With ``fused_update`` the losses and gradients
+come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
+:class:`~rgl_agent.training.sarl_grad.SARLGradients` (LM-SARL), without an autograd graph;
+otherwise from autograd on the eager networks (always with obstacle nodes, which the fused
 path does not cover: :func:`~rgl_agent.training.fused.can_fuse` is False for them; their value
 network reads the minibatch's obstacle edges from the memory). The target network V_target is a frozen
 copy of f_V; the replay memory caches V_target(s') per transition (see
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -24,6 +26,8 @@ from ..policies import PlanningPolicy
 from .config import TrainConfig
 from .fused import FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
+from .sarl_grad import SARLGradients, can_hand_differentiate
+from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
 
 __all__ = ["Updater", "flush_denormals"]
 
@@ -47,7 +51,11 @@ def flush_denormals():
 
 def _adam(params, lr: float) -> torch.optim.Adam:
     """Adam with the fused CPU kernel where this torch has it (one kernel for all parameters:
-    ~1 ms less per update than the per-parameter loop at these sizes)."""
+    ~1 ms less per update than the per-parameter loop at these sizes), called with one shared
+    step counter (:class:`~.shared_step_adam.SharedStepAdam`: bit for bit torch's fused Adam,
+    without its per-parameter Python work per step)."""
+    if shared_step_adam_supported():
+        return SharedStepAdam(params, lr=lr)
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError, ValueError):
@@ -65,8 +73,16 @@ class Updater:
         self.gamma = config.env.gamma_step
         self.motion_loss_weight = config.motion_loss_weight
         self.target_net = copy.deepcopy(self.value_net).requires_grad_(False)
-        fuse = config.fused_update and can_fuse(self.value_net, self.motion_net)
-        self.fused = FusedGraphs(self.value_net, self.motion_net) if fuse else None
+        self.fused: FusedGraphs | SARLGradients | None = None
+        if config.fused_update and can_fuse(self.value_net, self.motion_net):
+            self.fused = FusedGraphs(self.value_net, self.motion_net)
+        elif config.fused_update and can_hand_differentiate(self.value_net, self.motion_net):
+            self.fused = SARLGradients(self.value_net)
+        #: the compiled hand-written update (``compile_update``), for minibatches of ``batch_size`` only
+        self._compiled: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
+        self._compiled_batch = config.batch_size
+        if config.compile_update and self.fused is not None:
+            self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
         if self.fused is not None:
             params = self.fused.optimizer_params()
         else:
@@ -116,8 +132,10 @@ class Updater:
         (detached). Both networks' parameters are disjoint, so one optimiser over the sum
         equals two separate updates. obstacles: (edges (B, O, 4), mask (B, O)) of the states, or
         None (read by a value network with obstacle nodes only)."""
-        if self.fused is not None:  # MP-RGL, RGL-Linear: the losses and their gradients by hand
-            loss_v, loss_m = self.fused.loss_and_grad(robot, humans, mask, target, next_humans, self.motion_loss_weight)
+        if self.fused is not None:  # MP-RGL, RGL-Linear, LM-SARL: the losses and their gradients by hand
+            args = (robot, humans, mask, target, next_humans, self.motion_loss_weight)
+            loss_v, loss_m = self._compiled_loss_and_grad(*args) if self._uses_compiled(robot) else \
+                self.fused.loss_and_grad(*args)
             self.optimizer.step()
             return loss_v, loss_m
         v = self.value(self.value_net, robot, humans, mask, *(obstacles or (None, None)))
@@ -135,6 +153,23 @@ class Updater:
         loss.backward()
         self.optimizer.step()
         return loss_v.detach(), loss_m.detach()
+
+    def _uses_compiled(self, robot: torch.Tensor) -> bool:
+        # one compiled shape: other batch sizes (the last IL minibatch) would each compile again
+        return self._compiled is not None and robot.shape[0] == self._compiled_batch
+
+    def _compiled_loss_and_grad(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
+        """The compiled hand-written update; if compiling fails, a warning, and this run's
+        updates from here on are eager (the same function)."""
+        assert self._compiled is not None and self.fused is not None
+        try:
+            with torch.no_grad():  # one grad mode at every call: a change would compile again
+                return self._compiled(*args)
+        except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
+            warnings.warn(f"compile_update: torch.compile of the update failed ({type(e).__name__}: {e}); "
+                          "the updates run eagerly", RuntimeWarning, stacklevel=2)
+            self._compiled = None
+            return self.fused.loss_and_grad(*args)
 
     def train_on(self, idx: torch.Tensor, target_fn: Callable[[torch.Tensor], torch.Tensor]) -> Losses:
         """Updates on the minibatches idx (U, B) of memory rows: every tensor of all U minibatches
