@@ -11,6 +11,10 @@ length and success rate of the last 100 training episodes), SB3's own logs under
 algorithms, the step count), ``model.zip`` (final model) and ``eval.json`` (the final model,
 deterministic, on the first ``--eval-episodes`` validation seeds, original reward).
 
+With ``--select-best`` the model is also evaluated that way at every checkpoint and at the end:
+``val.csv`` is that validation curve, ``best.zip`` the model of the best validation average return
+(the criterion Algorithm 1 keeps ``best.safetensors`` by), and ``eval.json`` is then the best model's.
+
 Re-running the same command on the same folder resumes from the last checkpoint (or only
 evaluates, or does nothing, when those parts are done); a different configuration is refused.
 Model zips are SB3's format, which unpickles: load them only from a source you trust.
@@ -26,7 +30,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -43,6 +47,7 @@ EXTRACTORS = ("rgl", "attention", "mlp")
 VEC_ENVS = ("subproc", "dummy")
 ACTION_TYPES = ("discrete", "continuous")
 _PROGRESS_FIELDS = ["timesteps", "wall_s", "steps_per_s", "episodes", "ep_rew_mean", "ep_len_mean", "success_rate"]
+_VAL_FIELDS = ["timesteps", "success", "collision", "timeout", "extra_time", "avg_return", "best"]
 
 
 class ConfigMismatchError(ValueError):
@@ -53,7 +58,10 @@ class ConfigMismatchError(ValueError):
 class SB3TrainConfig:
     """Everything that defines a run. ``progress_reward`` 0 keeps the env's reward (no shaping);
     ``bc_episodes`` 0 skips the warm start. ``action_type`` None: continuous for SAC, discrete else.
-    ``algo_kwargs`` override the defaults of :func:`algo_kwargs` (SB3 constructor keywords)."""
+    ``algo_kwargs`` override the defaults of :func:`algo_kwargs` (SB3 constructor keywords).
+    ``lr_final`` None keeps the learning rate constant; a number decays it linearly from
+    ``algo_kwargs``' learning_rate at step 0 to ``lr_final`` at ``total_steps``. ``select_best``:
+    evaluate at every checkpoint and keep the best validation average return (module docstring)."""
 
     algo: str = "ppo"
     extractor: str = "rgl"
@@ -71,6 +79,8 @@ class SB3TrainConfig:
     checkpoint_every: int = 20_000
     log_every: int = 2_048
     eval_episodes: int = 100
+    select_best: bool = False
+    lr_final: float | None = None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -106,6 +116,11 @@ class SB3TrainConfig:
             raise ValueError("dqn needs discrete actions; action_type='continuous' is invalid with algo='dqn'")
         if not isinstance(self.algo_kwargs, dict):
             raise TypeError(f"algo_kwargs must be a dict, got {self.algo_kwargs!r}")
+        if not isinstance(self.select_best, bool):
+            raise ValueError(f"select_best must be True or False, got {self.select_best!r}")
+        lr = self.lr_final
+        if lr is not None and (isinstance(lr, bool) or not isinstance(lr, (int, float)) or not lr > 0):
+            raise ValueError(f"lr_final must be a number > 0 or None (constant learning rate), got {lr!r}")
 
     @property
     def resolved_action_type(self) -> str:
@@ -147,6 +162,20 @@ def algo_kwargs(config: SB3TrainConfig) -> dict[str, Any]:
     if "gamma" in config.algo_kwargs:
         raise ValueError("algo_kwargs must not set gamma: the learner's discount is the env's gamma_step")
     return {**base, **config.algo_kwargs, "gamma": config.gamma}
+
+
+def learning_rate(config: SB3TrainConfig):
+    """The ``learning_rate`` given to SB3: the constant of :func:`algo_kwargs`, or with ``lr_final``
+    SB3's linear schedule of the training progress (SB3 counts it over the whole run, resumes included,
+    since learn() is called with ``reset_num_timesteps=False``)."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    start = algo_kwargs(config)["learning_rate"]
+    if config.lr_final is None:
+        return start
+    if not isinstance(start, (int, float)):
+        raise ValueError(f"lr_final needs a numeric learning_rate in algo_kwargs, got {start!r}")
+    return LinearSchedule(float(start), float(config.lr_final), end_fraction=1.0)
 
 
 def policy_kwargs(config: SB3TrainConfig) -> dict[str, Any]:
@@ -226,6 +255,9 @@ def _check_config(out: Path, config: SB3TrainConfig) -> bool:
         return False
     saved = _read_json(path)
     ours = json.loads(json.dumps(config.to_dict()))
+    # a setting added after the folder was written reads as its default there
+    defaults = json.loads(json.dumps(dataclasses.asdict(SB3TrainConfig())))
+    saved = {**{k: defaults[k] for k in set(ours) - set(saved) if k in defaults}, **saved}
     if saved != ours:
         keys = sorted(k for k in set(saved) | set(ours) if saved.get(k) != ours.get(k))
         diff = ", ".join(f"{k}: {saved.get(k)!r} in the folder, {ours.get(k)!r} now" for k in keys)
@@ -237,8 +269,9 @@ def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[
     from stable_baselines3.common.callbacks import BaseCallback
 
     class RunCallback(BaseCallback):
-        """Checkpoints at the start of a rollout (after the last update, before new data) and
-        writes a progress row every ``log_every`` env steps."""
+        """Checkpoints at the start of a rollout (after the last update, before new data), with a
+        validation evaluation first when ``select_best``, and writes a progress row every
+        ``log_every`` env steps. Evaluation time is kept out of ``learn_s`` (it is ``val_s``)."""
 
         def _on_training_start(self) -> None:
             self.stop = False
@@ -251,6 +284,8 @@ def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[
                 self.next_ckpt = (self.num_timesteps // config.checkpoint_every + 1) * config.checkpoint_every
                 state["learn_s"] += time.perf_counter() - self.t0
                 state["learn_steps"] += self.num_timesteps - self.steps0
+                if config.select_best:
+                    validate(self.model, config, out, state)
                 self.t0, self.steps0 = time.perf_counter(), self.num_timesteps
                 save_checkpoint(self.model, out, state)
                 self.stop = stop_at_step is not None and self.num_timesteps >= stop_at_step
@@ -283,9 +318,34 @@ def _callback(config: SB3TrainConfig, out: Path, log: _ProgressLog, state: dict[
     return RunCallback()
 
 
+def validate(model: Any, config: SB3TrainConfig, out: Path, state: dict[str, Any]) -> None:
+    """Evaluate ``model`` on the first ``eval_episodes`` val seeds (once per step count), add the row
+    to ``state["val"]`` and rewrite val.csv; a new best average return goes to
+    checkpoint/best-<step>.zip, named by ``state["best_file"]`` once the next state.json is written
+    (so a kill before that leaves the previous best in force)."""
+    step = int(model.num_timesteps)
+    if any(r["timesteps"] == step for r in state["val"]):
+        return
+    t0 = time.perf_counter()
+    s = evaluate_model(model, config, crowdnav_env.benchmark_seeds("val")[: config.eval_episodes])["summary"]
+    best = s["avg_return"] > max((r["avg_return"] for r in state["val"]), default=-math.inf)
+    state["val"].append({"timesteps": step, **{k: float(s[k]) for k in _VAL_FIELDS[1:-1]}, "best": best})
+    if best:
+        (out / "checkpoint").mkdir(parents=True, exist_ok=True)
+        with atomic_open(out / "checkpoint" / f"best-{step}.zip", "wb") as f:
+            model.save(f)
+        state["best_file"] = f"best-{step}.zip"
+    with atomic_open(out / "val.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, _VAL_FIELDS)
+        w.writeheader()
+        w.writerows({k: f"{v:.6g}" if isinstance(v, float) else int(v) for k, v in r.items()} for r in state["val"])
+    state["val_s"] = state.get("val_s", 0.0) + time.perf_counter() - t0
+
+
 def save_checkpoint(model: Any, out: Path, state: dict[str, Any]) -> None:
-    """checkpoint/model-<step>.zip (+ replay-<step>.pkl), then state.json naming them, then the
-    older files are removed: a kill at any point leaves a consistent checkpoint."""
+    """checkpoint/model-<step>.zip (+ replay-<step>.pkl), then state.json naming them (and the best
+    model so far, ``best_file``), then the older files are removed: a kill at any point leaves a
+    consistent checkpoint."""
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     ck = out / "checkpoint"
@@ -301,7 +361,7 @@ def save_checkpoint(model: Any, out: Path, state: dict[str, Any]) -> None:
     state.update(step=step, files=files)
     atomic_write(ck / "state.json", json.dumps(state, indent=2))
     for p in ck.iterdir():
-        if p.name not in files and p.name != "state.json" and p.suffix in (".zip", ".pkl"):
+        if p.name not in files and p.name != state.get("best_file") and p.suffix in (".zip", ".pkl"):
             p.unlink()
 
 
@@ -318,11 +378,14 @@ def _logger(out: Path, segment: int):
     return configure(str(out / "sb3_log" / f"segment-{segment:02d}"), formats)
 
 
-def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = None) -> dict[str, Any] | None:
+def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = None,
+          vec_env_factory: Callable[[SB3TrainConfig, int], Any] = make_vec) -> dict[str, Any] | None:
     """Run (or resume, or finish) the run of ``config`` in ``out``; returns eval.json's content.
 
     stop_at_step: leave after the first checkpoint at or past this many env steps, as a killed
-    run would (returns None; the same call without it resumes). Raises ConfigMismatchError when
+    run would (returns None; the same call without it resumes). vec_env_factory(config, seed): the
+    training VecEnv (default :func:`make_vec`; any SB3 VecEnv whose episodes report Monitor's
+    ``info["episode"]`` and the env's unshaped reward there). Raises ConfigMismatchError when
     ``out`` holds another configuration's run."""
     import torch
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -339,13 +402,17 @@ def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = No
         ck = out / "checkpoint"
         state = _read_json(ck / "state.json") if (ck / "state.json").exists() else None
         segment = len(list((out / "sb3_log").glob("segment-*"))) if (out / "sb3_log").exists() else 0
-        env = make_vec(config, derived_seed(config.seed, 0 if state is None else state["step"], segment))
+        env = vec_env_factory(config, derived_seed(config.seed, 0 if state is None else state["step"], segment))
         if state is None:
             model = cls("MultiInputPolicy", env, seed=config.seed, device="cpu", verbose=0,
-                        policy_kwargs=policy_kwargs(config), **algo_kwargs(config))
-            state = {"step": 0, "files": [], "learn_s": 0.0, "learn_steps": 0, "episodes": 0, "bc": None}
+                        policy_kwargs=policy_kwargs(config),
+                        **{**algo_kwargs(config), "learning_rate": learning_rate(config)})
+            state = {"step": 0, "files": [], "learn_s": 0.0, "learn_steps": 0, "episodes": 0, "bc": None,
+                     "val": [], "best_file": None, "val_s": 0.0}
             if config.bc_episodes > 0:
                 state["bc"] = _behaviour_cloning(model, config, out)
+            if config.select_best:
+                validate(model, config, out, state)
             save_checkpoint(model, out, state)
         else:
             model = cls.load(str(ck / state["files"][0]), env=env, device="cpu")
@@ -364,16 +431,22 @@ def train(config: SB3TrainConfig, out: str | Path, stop_at_step: int | None = No
         env.close()
         if model.num_timesteps < config.total_steps:
             return None
+        if config.select_best:
+            validate(model, config, out, state)
+            save_checkpoint(model, out, state)  # names the final best model before it is copied out
+            atomic_write(out / "best.zip", (out / "checkpoint" / state["best_file"]).read_bytes())
         state["step"] = int(model.num_timesteps)
         atomic_write(out / "timing.json", json.dumps({
             "learn_s": state["learn_s"], "learn_steps": state["learn_steps"],
             "steps_per_s": state["learn_steps"] / max(state["learn_s"], 1e-9), "n_envs": config.n_envs,
-            "vec_env": config.vec_env, "bc": state["bc"],
+            "vec_env": config.vec_env, "bc": state["bc"], "val_s": state.get("val_s", 0.0),
         }, indent=2))
         with atomic_open(out / "model.zip", "wb") as f:
             model.save(f)
     else:
-        model = cls.load(str(out / "model.zip"), device="cpu")
+        model = None
+    if config.select_best or model is None:  # the model eval.json is about, from its file
+        model = cls.load(str(out / ("best.zip" if config.select_best else "model.zip")), device="cpu")
     result = evaluate_model(model, config, crowdnav_env.benchmark_seeds("val")[: config.eval_episodes])
     result["num_timesteps"] = int(model.num_timesteps)
     atomic_write(out / "eval.json", json.dumps(result, indent=2))
@@ -440,6 +513,10 @@ def build_parser() -> ArgumentParser:
     ap.add_argument("--log-every", type=int_at_least(1), default=d.log_every, help="env steps between progress rows")
     ap.add_argument("--eval-episodes", type=int_at_least(1), default=d.eval_episodes,
                     help="validation seeds the final model is evaluated on")
+    ap.add_argument("--select-best", action="store_true",
+                    help="evaluate at every checkpoint too; eval.json and best.zip: the best validation avg. return")
+    ap.add_argument("--lr-final", type=float, default=None,
+                    help="decay the learning rate linearly to this value at --total-steps (default: constant)")
     ap.add_argument("--algo-kwargs", type=_json_object, default={},
                     help='JSON object of SB3 keywords, e.g. \'{"n_steps": 256}\'')
     return ap
@@ -452,7 +529,7 @@ def _body(argv: list[str] | None) -> int:
         progress_reward=args.progress_reward, bc_episodes=args.bc_episodes, bc_epochs=args.bc_epochs,
         n_envs=args.n_envs, vec_env=args.vec_env, env_id=args.env_id, action_type=args.action_type,
         checkpoint_every=args.checkpoint_every, log_every=args.log_every, eval_episodes=args.eval_episodes,
-        algo_kwargs=args.algo_kwargs,
+        select_best=args.select_best, lr_final=args.lr_final, algo_kwargs=args.algo_kwargs,
     )
     result = train(config, writable_dir(args.out))
     s = result["summary"]

@@ -91,6 +91,8 @@ def test_another_config_on_the_same_folder_is_refused_by_key(tmp_path):
         ({"algo": "dqn", "action_type": "continuous"}, "dqn needs discrete"),
         ({"algo": "sac", "action_type": "discrete"}, "sac needs continuous"),
         ({"eval_episodes": 101}, "eval_episodes"),
+        ({"select_best": 1}, "select_best must be True or False"),
+        ({"lr_final": 0.0}, "lr_final must be a number > 0"),
     ],
 )
 def test_bad_settings_are_refused_by_name(kwargs, message):
@@ -144,3 +146,72 @@ def test_off_policy_algorithms_run_with_bc_and_shaping_to_an_evaluation(tmp_path
     assert json.loads((tmp_path / "config.json").read_text())["resolved"]["action_type"] == (
         "continuous" if algo == "sac" else "discrete")
     assert result["summary"]["episodes"] == 3 and load_sb3_policy(tmp_path / "model.zip").algo == algo
+
+
+def test_select_best_writes_the_validation_curve_and_evaluates_the_best_model(tmp_path):
+    config = _tiny(select_best=True)
+    result = train(config, tmp_path)
+    rows = _rows(tmp_path / "val.csv")
+    assert [int(r["timesteps"]) for r in rows] == [0, 128, 256, 384, 512]  # every checkpoint, and the start
+    returns = [float(r["avg_return"]) for r in rows]
+    assert [r["best"] for r in rows] == ["1" if v > max(returns[:i], default=-np.inf) else "0"
+                                         for i, v in enumerate(returns)]
+    best = [r for r in rows if r["best"] == "1"][-1]
+    assert result["num_timesteps"] == int(best["timesteps"]) and (tmp_path / "best.zip").is_file()
+    assert result["summary"]["avg_return"] == pytest.approx(float(best["avg_return"]), rel=1e-5)
+    state = json.loads((tmp_path / "checkpoint/state.json").read_text())
+    assert sorted(p.name for p in (tmp_path / "checkpoint").iterdir()) == sorted(
+        ["model-512.zip", state["best_file"], "state.json"])
+    assert json.loads((tmp_path / "timing.json").read_text())["val_s"] > 0
+
+
+def test_select_best_resumes_without_repeating_validation_rows(tmp_path):
+    config = _tiny(select_best=True)
+    assert train(config, tmp_path, stop_at_step=256) is None
+    before = _rows(tmp_path / "val.csv")
+    assert [int(r["timesteps"]) for r in before] == [0, 128, 256]
+    train(config, tmp_path)
+    after = _rows(tmp_path / "val.csv")
+    assert after[:3] == before and [int(r["timesteps"]) for r in after] == [0, 128, 256, 384, 512]
+
+
+def test_lr_final_decays_the_learning_rate_linearly_over_the_run(tmp_path):
+    config = _tiny(lr_final=3e-5, algo_kwargs={**TINY_PPO, "learning_rate": 3e-4})
+    train(config, tmp_path, stop_at_step=256)
+    train(config, tmp_path)  # the schedule counts the whole run across the resume
+    logged = [float(r["train/learning_rate"]) for seg in ("segment-00", "segment-01")
+              for r in _rows(tmp_path / "sb3_log" / seg / "progress.csv") if r.get("train/learning_rate")]
+    # one PPO update per 128-step rollout, after it, at progress remaining 1 - t / 512; SB3 logs some of them
+    expected = {t: 3e-4 + (t / 512) * (3e-5 - 3e-4) for t in (128, 256, 384, 512)}
+    assert len(logged) >= 2 and all(any(v == pytest.approx(e, rel=1e-6) for e in expected.values()) for v in logged)
+    assert logged == sorted(logged, reverse=True)
+    from stable_baselines3 import PPO
+
+    final = PPO.load(tmp_path / "model.zip", device="cpu")
+    assert final.policy.optimizer.param_groups[0]["lr"] == pytest.approx(expected[512], rel=1e-6)
+
+
+def test_a_folder_written_before_a_setting_existed_resumes_with_its_default(tmp_path):
+    config = _tiny(total_steps=256)
+    train(config, tmp_path, stop_at_step=128)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    del saved["select_best"], saved["lr_final"]
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    assert train(config, tmp_path)["num_timesteps"] == 256
+    with pytest.raises(ConfigMismatchError, match="select_best: False in the folder, True now"):
+        train(_tiny(total_steps=256, select_best=True), tmp_path)
+
+
+def test_train_builds_its_envs_with_the_given_vec_env_factory(tmp_path):
+    from crowdnav_env.vector import make_sb3_vec_env
+
+    calls = []
+
+    def factory(config, seed):
+        calls.append((config.n_envs, seed))
+        return make_sb3_vec_env(config.env_id, config.n_envs, vec_env_cls="dummy", seed=seed, **config.env_kwargs)
+
+    config = _tiny(total_steps=256)
+    assert train(config, tmp_path, vec_env_factory=factory)["num_timesteps"] == 256
+    assert len(calls) == 1 and calls[0][0] == 2
+    assert int(_rows(tmp_path / "progress.csv")[-1]["episodes"]) >= 0
