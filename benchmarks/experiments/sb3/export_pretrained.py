@@ -2,7 +2,10 @@
 weights and run configuration; loads without unpickling) and ``.json`` (its validation and test
 results).
 
-    python benchmarks/experiments/sb3/export_pretrained.py RUN_FOLDER   (its model.zip: our own file, SB3 unpickles it)
+    python benchmarks/experiments/sb3/export_pretrained.py RUN_FOLDER   (its model zip: our own file, SB3 unpickles it)
+
+The shipped model is the one the run's ``eval.json`` is about: ``best.zip`` (best validation average
+return) for a run trained with ``--select-best``, else the final ``model.zip``.
 """
 
 from __future__ import annotations
@@ -25,11 +28,12 @@ def main() -> None:
     a = ap.parse_args()
     saved = json.loads((a.run / "config.json").read_text())
     config = SB3TrainConfig(**{k: v for k, v in saved.items() if k != "resolved"})
-    policy = load_sb3_policy(a.run / "model.zip")  # our own file: SB3's zip unpickles
+    model_file = "best.zip" if config.select_best else "model.zip"
+    policy = load_sb3_policy(a.run / model_file)  # our own file: SB3's zip unpickles
     name = f"ppo-rgl-seed{config.seed}"
     save_sb3_weights(policy.model, config, a.dest / f"{name}.safetensors")
     record = {"method": "ppo-rgl", "seed": config.seed, "train_config": saved,
-              "validation": json.loads((a.run / "eval.json").read_text())}
+              "model": model_file, "validation": json.loads((a.run / "eval.json").read_text())}
     if (a.run / "test.json").is_file():
         record["test"] = json.loads((a.run / "test.json").read_text())
     atomic_write(a.dest / f"{name}.json", json.dumps(record, indent=2) + "\n")

@@ -1,12 +1,15 @@
-"""PPO with the relational-graph features extractor on CrowdCircle-v0: the main run and the BC
-and progress-shaping ablations, then curves.png and results.md beside this script.
+"""PPO with the relational-graph features extractor on CrowdCircle-v0: the shipped recipe (three
+seeds), the first 80k-step main run, the BC and progress-shaping ablations, then curves.png,
+val_curves.png and results.md beside this script.
 
     python benchmarks/experiments/sb3/ppo_rgl.py                # train (resumes), then report
     python benchmarks/experiments/sb3/ppo_rgl.py --report-only  # redraw from the run folders
 
 Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``run_folders/``), discrete actions,
-2 SubprocVecEnv workers, seed 0, evaluated deterministically on the first 100 validation seeds
-(``--test``: the main run's final model also on the 500 test seeds).
+2 SubprocVecEnv workers, evaluated deterministically on the first 100 validation seeds. The shipped
+recipe (``RECIPE``) trains 200k steps with a linearly decaying learning rate and keeps the checkpoint
+of the best validation average return (``--select-best``, evaluated every 10k steps); ``--test``
+evaluates its three models, and the 80k main run's final model, on the 500 test seeds.
 """
 
 from __future__ import annotations
@@ -33,6 +36,10 @@ from rgl_agent.sb3.train import SB3TrainConfig, train  # noqa: E402
 BC_EPISODES, BC_EPOCHS, PROGRESS = 500, 20, 1.0
 LONG, SHORT = 80_000, 40_000
 MAIN = "bc+progress-80k"
+#: the shipped recipe: MAIN's BC and shaping, 200k steps, lr 3e-4 -> 3e-5, best validation checkpoint
+RECIPE = {"total_steps": 200_000, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS, "select_best": True,
+          "lr_final": 3e-5, "checkpoint_every": 10_000}
+RECIPE_SEEDS = (0, 1, 2)
 
 #: name -> (settings, what it shows). The main run is also evaluated at 0 steps and at SHORT steps.
 RUNS = {
@@ -40,12 +47,16 @@ RUNS = {
     "progress-only-40k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
     "bc-only-40k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
     "bc-only-80k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES}, "no progress shaping, main run's budget"),
+    **{f"select-best-200k-seed{k}": ({**RECIPE, "seed": k}, f"shipped recipe, seed {k}") for k in RECIPE_SEEDS},
+    "select-best-200k-constant-lr": ({**RECIPE, "lr_final": None}, "shipped recipe without the learning-rate decay"),
 }
+RECIPE_RUNS = [f"select-best-200k-seed{k}" for k in RECIPE_SEEDS]
 
 
 def config_of(settings: dict) -> SB3TrainConfig:
-    return SB3TrainConfig(algo="ppo", extractor="rgl", seed=0, n_envs=2, vec_env="subproc", bc_epochs=BC_EPOCHS,
-                          checkpoint_every=20_000, log_every=4_096, **settings)
+    base = {"algo": "ppo", "extractor": "rgl", "seed": 0, "n_envs": 2, "vec_env": "subproc", "bc_epochs": BC_EPOCHS,
+            "checkpoint_every": 20_000, "log_every": 4_096}
+    return SB3TrainConfig(**{**base, **settings})
 
 
 def run_main(runs_dir: Path) -> dict:
@@ -73,6 +84,37 @@ def _rows(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)]
 
 
+def _metrics(s: dict) -> str:
+    return (f"{s['success']:.2f} | {s['collision']:.2f} | {s['timeout']:.2f} | {s['extra_time']:.2f} "
+            f"| {s['avg_return']:.3f}")
+
+
+def _mean_std(values: list[float]) -> str:
+    m = sum(values) / len(values)
+    sd = math.sqrt(sum((v - m) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else 0.0
+    return f"{m:.3f} ± {sd:.3f}"
+
+
+def _run_rows(name: str, what: str, d: Path) -> list[str]:
+    """The table rows of one run folder: its eval.json (and earlier eval-<step>-*.json, test.json)."""
+    timing = json.loads((d / "timing.json").read_text())
+    config = json.loads((d / "config.json").read_text())
+    bc = timing.get("bc")
+    bc_text = f"{bc['kept']} / {bc['transitions']}" if bc else "-"
+    picked = "best val." if config.get("select_best") else "final"
+    evals = [(name, what, picked, json.loads((d / "eval.json").read_text()))]
+    if (d / "test.json").exists():
+        evals.append((f"{name}, test", f"{picked} model on the 500 test seeds", picked,
+                      {**json.loads((d / "test.json").read_text()), "num_timesteps": evals[0][3]["num_timesteps"]}))
+    for p in sorted(d.glob("eval-*-*.json"), key=lambda p: -int(p.stem.split("-")[1])):
+        ev = json.loads(p.read_text())
+        text = "BC warm start alone" if ev["num_timesteps"] == 0 else "main run at the ablations' budget"
+        evals.insert(0, (f"{name} @ {ev['num_timesteps']}", text, "checkpoint", ev))
+    return [f"| {label} | {text} | {config['total_steps']} | {picked_text} @ {ev['num_timesteps']} "
+            f"| {timing['steps_per_s']:.0f} | {bc_text} | {_metrics(ev['summary'])} |"
+            for label, text, picked_text, ev in evals]
+
+
 def report(runs_dir: Path, command: str) -> str:
     import matplotlib
 
@@ -87,51 +129,77 @@ def report(runs_dir: Path, command: str) -> str:
         (f"Machine: {platform.machine()}, {platform.python_version()}, {_cpus()} CPUs shared with other jobs; "
         f"commit {_rev()}; {time.strftime('%Y-%m-%d')}.  "),
         ("PPO (SB3 defaults except n_steps 512 per env, batch 256, ent_coef 0.01; gamma = gamma_step 0.974004), "
-        "discrete 81 actions, RGL extractor (features_dim 64), 2 SubprocVecEnv workers, seed 0. "
+        "discrete 81 actions, RGL extractor (features_dim 64), 2 SubprocVecEnv workers. "
         f"BC: {BC_EPISODES} ORCA (margin 0.15 m) episodes, successes kept, {BC_EPOCHS} epochs. "
-        f"Progress: potential-based, scale {PROGRESS} per metre. Evaluation: deterministic, first 100 val seeds, "
-        "the env's own reward."),
+        f"Progress: potential-based, scale {PROGRESS} per metre. Shipped recipe: {RECIPE['total_steps']} steps, "
+        f"learning rate 3e-4 decaying linearly to {RECIPE['lr_final']}, validation every "
+        f"{RECIPE['checkpoint_every']} steps, the best validation average return kept. Evaluation: deterministic, "
+        "first 100 val seeds, the env's own reward."),
         "",
-        ("| run | what | env steps | train steps/s | BC kept / transitions | val success | collision | timeout "
-        "| extra time (s) | avg. return |"),
-        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    tests = [json.loads((runs_dir / n / "test.json").read_text())["summary"] for n in RECIPE_RUNS
+             if (runs_dir / n / "test.json").exists()]
+    if tests:
+        lines += [f"Shipped recipe, {len(tests)} seeds, 500 test seeds (mean ± std over seeds):", "",
+                  "| success | collision | timeout | extra time (s) | avg. return |", "|---|---|---|---|---|",
+                  "| " + " | ".join(_mean_std([t[k] for t in tests])
+                                    for k in ("success", "collision", "timeout", "extra_time", "avg_return")) + " |",
+                  ""]
+    lines += [
+        ("| run | what | trained steps | model @ env steps | train steps/s | BC kept / transitions | val success "
+         "| collision | timeout | extra time (s) | avg. return |"),
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, (_, what) in RUNS.items():
         d = runs_dir / name
         if not (d / "eval.json").exists():
-            lines.append(f"| {name} | {what} | not run | | | | | | | |")
+            lines.append(f"| {name} | {what} | not run | | | | | | | | |")
             continue
-        timing = json.loads((d / "timing.json").read_text())
-        bc = timing.get("bc")
-        bc_text = f"{bc['kept']} / {bc['transitions']}" if bc else "-"
-        evals = [(name, what, json.loads((d / "eval.json").read_text()))]
-        if (d / "test.json").exists():
-            evals.append((f"{name}, test", "main run's final model on the 500 test seeds",
-                          {**json.loads((d / "test.json").read_text()), "num_timesteps": evals[0][2]["num_timesteps"]}))
-        for p in sorted(d.glob("eval-*-*.json"), key=lambda p: -int(p.stem.split("-")[1])):
-            ev = json.loads(p.read_text())
-            text = "BC warm start alone" if ev["num_timesteps"] == 0 else "main run at the ablations' budget"
-            evals.insert(0, (f"{name} @ {ev['num_timesteps']}", text, ev))
-        for label, text, ev in evals:
-            s = ev["summary"]
-            lines.append(f"| {label} | {text} | {ev['num_timesteps']} | {timing['steps_per_s']:.0f} | {bc_text} "
-                         f"| {s['success']:.2f} | {s['collision']:.2f} | {s['timeout']:.2f} | {s['extra_time']:.2f} "
-                         f"| {s['avg_return']:.3f} |")
+        lines += _run_rows(name, what, d)
         rows = _rows(d / "progress.csv")
         x = [r["timesteps"] for r in rows]
-        ax1.plot(x, [r["success_rate"] for r in rows], label=name)
-        ax2.plot(x, [r["ep_rew_mean"] for r in rows], label=name)
+        ax1.plot(x, [r["success_rate"] for r in rows], label=name, lw=1)
+        ax2.plot(x, [r["ep_rew_mean"] for r in rows], label=name, lw=1)
     ax1.set(xlabel="env steps", ylabel="success rate (last 100 training episodes)", ylim=(0, 1))
     ax2.set(xlabel="env steps", ylabel="episode return, env reward (last 100)")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(HERE / "curves.png", dpi=110)
+    plt.close(fig)
+    _val_curves(runs_dir, plt)
     lines += ["", "![learning curves](curves.png)", "",
               ("Training curves are the stochastic policy on training episodes (SB3 Monitor, unshaped reward); "
-              "the table is the deterministic final model on validation seeds."), ""]
+              "the table is the deterministic model on validation seeds."), "",
+              "![validation curves](val_curves.png)", "",
+              ("Validation curves (`val.csv` of the `--select-best` runs): the deterministic policy on the first 100 "
+               "validation seeds at every checkpoint; the marker is the kept (best average return) checkpoint."), ""]
     return "\n".join(lines)
+
+
+def _val_curves(runs_dir: Path, plt) -> None:
+    """val_curves.png: validation success and collision against env steps of the select-best runs."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for name, (settings, _) in RUNS.items():
+        path = runs_dir / name / "val.csv"
+        if not settings.get("select_best") or not path.exists():
+            continue
+        rows = _rows(path)
+        x = [r["timesteps"] for r in rows]
+        best = [r for r in rows if r["best"] == 1][-1]
+        for ax, key in ((ax1, "success"), (ax2, "collision")):
+            (line,) = ax.plot(x, [r[key] for r in rows], label=name, lw=1)
+            ax.plot([best["timesteps"]], [best[key]], "o", color=line.get_color())
+    ax1.set(xlabel="env steps", ylabel="validation success (100 seeds)", ylim=(0, 1))
+    ax2.set(xlabel="env steps", ylabel="validation collision (100 seeds)", ylim=(0, 1))
+    for ax in (ax1, ax2):
+        ax.axhline(0.90 if ax is ax1 else 0.05, color="grey", ls=":", lw=1)
+        ax.grid(alpha=0.3)
+    ax1.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(HERE / "val_curves.png", dpi=110)
+    plt.close(fig)
 
 
 def _rev() -> str:
@@ -166,11 +234,14 @@ def main(argv: list[str] | None = None) -> int:
         from rgl_agent.sb3 import load_sb3_policy
         from rgl_agent.sb3.train import evaluate_model
 
-        out = args.runs_dir / MAIN
-        result = evaluate_model(load_sb3_policy(out / "model.zip"), config_of(RUNS[MAIN][0]),
-                                crowdnav_env.benchmark_seeds("test"))
-        result["split"] = "test"
-        atomic_write(out / "test.json", json.dumps(result, indent=2))
+        for name in [MAIN, *RECIPE_RUNS]:  # each model meets the test seeds once
+            out, config = args.runs_dir / name, config_of(RUNS[name][0])
+            if (out / "test.json").exists():
+                continue
+            model = load_sb3_policy(out / ("best.zip" if config.select_best else "model.zip")).model
+            result = evaluate_model(model, config, crowdnav_env.benchmark_seeds("test"))
+            result["split"] = "test"
+            atomic_write(out / "test.json", json.dumps(result, indent=2))
     # the rows come from one command (each row resumes or is skipped when done), however often it was called
     command = "python benchmarks/experiments/sb3/ppo_rgl.py --test"
     atomic_write(HERE / "results.md", report(args.runs_dir, command))
