@@ -90,9 +90,10 @@ def _metrics(s: dict) -> str:
 
 
 def _mean_std(values: list[float]) -> str:
-    m = sum(values) / len(values)
-    sd = math.sqrt(sum((v - m) ** 2 for v in values) / (len(values) - 1)) if len(values) > 1 else 0.0
-    return f"{m:.3f} ± {sd:.3f}"
+    """Mean ± std over training seeds, the std as crowdnav-bench's table gives it (population, ddof 0)."""
+    import numpy as np
+
+    return f"{np.mean(values):.3f} ± {np.std(values):.3f}"
 
 
 def _run_rows(name: str, what: str, d: Path) -> list[str]:
@@ -146,7 +147,10 @@ def report(runs_dir: Path, command: str) -> str:
                                     for k in ("success", "collision", "timeout", "extra_time", "avg_return")) + " |",
                   ""]
     lines += [
-        ("| run | what | trained steps | model @ env steps | train steps/s | BC kept / transitions | val success "
+        ("Per run: the first 100 validation seeds, or the 500 test seeds in the rows marked test; trained steps "
+         "as requested (PPO runs whole rollouts of 1,024 steps)."),
+        "",
+        ("| run | what | trained steps | model @ env steps | train steps/s | BC kept / transitions | success "
          "| collision | timeout | extra time (s) | avg. return |"),
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -164,6 +168,7 @@ def report(runs_dir: Path, command: str) -> str:
     ax2.set(xlabel="env steps", ylabel="episode return, env reward (last 100)")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
+        _k_steps(ax)
     ax1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(HERE / "curves.png", dpi=110)
@@ -174,8 +179,16 @@ def report(runs_dir: Path, command: str) -> str:
               "the table is the deterministic model on validation seeds."), "",
               "![validation curves](val_curves.png)", "",
               ("Validation curves (`val.csv` of the `--select-best` runs): the deterministic policy on the first 100 "
-               "validation seeds at every checkpoint; the marker is the kept (best average return) checkpoint."), ""]
+               "validation seeds at every checkpoint; the marker is the kept (best average return) checkpoint; dotted: "
+               "the targets (success 0.90, collision 0.05). At step 0 (BC alone) collision is 0.52 to 0.71, off "
+               "the chart."), ""]
     return "\n".join(lines)
+
+
+def _k_steps(ax) -> None:
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
 
 
 def _val_curves(runs_dir: Path, plt) -> None:
@@ -192,10 +205,12 @@ def _val_curves(runs_dir: Path, plt) -> None:
             (line,) = ax.plot(x, [r[key] for r in rows], label=name, lw=1)
             ax.plot([best["timesteps"]], [best[key]], "o", color=line.get_color())
     ax1.set(xlabel="env steps", ylabel="validation success (100 seeds)", ylim=(0, 1))
-    ax2.set(xlabel="env steps", ylabel="validation collision (100 seeds)", ylim=(0, 1))
+    # the BC start (0.5 to 0.7 collision) is off the chart: the range near the 0.05 target is what matters
+    ax2.set(xlabel="env steps", ylabel="validation collision (100 seeds)", ylim=(0, 0.3))
     for ax in (ax1, ax2):
         ax.axhline(0.90 if ax is ax1 else 0.05, color="grey", ls=":", lw=1)
         ax.grid(alpha=0.3)
+        _k_steps(ax)
     ax1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(HERE / "val_curves.png", dpi=110)
