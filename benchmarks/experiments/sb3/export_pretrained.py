@@ -21,11 +21,11 @@ from rgl_agent.sb3.train import SB3TrainConfig
 REPO = Path(__file__).resolve().parents[3]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run", type=Path, help="a finished run folder of crowdnav-train --algo ppo")
     ap.add_argument("--dest", type=Path, default=REPO / "rgl_agent" / "pretrained", help="folder to ship into")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     saved = json.loads((a.run / "config.json").read_text())
     config = SB3TrainConfig(**{k: v for k, v in saved.items() if k != "resolved"})
     model_file = "best.zip" if config.select_best else "model.zip"
