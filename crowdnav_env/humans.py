@@ -10,6 +10,8 @@ env is built on reset (so per-episode radii and speeds are never stale) and reus
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pyrvo
 
@@ -76,14 +78,22 @@ def cap_speed_rows(velocity: list, v_pref: list) -> list:
 
 def preferred_velocity_rows(position: list, goal: list, v_pref: list) -> list:
     """:func:`preferred_velocity` on lists (n [x, y] rows in m, n floats in m/s): n (vx, vy) pairs,
-    the same numbers (one ``np.hypot`` call for all n distances)."""
+    the same numbers (one ``np.hypot`` call for all n distances, none when every human is certainly
+    within 1 m of its goal: the factor is then v_pref / 1.0 = v_pref)."""
     dx = [g[0] - p[0] for p, g in zip(position, goal)]
     dy = [g[1] - p[1] for p, g in zip(position, goal)]
+    if all(x * x + y * y < _NEAR_SQUARED for x, y in zip(dx, dy)):
+        return [(x * vp, y * vp) for x, y, vp in zip(dx, dy, v_pref)]
     out = []
     for x, y, d, vp in zip(dx, dy, np.hypot(dx, dy).tolist(), v_pref):
         w = vp / (d if d > 1.0 else 1.0)  # np.maximum(d, 1.0)
         out.append((x * w, y * w))
     return out
+
+
+#: A squared distance below this is below 1 m whatever the rounding of hypot and of the squares (a
+#: few ulp), so that goal's np.maximum(hypot, 1.0) is 1.0.
+_NEAR_SQUARED = (1.0 - _CERTAIN) ** 2
 
 
 class _ORCABase:
@@ -96,6 +106,8 @@ class _ORCABase:
         self.orca = config.orca
         self._obstacles: list[list[tuple[float, float]]] = []
         self._cap = not config.legacy.uncapped_human_speed
+        #: the (vx, vy) each human's RVO2 agent holds (its output of the last do_step; None: unknown)
+        self._held: list | None = None
 
     def set_obstacles(self, polygons, segments) -> None:
         """Static obstacles of the coming episodes' RVO2 simulations (taken at the next reset):
@@ -107,6 +119,7 @@ class _ORCABase:
         """New simulations for this episode's agents (radii and speeds are never stale)."""
         self._visible = np.flatnonzero(robot_active) if self.config.robot_visible else np.zeros(0, dtype=int)
         self._n = len(humans)
+        self._held = None  # a new simulation: write every velocity on its first step
         self._build(
             np.concatenate([humans.radius, robots.radius[self._visible]]),
             np.concatenate([humans.v_pref, robots.v_pref[self._visible]]),
@@ -157,21 +170,33 @@ class CentralizedORCA(_ORCABase):
                       velocity: list, goal: list, v_pref: list) -> list:
         """:meth:`velocities` with the humans' states also given as Python lists (``position``,
         ``velocity``, ``goal``: the arrays' ``tolist()``; ``v_pref``: floats): a list of n (vx, vy)
-        pairs, bit for bit the numbers of :meth:`velocities`, without NumPy calls per human."""
+        pairs, bit for bit the numbers of :meth:`velocities`, with few NumPy calls.
+
+        Per human this writes its position, its preferred velocity and, only when it differs from
+        the one RVO2 holds (RVO2's own output of the last ``do_step``, unless the speed cap, a
+        respawn or a hand edit changed it since), its velocity: writing the same float32 value
+        again would change nothing. The preferred velocities come from the arrays
+        (:func:`preferred_velocity`) from :data:`ARRAY_PREFERRED_FROM` humans on, where one
+        vectorised call costs less than the loop of :func:`preferred_velocity_rows`.
+        """
         self._follow_robots(humans, robots, robot_active)
         n = self._n
         if n == 0:
             return []
         sim = self._sim
         set_p, set_v, set_w = sim.set_agent_position, sim.set_agent_velocity, sim.set_agent_pref_velocity
-        # preferred_velocity_rows, inlined: towards the goal at v_pref, slowing down within 1 m
-        dx = [g[0] - p[0] for p, g in zip(position, goal)]
-        dy = [g[1] - p[1] for p, g in zip(position, goal)]
-        for i, (p, v, x, y, d, vp) in enumerate(zip(position, velocity, dx, dy, np.hypot(dx, dy).tolist(), v_pref)):
-            w = vp / (d if d > 1.0 else 1.0)
+        if n >= ARRAY_PREFERRED_FROM:
+            pref = preferred_velocity(humans.position, humans.goal, humans.v_pref).tolist()
+        else:
+            pref = preferred_velocity_rows(position, goal, v_pref)
+        held = self._held
+        if held is None:
+            held = [_UNKNOWN] * n
+        for i, (p, (vx, vy), w, (hx, hy)) in enumerate(zip(position, velocity, pref, held)):
             set_p(i, p)
-            set_v(i, v)
-            set_w(i, (x * w, y * w))
+            if vx != hx or vy != hy:  # (a NaN pair is never equal: "unknown", written)
+                set_v(i, (vx, vy))
+            set_w(i, w)
         if self._visible.size:
             vis = self._visible
             for i, p, v in zip(range(n, n + vis.size), robots.position[vis].tolist(), robots.velocity[vis].tolist()):
@@ -181,7 +206,16 @@ class CentralizedORCA(_ORCABase):
         sim.do_step()
         get = sim.get_agent_velocity
         out = [get(i).to_tuple() for i in range(n)]
+        # a pair with an exact zero is held as unknown: == does not tell 0.0 from -0.0
+        self._held = [v if v[0] and v[1] else _UNKNOWN for v in out]
         return cap_speed_rows(out, v_pref) if self._cap else out
+
+
+#: Humans from which :meth:`CentralizedORCA.velocity_rows` computes the preferred velocities as
+#: arrays (measured: the list loop is as fast at 5 humans and 1.6x slower at 20).
+ARRAY_PREFERRED_FROM = 8
+#: The held velocity of an agent whose RVO2 velocity is not known: never equal to any velocity.
+_UNKNOWN = (math.nan, math.nan)
 
 
 class DecentralizedORCA(_ORCABase):

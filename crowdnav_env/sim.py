@@ -110,7 +110,7 @@ class CrowdSim:
         self._previous_velocity = config.legacy.previous_velocity_collision
         self._early_time_limit = config.legacy.early_time_limit
         self._rng: np.random.Generator | None = None
-        self._blocks: tuple[np.ndarray, ...] | None = None  # see _set_blocks
+        self._block: np.ndarray | None = None  # see _set_block
         self._ones: dict[type, np.ndarray] = {}  # the one-robot observation's mask, by dtype
 
     @property
@@ -203,7 +203,7 @@ class CrowdSim:
         """Begin the episode of these states (taken over, not copied) and static obstacles."""
         cfg = self.config
         self.robots, self.humans = robots, humans
-        self._blocks = None
+        self._block = None
         self.obstacle_edges = edges
         self._rules = rules
         self.human_policy.set_obstacles(polygons, segments)
@@ -240,36 +240,37 @@ class CrowdSim:
             self.world = World(self._radii)
         self._sync_world()
 
-    def _set_blocks(self, robot_rows: np.ndarray, human_rows: np.ndarray) -> None:
-        """Make the state arrays views of two new flat float64 blocks: robots (K rows of px, py, vx,
-        vy, radius, gx, gy, v_pref, theta) and humans (N rows of px, py, vx, vy, radius; their
-        goals, v_pref and headings stay the arrays they are). The observation of one robot is then
-        two casts of these blocks (:meth:`observation`)."""
-        r = robot_rows.reshape(-1, ROBOT_STATE_DIM)
-        h = human_rows.reshape(-1, HUMAN_STATE_DIM)
+    def _set_block(self, rows: np.ndarray) -> None:
+        """Make the state arrays views of one new flat float64 block: the robots' K rows of px, py,
+        vx, vy, radius, gx, gy, v_pref, theta, then the humans' N rows of px, py, vx, vy, radius
+        (their goals, v_pref and headings stay the arrays they are). The observation of one robot
+        is then one cast of this block (:meth:`observation`)."""
+        split = self._k * ROBOT_STATE_DIM
+        r = rows[:split].reshape(-1, ROBOT_STATE_DIM)
+        h = rows[split:].reshape(-1, HUMAN_STATE_DIM)
         robots, humans = self.robots, self.humans
         robots.position, robots.velocity, robots.radius = r[:, 0:2], r[:, 2:4], r[:, 4]
         robots.goal, robots.v_pref, robots.theta = r[:, 5:7], r[:, 7], r[:, 8]
         humans.position, humans.velocity, humans.radius = h[:, 0:2], h[:, 2:4], h[:, 4]
-        self._blocks = (robot_rows, human_rows, r, h)
+        self._block = rows
 
     def observation(self, index: int, slots: int, dtype: type) -> dict[str, np.ndarray]:
         """:func:`~crowdnav_env.observation.observe` of robot ``index``, the same arrays: with one
-        robot and state arrays that are still the views of the last step's blocks (in-place edits
-        write through to them), two casts of the blocks; otherwise ``observe`` itself."""
-        blocks = self._blocks
-        if blocks is not None and self.config.robot_num == 1 and self.config.human_num >= 1:
-            robot_rows, human_rows, r, h = blocks
+        robot and state arrays that are still the views of the last step's block (in-place edits
+        write through to it), one cast of the block; otherwise ``observe`` itself."""
+        block = self._block
+        if block is not None and self._k == 1 and slots == self.config.human_num >= 1:
             robots, humans = self.robots, self.humans
-            if (robots.position.base is robot_rows and robots.velocity.base is robot_rows
-                    and robots.radius.base is robot_rows and robots.goal.base is robot_rows
-                    and robots.v_pref.base is robot_rows and robots.theta.base is robot_rows
-                    and humans.position.base is human_rows and humans.velocity.base is human_rows
-                    and humans.radius.base is human_rows and slots == self.config.human_num):
+            if (robots.position.base is block and robots.velocity.base is block and robots.radius.base is block
+                    and robots.goal.base is block and robots.v_pref.base is block and robots.theta.base is block
+                    and humans.position.base is block and humans.velocity.base is block
+                    and humans.radius.base is block):
                 ones = self._ones.get(dtype)
                 if ones is None:
                     ones = self._ones[dtype] = np.ones(slots, dtype=dtype)
-                return {"robot": r[index].astype(dtype), "humans": h.astype(dtype), "mask": ones.copy()}
+                cast = block.astype(dtype)  # new on every call: an observation never changes later
+                humans_rows = cast[ROBOT_STATE_DIM:].reshape(slots, HUMAN_STATE_DIM)
+                return {"robot": cast[:ROBOT_STATE_DIM], "humans": humans_rows, "mask": ones.copy()}
         return observe(self.robots, self.humans, self.robot_active, index, slots, dtype)
 
     def _sync_world(self) -> None:
@@ -364,14 +365,13 @@ class CrowdSim:
                          else EVENT_TIMEOUT if (truncated and a) else EVENT_NONE)
             terminated.append(d < 0.0 or reached)
 
-        # 7. the new state, each kind of agent in one new block whose views the state arrays become
-        rflat = []
+        # 7. the new state, in one new block whose views the state arrays become
+        flat = []
         for (ex, ey), (u, w), r, (gx, gy), vp, th in zip(end, robot_vel, rrad, rgoal, rvp, robot_theta):
-            rflat += (ex, ey, u, w, r, gx, gy, vp, th)
-        hflat = []
+            flat += (ex, ey, u, w, r, gx, gy, vp, th)
         for (x, y), (u, w), r in zip(hpos, human_vel, hrad):
-            hflat += (x + u * dt, y + w * dt, u, w, r)
-        self._set_blocks(np.array(rflat, dtype=np.float64), np.array(hflat, dtype=np.float64))
+            flat += (x + u * dt, y + w * dt, u, w, r)
+        self._set_block(np.array(flat, dtype=np.float64))
         if self._nonstop:
             cfg = self.config
             hgap = humans.position - humans.goal

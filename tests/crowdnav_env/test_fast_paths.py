@@ -168,3 +168,61 @@ def test_sim_step_rejects_actions_of_the_wrong_shape():
     with pytest.raises(ValueError, match=r"shape \(2, 2\)"):
         env.sim.step(np.zeros((3, 2)))
     assert env.sim.step_count == 0
+
+
+def test_preferred_velocity_rows_with_every_goal_within_one_metre_equal_the_array_version_bit_for_bit():
+    rng = np.random.default_rng(2)
+    v_pref = rng.uniform(0.5, 1.5, 5)
+    for scale in (0.3, 0.7071, 0.99999999, 1.0 - 2e-9):  # the last two: squared distances just under 1
+        for _ in range(200):
+            pos = rng.normal(size=(5, 2)) * 3
+            direction = rng.normal(size=(5, 2))
+            goal = pos + direction / np.hypot(direction[:, 0], direction[:, 1])[:, None] * scale
+            expected = preferred_velocity(pos, goal, v_pref)
+            got = preferred_velocity_rows(pos.tolist(), goal.tolist(), v_pref.tolist())
+            assert (_bits(got) == _bits(expected)).all(), scale
+
+
+def _episode_record(env: CrowdNavEnv, seed: int, write_every_velocity: bool) -> list[np.ndarray]:
+    """Observations and rewards of one seeded episode with hand edits of the humans' velocities
+    (in place: to another value, and a zero to -0.0) on steps 10 and 20."""
+    obs, _ = env.reset(seed=seed)
+    out = [v for v in obs.values()]
+    actions = np.random.default_rng(seed).uniform(-1, 1, (env.config.max_steps, 2)).astype(np.float32)
+    for t, a in enumerate(actions):
+        if t == 10:
+            env.sim.humans.velocity[0] = (0.25, -0.5)
+        if t == 20:
+            env.sim.humans.velocity[1] = (-0.0, env.sim.humans.velocity[1, 1])
+        if write_every_velocity:
+            env.sim.human_policy._held = None
+        obs, r, term, trunc, info = env.step(a)
+        out += [*obs.values(), np.array([r, info["min_dist"]])]
+        if term or trunc:
+            break
+    return out
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"nonstop_human": True, "robot_visible": True}, {"human_num": 12}])
+def test_writing_only_the_velocities_rvo2_does_not_hold_gives_the_episodes_of_writing_every_one(kwargs):
+    fast = CrowdNavEnv(action_type="continuous", **kwargs)
+    every = CrowdNavEnv(action_type="continuous", **kwargs)
+    for seed in range(4):
+        a, b = _episode_record(fast, seed, False), _episode_record(every, seed, True)
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            assert x.dtype == y.dtype and (x.view(np.uint8) == y.view(np.uint8)).all()
+
+
+def test_without_the_speed_cap_the_state_velocities_are_those_rvo2_holds_so_none_is_written_again():
+    env = CrowdNavEnv(human_num=6, legacy={"uncapped_human_speed": True})
+    env.reset(seed=3)
+    policy = env.sim.human_policy
+    written = []
+    for _ in range(30):
+        env.step(0)
+        rvo = policy._sim
+        held = [rvo.get_agent_velocity(i).to_tuple() for i in range(6)]
+        assert [tuple(v) for v in env.sim.humans.velocity.tolist()] == held
+        written.append(sum(h != tuple(v) for h, v in zip(policy._held, env.sim.humans.velocity.tolist())))
+    assert written == [0] * 30
