@@ -160,8 +160,8 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
         "# Env speed: steps per second of one env (random actions) against a bare pyrvo floor",
         "",
         f"Command: `{meta['command']}`  ",
-        (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start), "
-        f"Python {m['python']}  "),
+        (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start, "
+         f"{meta['load_average_end']} at the end), Python {m['python']}  "),
         (f"Commit of the crowdnav_env measured: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved "
          f"runs of {meta['steps']} steps."),
         "",
@@ -204,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in args.humans:
         rows += measure(n, args.steps, args.repeats)
         print(f"N={n} done", flush=True)
+    meta["load_average_end"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
     write(rows, meta, args.out)
     return 0
 

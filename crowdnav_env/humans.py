@@ -2,7 +2,8 @@
 
 Both policies map the state at time t to the humans' velocities for the step; neither knows the
 robots' actions. Fidelity rules: the simulator state stays float64 here; each step every agent's
-position, velocity and preferred velocity is written to RVO2 before ``do_step`` and only the new
+position, velocity and preferred velocity is in RVO2 before ``do_step`` (written, except a
+velocity RVO2 already holds bit for bit: its own output of the last step) and only the new
 velocities are read back (RVO2's own positions are single precision); the rare velocity that RVO2
 returns above max_speed is scaled back to v_pref (:func:`cap_speed`). One RVO2 simulation per
 env is built on reset (so per-episode radii and speeds are never stale) and reused across steps.
