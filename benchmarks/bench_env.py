@@ -16,9 +16,11 @@ wrappers) and the bare ``CrowdNavEnv``:
   floor-with-resets' time per step.
 
 Every configuration runs ``--repeats`` times, interleaved (floor, envs, floor, ...), and the best
-run is kept: on a shared machine the ratios are the headline, not the absolute numbers.
+run is kept: on a shared machine the ratios are the headline, not the absolute numbers. The clock
+is the thread's CPU time by default (``--clock cpu``: waiting for a core on a loaded machine is not
+counted; ``--clock wall`` for ``perf_counter``).
 
-    python benchmarks/bench_env.py [--steps 2000] [--repeats 3] [--humans 5 10 20]
+    python benchmarks/bench_env.py [--steps 2000] [--repeats 3] [--humans 5 10 20] [--clock cpu]
 
 The code measured is the ``crowdnav_env`` that Python imports (the installed checkout, or the one
 ``PYTHONPATH`` names, e.g. a worktree of an older commit for a before/after comparison); the
@@ -32,6 +34,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +52,9 @@ from rgl_agent.evaluation.provenance import git_rev, machine
 RESULTS = Path(__file__).resolve().parent / "results"
 
 ACTION_TYPES = ("discrete", "continuous")
+#: --clock: "cpu" (this thread's CPU time: on a shared machine the time the process waits for a
+#: core is not counted) or "wall" (perf_counter)
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
 FRONTS = ("gym.make", "CrowdNavEnv")
 
 
@@ -61,7 +67,8 @@ def _floor_sim(cfg: CrowdNavConfig, positions: np.ndarray, radius: float, max_sp
     return sim
 
 
-def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int = 0) -> float:
+def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int = 0,
+              clock: Callable[[], float] = time.perf_counter) -> float:
     """Seconds per step of the bare pyrvo loop; ``episode_steps``: start a new episode (new
     simulator, humans back at their spawn) every that many steps on average (None: never)."""
     cfg = CrowdNavConfig(human_num=human_num)
@@ -73,7 +80,6 @@ def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int
     resets = set()
     if episode_steps is not None:
         resets = {round(k * episode_steps) for k in range(1, int(steps / episode_steps) + 1)}
-    clock = time.perf_counter
     t0 = clock()
     sim = _floor_sim(cfg, start, radius, max_speed)
     pos = start.copy()
@@ -93,50 +99,51 @@ def floor_run(human_num: int, steps: int, episode_steps: float | None, seed: int
     return (clock() - t0) / steps
 
 
-def env_run(human_num: int, action_type: str, front: str, steps: int, seed: int = 0) -> dict[str, float]:
+def env_run(human_num: int, action_type: str, front: str, steps: int, seed: int = 0,
+            clock: Callable[[], float] = time.perf_counter) -> dict[str, float]:
     """One env under seeded random actions: mean step time (s, resets excluded), time per step
-    with resets included (s), mean reset time (s), number of episodes ended."""
+    with resets included (s), mean reset time (s), number of episodes ended. The clock is read
+    around the whole run and around each reset only (the step time is the difference), so its
+    own cost per call does not weigh on the steps."""
     if front == "gym.make":
         env = gym.make("CrowdCircle-v0", human_num=human_num, action_type=action_type)
     else:
         env = CrowdNavEnv(human_num=human_num, action_type=action_type)
     env.action_space.seed(seed)
     actions = [env.action_space.sample() for _ in range(steps)]
-    clock = time.perf_counter
     env.reset(seed=seed)
-    episode, step_time, reset_time, resets = seed, 0.0, 0.0, 0
+    episode, reset_time, resets = seed, 0.0, 0
     t_start = clock()
     for a in actions:
-        t0 = clock()
         _, _, term, trunc, _ = env.step(a)
-        t1 = clock()
-        step_time += t1 - t0
         if term or trunc:
             episode += 1
+            t0 = clock()
             env.reset(seed=episode)
-            reset_time += clock() - t1
+            reset_time += clock() - t0
             resets += 1
     total = clock() - t_start
     env.close()
-    return {"step_s": step_time / steps, "total_per_step_s": total / steps, "reset_s": reset_time / max(resets, 1),
-            "episodes": resets}
+    return {"step_s": (total - reset_time) / steps, "total_per_step_s": total / steps,
+            "reset_s": reset_time / max(resets, 1), "episodes": resets}
 
 
-def measure(human_num: int, steps: int, repeats: int) -> list[dict[str, Any]]:
+def measure(human_num: int, steps: int, repeats: int,
+            clock: Callable[[], float] = time.perf_counter) -> list[dict[str, Any]]:
     best_env: dict[tuple[str, str], dict[str, float]] = {}
     floor_plain: list[float] = []
     floor_reset: dict[str, list[float]] = {a: [] for a in ACTION_TYPES}
     for _ in range(repeats):  # interleaved; the best of the repeats is kept
-        floor_plain.append(floor_run(human_num, steps, None))
+        floor_plain.append(floor_run(human_num, steps, None, clock=clock))
         for action_type in ACTION_TYPES:
-            runs = {front: env_run(human_num, action_type, front, steps) for front in FRONTS}
+            runs = {front: env_run(human_num, action_type, front, steps, clock=clock) for front in FRONTS}
             for front, r in runs.items():
                 key = (action_type, front)
                 if key not in best_env or r["step_s"] < best_env[key]["step_s"]:
                     best_env[key] = {**r, "total_per_step_s": min(r["total_per_step_s"],
                                                                   best_env.get(key, r)["total_per_step_s"])}
             cadence = steps / max(runs["CrowdNavEnv"]["episodes"], 1)
-            floor_reset[action_type].append(floor_run(human_num, steps, cadence))
+            floor_reset[action_type].append(floor_run(human_num, steps, cadence, clock=clock))
     rows = []
     floor_step = min(floor_plain)
     for (action_type, front), r in best_env.items():
@@ -153,6 +160,9 @@ def measure(human_num: int, steps: int, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
+_CLOCK_WORDS = {"cpu": "CPU time of the benchmark's thread (`time.thread_time`)", "wall": "wall time (`perf_counter`)"}
+
+
 def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
     atomic_write(out / "env_speed.json", json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
     m = meta["machine"]
@@ -163,7 +173,7 @@ def write(rows: list[dict[str, Any]], meta: dict[str, Any], out: Path) -> None:
         (f"Machine: {m['cpu']}, {m['nproc']} cores (shared; load average {meta['load_average']} at the start, "
          f"{meta['load_average_end']} at the end), Python {m['python']}  "),
         (f"Commit of the crowdnav_env measured: {meta['git']}, {meta['date']}; best of {meta['repeats']} interleaved "
-         f"runs of {meta['steps']} steps."),
+         f"runs of {meta['steps']} steps; clock: {_CLOCK_WORDS[meta['clock']]}."),
         "",
         ("Floor: one pyrvo `RVOSimulator` with the same humans; per step set preferred velocities, `do_step`, read "
         "velocities, integrate. Floor with resets: the same, plus a new simulator at the env's mean episode length "
@@ -191,18 +201,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="interleaved runs per configuration (best kept)")
     ap.add_argument("--humans", type=int, nargs="+", default=[5, 10, 20])
     ap.add_argument("--out", type=Path, default=RESULTS, help="output folder (default: benchmarks/results)")
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu",
+                    help="cpu: this thread's CPU time (default; robust on a shared machine); wall: perf_counter")
     args = ap.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         raise ValueError(f"--steps and --repeats must be >= 1, got {args.steps} and {args.repeats}")
     meta = {
         "command": ("python benchmarks/bench_env.py " + " ".join(argv if argv is not None else sys.argv[1:])).strip(),
-        "machine": machine(), "steps": args.steps, "repeats": args.repeats,
+        "machine": machine(), "steps": args.steps, "repeats": args.repeats, "clock": args.clock,
         "load_average": " ".join(f"{x:.1f}" for x in os.getloadavg()),
         "date": time.strftime("%Y-%m-%d"), "git": git_rev(Path(crowdnav_env.__file__).resolve().parent),
     }
     rows = []
     for n in args.humans:
-        rows += measure(n, args.steps, args.repeats)
+        rows += measure(n, args.steps, args.repeats, CLOCKS[args.clock])
         print(f"N={n} done", flush=True)
     meta["load_average_end"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
     write(rows, meta, args.out)
