@@ -11,7 +11,8 @@ Measured, in one process, for N = 5, 10, 20 humans, for discrete (``Discrete(81)
 continuous (``Box(2,)``) random actions, through ``gym.make("CrowdCircle-v0")`` (its default
 wrappers) and the bare ``CrowdNavEnv``:
 
-- step only: mean time of ``env.step`` (resets excluded), and its ratio to the floor's step;
+- step only: the run's time less its resets, per step (``env.step`` and the loop around it, as the
+  floor's time includes its loop), and its ratio to the floor's step;
 - with resets: steps per second including ``env.reset``, and the ratio of time per step to the
   floor-with-resets' time per step.
 
