@@ -8,11 +8,12 @@ from __future__ import annotations
 from .bc import Demonstrations, collect_demonstrations, pretrain
 from .extractors import AttentionExtractor, RelationalGraphExtractor
 from .policy import SB3Policy, load_sb3_policy
-from .shaping import ProgressRewardWrapper
+from .shaping import ProgressRewardVecWrapper, ProgressRewardWrapper
 
 __all__ = [
     "AttentionExtractor",
     "Demonstrations",
+    "ProgressRewardVecWrapper",
     "ProgressRewardWrapper",
     "RelationalGraphExtractor",
     "SB3Policy",

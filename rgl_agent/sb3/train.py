@@ -44,7 +44,7 @@ __all__ = ["ALGOS", "EXTRACTORS", "ConfigMismatchError", "SB3TrainConfig", "eval
 
 ALGOS = ("ppo", "sac", "dqn")
 EXTRACTORS = ("rgl", "attention", "mlp")
-VEC_ENVS = ("subproc", "dummy")
+VEC_ENVS = ("subproc", "dummy", "batched")
 ACTION_TYPES = ("discrete", "continuous")
 _PROGRESS_FIELDS = ["timesteps", "wall_s", "steps_per_s", "episodes", "ep_rew_mean", "ep_len_mean", "success_rate"]
 _VAL_FIELDS = ["timesteps", "success", "collision", "timeout", "extra_time", "avg_return", "best"]
@@ -209,8 +209,15 @@ def make_vec(config: SB3TrainConfig, seed: int):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    from .shaping import ProgressRewardWrapper
+    from crowdnav_env.vector import make_sb3_vec_env
 
+    from .shaping import ProgressRewardVecWrapper, ProgressRewardWrapper
+
+    if config.vec_env == "batched":  # one process, all crowds stepped together; shaping on the VecEnv
+        venv = make_sb3_vec_env(config.env_id, config.n_envs, vec_env_cls="batched", seed=seed, **config.env_kwargs)
+        if config.progress_reward > 0:
+            venv = ProgressRewardVecWrapper(venv, config.progress_reward, config.gamma)
+        return venv
     wrapper: dict[str, Any] = {}
     if config.progress_reward > 0:
         wrapper = {"wrapper_class": ProgressRewardWrapper,

@@ -77,3 +77,44 @@ def test_step_before_reset_is_refused():
     env = ProgressRewardWrapper(gym.make("CrowdCircle-v0").unwrapped, scale=1.0, gamma=GAMMA)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(0)
+
+
+def test_vec_wrapper_on_the_batched_env_equals_the_per_env_wrapper_over_whole_episodes():
+    """ProgressRewardVecWrapper over SB3BatchedVecEnv against SB3's DummyVecEnv of
+    ProgressRewardWrapper(gym.make(...)): same observations and dones, shaped rewards equal to
+    float32 rounding, for 400 steps of 3 envs (episodes end and reset automatically)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from crowdnav_env.vector import make_sb3_vec_env
+    from rgl_agent.sb3.shaping import ProgressRewardVecWrapper
+
+    n = 3
+    batched = ProgressRewardVecWrapper(make_sb3_vec_env("CrowdCircle-v0", n, vec_env_cls="batched", monitor=False),
+                                       scale=1.0, gamma=GAMMA)
+    single = DummyVecEnv([lambda: ProgressRewardWrapper(gym.make("CrowdCircle-v0"), scale=1.0, gamma=GAMMA)] * n)
+    batched.seed(7)
+    single.seed(7)
+    obs_b, obs_s = batched.reset(), single.reset()
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(400):
+        actions = rng.integers(0, 81, size=n)
+        batched.step_async(actions)
+        single.step_async(actions)
+        (obs_b, rew_b, done_b, info_b), (obs_s, rew_s, done_s, info_s) = batched.step_wait(), single.step_wait()
+        for key in obs_s:
+            np.testing.assert_array_equal(obs_b[key], obs_s[key])
+        np.testing.assert_array_equal(done_b, done_s)
+        np.testing.assert_allclose(rew_b, rew_s, rtol=1e-6, atol=1e-6)
+        for b, s in zip(info_b, info_s):
+            assert b["reward_terms"]["progress"] == pytest.approx(s["reward_terms"]["progress"], abs=1e-9)
+        ends += int(done_s.sum())
+    assert ends >= 3
+
+
+def test_vec_wrapper_refuses_a_bad_scale_by_name():
+    from crowdnav_env.vector import make_sb3_vec_env
+    from rgl_agent.sb3.shaping import ProgressRewardVecWrapper
+
+    with pytest.raises(ValueError, match="scale must be a finite number > 0"):
+        ProgressRewardVecWrapper(make_sb3_vec_env("CrowdCircle-v0", 2, vec_env_cls="batched"), scale=0.0, gamma=GAMMA)
