@@ -215,3 +215,18 @@ def test_train_builds_its_envs_with_the_given_vec_env_factory(tmp_path):
     assert train(config, tmp_path, vec_env_factory=factory)["num_timesteps"] == 256
     assert len(calls) == 1 and calls[0][0] == 2
     assert int(_rows(tmp_path / "progress.csv")[-1]["episodes"]) >= 0
+
+
+def test_a_batched_vec_env_run_resumes_from_its_checkpoint_and_writes_timing(tmp_path):
+    config = _tiny(vec_env="batched", n_envs=4, total_steps=1024, checkpoint_every=256, log_every=256,
+                   bc_episodes=2, bc_epochs=1, progress_reward=1.0, select_best=True)
+    assert train(config, tmp_path, stop_at_step=512) is None
+    assert json.loads((tmp_path / "checkpoint/state.json").read_text())["step"] == 512
+    assert not (tmp_path / "timing.json").exists()
+    result = train(config, tmp_path)
+    assert [int(r["timesteps"]) for r in _rows(tmp_path / "progress.csv")] == [256, 512, 768, 1024]
+    assert [int(r["timesteps"]) for r in _rows(tmp_path / "val.csv")] == [0, 256, 512, 768, 1024]
+    assert (tmp_path / "sb3_log/segment-01/progress.csv").is_file() and result["summary"]["episodes"] == 3
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["vec_env"] == "batched" and timing["n_envs"] == 4 and timing["learn_steps"] == 1024
+    assert timing["steps_per_s"] > 0 and timing["bc"]["episodes"] == 2 and timing["val_s"] > 0
