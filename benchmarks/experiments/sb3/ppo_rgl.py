@@ -1,15 +1,17 @@
 """PPO with the relational-graph features extractor on CrowdCircle-v0: the shipped recipe (three
-seeds), the first 80k-step main run, the BC and progress-shaping ablations, then curves.png,
-val_curves.png and results.md beside this script.
+seeds), the 200k-step recipe before it (three seeds), the first 80k-step main run, the BC and
+progress-shaping ablations, then curves.png, val_curves.png and results.md beside this script.
 
     python benchmarks/experiments/sb3/ppo_rgl.py                # train (resumes), then report
     python benchmarks/experiments/sb3/ppo_rgl.py --report-only  # redraw from the run folders
 
 Every run is ``rgl_agent.sb3.train`` (one run folder per row under ``run_folders/``), discrete actions,
-2 SubprocVecEnv workers, evaluated deterministically on the first 100 validation seeds. The shipped
-recipe (``RECIPE``) trains 200k steps with a linearly decaying learning rate and keeps the checkpoint
-of the best validation average return (``--select-best``, evaluated every 10k steps); ``--test``
-evaluates its three models, and the 80k main run's final model, on the 500 test seeds.
+evaluated deterministically on the first 100 validation seeds. ``RECIPE`` trains 200k steps on 2
+SubprocVecEnv workers with a linearly decaying learning rate and keeps the checkpoint of the best
+validation average return (``--select-best``, evaluated every 10k steps); the shipped recipe
+(``BATCHED_RECIPE``) is the same on 16 crowds of the batched vector env (64 steps each, the same
+1,024-step rollout) for 400k steps. ``--test`` evaluates the models of both recipes, and the 80k main
+run's final model, on the 500 test seeds.
 """
 
 from __future__ import annotations
@@ -40,6 +42,9 @@ MAIN = "bc+progress-80k"
 RECIPE = {"total_steps": 200_000, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS, "select_best": True,
           "lr_final": 3e-5, "checkpoint_every": 10_000}
 RECIPE_SEEDS = (0, 1, 2)
+#: the shipped recipe: RECIPE on 16 crowds stepped in one process (crowdnav_env.batched), 64 steps each per
+#: rollout (1,024 in all, as RECIPE's 2 x 512), twice the steps: the batched env trains ~4x faster
+BATCHED_RECIPE = {**RECIPE, "total_steps": 400_000, "n_envs": 16, "vec_env": "batched", "algo_kwargs": {"n_steps": 64}}
 
 #: name -> (settings, what it shows). The main run is also evaluated at 0 steps and at SHORT steps.
 RUNS = {
@@ -47,10 +52,12 @@ RUNS = {
     "progress-only-40k": ({"total_steps": SHORT, "progress_reward": PROGRESS}, "ablation: no BC warm start"),
     "bc-only-40k": ({"total_steps": SHORT, "bc_episodes": BC_EPISODES}, "ablation: no progress shaping"),
     "bc-only-80k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES}, "no progress shaping, main run's budget"),
-    **{f"select-best-200k-seed{k}": ({**RECIPE, "seed": k}, f"shipped recipe, seed {k}") for k in RECIPE_SEEDS},
-    "select-best-200k-constant-lr": ({**RECIPE, "lr_final": None}, "shipped recipe without the learning-rate decay"),
+    **{f"select-best-200k-seed{k}": ({**RECIPE, "seed": k}, f"200k recipe, seed {k}") for k in RECIPE_SEEDS},
+    "select-best-200k-constant-lr": ({**RECIPE, "lr_final": None}, "200k recipe without the learning-rate decay"),
+    **{f"batched16-400k-seed{k}": ({**BATCHED_RECIPE, "seed": k}, f"shipped recipe, seed {k}") for k in RECIPE_SEEDS},
 }
-RECIPE_RUNS = [f"select-best-200k-seed{k}" for k in RECIPE_SEEDS]
+SUBPROC_RECIPE_RUNS = [f"select-best-200k-seed{k}" for k in RECIPE_SEEDS]
+RECIPE_RUNS = [f"batched16-400k-seed{k}" for k in RECIPE_SEEDS]  # the shipped models
 
 
 def config_of(settings: dict) -> SB3TrainConfig:
@@ -132,20 +139,27 @@ def report(runs_dir: Path, command: str) -> str:
         ("PPO (SB3 defaults except n_steps 512 per env, batch 256, ent_coef 0.01; gamma = gamma_step 0.974004), "
         "discrete 81 actions, RGL extractor (features_dim 64), 2 SubprocVecEnv workers. "
         f"BC: {BC_EPISODES} ORCA (margin 0.15 m) episodes, successes kept, {BC_EPOCHS} epochs. "
-        f"Progress: potential-based, scale {PROGRESS} per metre. Shipped recipe: {RECIPE['total_steps']} steps, "
+        f"Progress: potential-based, scale {PROGRESS} per metre. 200k recipe: {RECIPE['total_steps']} steps, "
         f"learning rate 3e-4 decaying linearly to {RECIPE['lr_final']}, validation every "
-        f"{RECIPE['checkpoint_every']} steps, the best validation average return kept. Evaluation: deterministic, "
-        "first 100 val seeds, the env's own reward."),
+        f"{RECIPE['checkpoint_every']} steps, the best validation average return kept. Shipped recipe: the same "
+        f"on {BATCHED_RECIPE['n_envs']} crowds of the batched vector env (n_steps "
+        f"{BATCHED_RECIPE['algo_kwargs']['n_steps']} per crowd, the same 1,024-step rollout), "
+        f"{BATCHED_RECIPE['total_steps']} steps. Evaluation: deterministic, first 100 val seeds, the env's own "
+        "reward."),
         "",
     ]
-    tests = [json.loads((runs_dir / n / "test.json").read_text())["summary"] for n in RECIPE_RUNS
-             if (runs_dir / n / "test.json").exists()]
-    if tests:
-        lines += [f"Shipped recipe, {len(tests)} seeds, 500 test seeds (mean ± std over seeds):", "",
-                  "| success | collision | timeout | extra time (s) | avg. return |", "|---|---|---|---|---|",
-                  "| " + " | ".join(_mean_std([t[k] for t in tests])
-                                    for k in ("success", "collision", "timeout", "extra_time", "avg_return")) + " |",
-                  ""]
+    means = []
+    for what, names in (("shipped recipe", RECIPE_RUNS), ("200k recipe", SUBPROC_RECIPE_RUNS)):
+        tests = [json.loads((runs_dir / n / "test.json").read_text())["summary"] for n in names
+                 if (runs_dir / n / "test.json").exists()]
+        if tests:
+            cells = [_mean_std([t[k] for t in tests]) for k in ("success", "collision", "timeout", "extra_time",
+                                                                 "avg_return")]
+            means.append(f"| {what} | {len(tests)} | " + " | ".join(cells) + " |")
+    if means:
+        lines += ["The recipes on the 500 test seeds (mean ± std over training seeds):", "",
+                  "| recipe | seeds | success | collision | timeout | extra time (s) | avg. return |",
+                  "|---|---|---|---|---|---|---|", *means, ""]
     lines += [
         ("Per run: the first 100 validation seeds, or the 500 test seeds in the rows marked test; trained steps "
          "as requested (PPO runs whole rollouts of 1,024 steps)."),
@@ -249,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         from rgl_agent.sb3 import load_sb3_policy
         from rgl_agent.sb3.train import evaluate_model
 
-        for name in [MAIN, *RECIPE_RUNS]:  # each model meets the test seeds once
+        for name in [MAIN, *SUBPROC_RECIPE_RUNS, *RECIPE_RUNS]:  # each model meets the test seeds once
             out, config = args.runs_dir / name, config_of(RUNS[name][0])
             if (out / "test.json").exists():
                 continue

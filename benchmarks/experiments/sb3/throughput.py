@@ -4,7 +4,7 @@ updates), measured in one process so that their ratios hold on a loaded machine.
 
     python benchmarks/experiments/sb3/throughput.py [--steps 8192] [--repeats 2]
 
-Every phase uses the shipped recipe's configuration (``ppo_rgl.RECIPE``: 2 SubprocVecEnv workers,
+Every phase uses the 200k recipe's configuration (``ppo_rgl.RECIPE``: 2 SubprocVecEnv workers,
 progress shaping, discrete actions, PPO's n_steps 512 per env) and ``rgl_agent.sb3.train``'s own
 VecEnv (``make_vec``) and model construction. Phases run interleaved ``--repeats`` times; the best
 of each is kept. Writes ``throughput.json`` and ``throughput.md`` beside this script.
