@@ -162,9 +162,10 @@ def test_large_overfull_area_gives_up_quickly():
 def test_crowds_too_large_to_place_in_bounded_time_are_refused():
     """Rejection sampling tests every candidate against every placed agent, so a reset costs
     O(human_num^2) (10000 humans on a 10 km circle: 29 s): the config caps human_num at 2000
-    (about 2 s) and says so."""
+    (about 2 s) and says so. The bound is on this process's CPU time: on a loaded machine the wall
+    clock also counts the time spent waiting for a core."""
     with pytest.raises(ConfigError, match=r"human_num must be at most 2000 humans in magnitude, got 20000"):
         CrowdNavEnv(human_num=20000, circle_radius=1e4)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     CrowdNavEnv(human_num=2000, circle_radius=1e3).reset(seed=0)
-    assert time.perf_counter() - t0 < 20.0
+    assert time.process_time() - t0 < 20.0
