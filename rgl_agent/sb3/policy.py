@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -134,8 +135,12 @@ def load_sb3_weights(path: str | os.PathLike, method: str | None = None, device:
     config = SB3TrainConfig(**json.loads(meta[_CONFIG_KEY]))
     changes = {} if observation_space is None else {"human_num": int(observation_space["humans"].shape[0])}
     env = gym.make(config.env_id, **config.env_kwargs, **changes)
-    model = algo_class(config.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs(config),
-                                    device=device, **algo_kwargs(config))
+    with warnings.catch_warnings():
+        # the model only acts here: PPO's remark that its training batch does not divide one env's
+        # rollout (n_steps * 1 env) concerns training, which this model never does
+        warnings.filterwarnings("ignore", message="You have specified a mini-batch size", category=UserWarning)
+        model = algo_class(config.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs(config),
+                                        device=device, **algo_kwargs(config))
     aliases = json.loads(meta.get(_ALIAS_KEY, "{}"))
     model.policy.load_state_dict({**tensors, **{k: tensors[v] for k, v in aliases.items()}})
     env.close()
