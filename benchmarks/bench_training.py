@@ -29,7 +29,6 @@ import contextlib
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,6 +37,7 @@ import numpy as np
 import torch
 
 from crowdnav_env.atomic import atomic_write
+from rgl_agent.evaluation.provenance import cpu_model, git_rev
 from rgl_agent.rollout import make_envs, orca_chooser, planner_chooser, run_episodes
 from rgl_agent.training.config import METHODS, TrainConfig
 from rgl_agent.training.fused import FusedGraphs
@@ -269,29 +269,6 @@ def bench_demos(n: int = 40) -> float:
     return n / (time.perf_counter() - t)
 
 
-def _commit() -> str | None:
-    """The git commit of this checkout (with ``-dirty`` for uncommitted changes), or None outside git."""
-    here = Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                               capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return head + ("-dirty" if dirty else "")
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python benchmarks/bench_training.py",
                                 description=(__doc__ or "").split("\n\n")[0])
@@ -342,8 +319,8 @@ def main(argv: list[str] | None = None) -> int:
                                             "total_min": (proj["current"]["il_s"] + rl) / 60}
         res["paper_schedule_projection_mp_rgl_multistep"] = proj
     res["command"] = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    res["commit"] = _commit()
-    res["machine"] = {"cpus": os.cpu_count(), "cpu_model": _cpu_model(), "platform": platform.platform(),
+    res["commit"] = git_rev(__file__)
+    res["machine"] = {"cpus": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
                       "torch": torch.__version__,
                       "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
                       "note": "shared machine: other users' processes were running; "
