@@ -69,9 +69,9 @@ def register_envs() -> None:
 
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in gym.registry:
-            # the batched env steps crowds without static obstacles; the obstacle worlds' make_vec
-            # default stays Gymnasium's "sync"
-            batched = kwargs["scenario"] in ("circle_crossing", "square_crossing")
+            # the batched env steps worlds without static obstacles (the generator's obstacle slots, the
+            # test BatchedCrowdEnv makes); the obstacle worlds' make_vec default stays Gymnasium's "sync"
+            batched = GENERATORS[kwargs["scenario"]].obstacle_slots(CrowdNavConfig.from_kwargs(**kwargs)) == 0
             gym.register(
                 id=env_id, entry_point="crowdnav_env.gym_env:CrowdNavEnv", kwargs=dict(kwargs),
                 vector_entry_point="crowdnav_env.batched:BatchedCrowdEnv" if batched else None,

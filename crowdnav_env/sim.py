@@ -96,6 +96,7 @@ class CrowdSim:
         #: copies of the spawned (robots, humans) whose Scenario is made on demand (worlds without obstacles)
         self._initial: tuple[AgentArrays, AgentArrays] | None = None
         self._plain_rules = None  # the generator's spawn rules without obstacles, made once
+        self._rules = None  # the current episode's spawn rules (set by each reset)
         self.obstacle_edges = np.zeros((0, 4))
         self.reward_fn = RewardFunction.from_config(config)
         self.human_policy = make_human_policy(config)
@@ -121,7 +122,7 @@ class CrowdSim:
     @property
     def spawn_rules(self):
         """The current episode's spawn rules (what nonstop re-spawns keep clear of); None before the first reset."""
-        return getattr(self, "_rules", None)
+        return self._rules
 
     @property
     def scenario(self) -> Scenario | None:
