@@ -159,7 +159,7 @@ class CentralizedORCA(_ORCABase):
 
     def _build(self, radii: np.ndarray, max_speeds: np.ndarray) -> None:
         self._sim = sim = self._new_sim(radii, max_speeds)
-        # the bound methods orca_step_crowds calls, looked up once per episode rather than per step
+        # the simulation's bound methods (velocity_rows, orca_step_crowds), looked up once per episode
         self._calls = (sim.set_agent_position, sim.set_agent_pref_velocity, sim.set_agent_velocity, sim.do_step,
                        sim.get_agent_velocity)
 
@@ -188,8 +188,7 @@ class CentralizedORCA(_ORCABase):
         n = self._n
         if n == 0:
             return []
-        sim = self._sim
-        set_p, set_v, set_w = sim.set_agent_position, sim.set_agent_velocity, sim.set_agent_pref_velocity
+        set_p, set_w, set_v, do_step, get = self._calls
         if n >= ARRAY_PREFERRED_FROM:
             pref = preferred_velocity(humans.position, humans.goal, humans.v_pref).tolist()
         else:
@@ -208,8 +207,7 @@ class CentralizedORCA(_ORCABase):
                 set_p(i, p)
                 set_v(i, v)
                 set_w(i, v)
-        sim.do_step()
-        get = sim.get_agent_velocity
+        do_step()
         out = [get(i).to_tuple() for i in range(n)]
         # a pair with an exact zero is held as unknown: == does not tell 0.0 from -0.0
         self._held = [v if v[0] and v[1] else _UNKNOWN for v in out]
