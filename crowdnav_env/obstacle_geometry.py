@@ -28,7 +28,9 @@ def segment_offsets(points, edges):
     ab = b - a
     ap = points - a
     if xp is np:
-        t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0.0, 1.0)
+        # float32 (the agents' NumPy kernels): 1e-300 would round to 0 there, as for tensors below
+        floor = np.finfo(np.float32).tiny if ab.dtype == np.float32 else 1e-300
+        t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), floor), 0.0, 1.0)
     else:  # float32 tensors: 1e-300 would round to 0 (and 0 / 0 to NaN) there
         t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp(min=xp.finfo(ab.dtype).tiny)).clamp(0.0, 1.0)
     return ap - t[..., None] * ab

@@ -98,10 +98,13 @@ def robot_frame_features(
 
 def robot_frame(robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The robot-centric frame of :func:`robot_frame_features`: robot (B, 9) -> origin (B, 2) (the
-    robot's world position, m) and cos, sin (B,) of its x axis's world angle (robot to goal)."""
+    robot's world position, m) and cos, sin (B,) of its x axis's world angle (robot to goal).
+    Torch tensors or float32 NumPy arrays (the NumPy search's obstacle nodes), as there."""
+    xp = array_namespace(robot)
+    atan2 = torch.atan2 if xp is torch else np.arctan2
     dx, dy = robot[:, 5] - robot[:, 0], robot[:, 6] - robot[:, 1]
-    rot = torch.atan2(dy, dx)
-    return robot[:, 0:2], torch.cos(rot), torch.sin(rot)
+    rot = atan2(dy, dx)
+    return robot[:, 0:2], xp.cos(rot), xp.sin(rot)
 
 
 def humans_to_robot_frame(robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
@@ -128,19 +131,22 @@ def obstacle_features(robot: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
     """The :data:`OBSTACLE_DIM` features of obstacle edges seen from robot states, in the
     robot-centric frame of :func:`robot_frame_features` (origin at the robot, x axis towards its goal).
 
-    robot (B, 9); edges (B, O, 4) x1, y1, x2, y2 (m, world frame) -> (B, O, 8): x1', y1', x2', y2',
-    cx', cy' (closest point, :func:`crowdnav_env.obstacle_geometry.segment_offsets`), distance,
-    clearance (distance - robot radius). Padding rows give features too (the graph masks them)."""
+    robot (B, 9); edges (B, O, 4) x1, y1, x2, y2 (m, world frame), or (1, O, 4) edges shared by the B
+    states -> (B, O, 8): x1', y1', x2', y2', cx', cy' (closest point,
+    :func:`crowdnav_env.obstacle_geometry.segment_offsets`), distance, clearance (distance - robot
+    radius). Padding rows give features too (the graph masks them). Torch tensors or float32 NumPy
+    arrays (the NumPy search's kernels), the same arithmetic."""
+    xp = array_namespace(robot)
     origin, c, s = robot_frame(robot)
     c, s = c[:, None], s[:, None]
     o = origin[:, None, :]
     offset = segment_offsets(o, edges)  # closest point -> robot
-    dist = torch.sqrt(offset[..., 0] ** 2 + offset[..., 1] ** 2)
+    dist = xp.sqrt(offset[..., 0] ** 2 + offset[..., 1] ** 2)
 
     def rotate(x: torch.Tensor, y: torch.Tensor) -> list[torch.Tensor]:
         return [x * c + y * s, y * c - x * s]
 
-    return torch.stack(
+    return xp.stack(
         [
             *rotate(edges[..., 0] - o[..., 0], edges[..., 1] - o[..., 1]),
             *rotate(edges[..., 2] - o[..., 0], edges[..., 3] - o[..., 1]),
@@ -148,7 +154,7 @@ def obstacle_features(robot: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
             dist,
             dist - robot[:, None, 4],
         ],
-        dim=-1,
+        -1,
     )
 
 

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .features import HUMAN_DIM, SELF_DIM, robot_frame_features
+from .features import HUMAN_DIM, OBSTACLE_DISTANCE, SELF_DIM, obstacle_features, robot_frame_features
 from .lean import mlp_layers
 from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork
 
@@ -120,26 +120,56 @@ def _check_cpu_float32(module: nn.Module) -> bool:
 
 
 class _Graph:
-    """The parts of a two-layer :class:`~rgl_agent.nets.RelationalGraph` shared by f_V and f_P."""
+    """The parts of a two-layer :class:`~rgl_agent.nets.RelationalGraph` shared by f_V and f_P
+    (and f_o, the obstacle-node embedding, where the graph has one)."""
 
-    __slots__ = ("f_h", "f_r", "graph", "w0", "w1", "wa")
+    __slots__ = ("f_h", "f_o", "f_r", "graph", "w0", "w1", "wa")
 
     def __init__(self, graph: RelationalGraph) -> None:
         if graph.num_layers != 2:
             raise ValueError(f"the NumPy relational graph has 2 layers, got {graph.num_layers}")
         self.graph = graph
         self.f_r, self.f_h = NumpyMLP(graph.f_r), NumpyMLP(graph.f_h)
+        self.f_o = None if graph.obstacle_dim is None else NumpyMLP(graph.f_o)
         self.bind()
 
+    def mlps(self) -> list[NumpyMLP]:
+        return [self.f_r, self.f_h] + ([] if self.f_o is None else [self.f_o])
+
     def bind(self) -> None:
-        self.f_r.bind()
-        self.f_h.bind()
+        for mlp in self.mlps():
+            mlp.bind()
         g = self.graph
         self.wa, self.w0, self.w1 = (p.detach().numpy() for p in (g.w_a, g.w[0], g.w[1]))
 
     def parameters(self) -> list[torch.Tensor]:
         g = self.graph
-        return self.f_r.parameters() + self.f_h.parameters() + [g.w_a, g.w[0], g.w[1]]
+        return [p for mlp in self.mlps() for p in mlp.parameters()] + [g.w_a, g.w[0], g.w[1]]
+
+    def robot_row_with_obstacles(self, x: np.ndarray, obstacle_real: np.ndarray) -> np.ndarray:
+        """The last layer's robot row of G whole graphs with obstacle nodes: x (G, P + O, D) the node
+        features [x_r; X_h; X_o] (P = N + 1 robot and human nodes, every human real, then O obstacle
+        nodes), obstacle_real (G, O) bool (False: beyond the sensing range of that graph's robot
+        state) -> (G, D).
+
+        A = row-softmax(X W_a X^T) over the real columns (a masked obstacle column's logit is -inf,
+        its weight exactly 0, as the module's block softmax), H1 = relu(A X W(0)) + X and the robot
+        row relu(A[0] H1 W(1)) + H1[0] (the module's robot_row_only)."""
+        d = self.wa.shape[0]
+        p = x.shape[1] - obstacle_real.shape[1]
+        u = _matmul(x, np.concatenate([self.wa, self.w0], axis=1))  # X [W_a | W(0)]
+        a = u[..., :d] @ x.transpose(0, 2, 1)  # (G, P + O, P + O) logits
+        np.copyto(a[:, :, p:], _NEG_INF, where=~obstacle_real[:, None, :])
+        a -= a.max(axis=2, keepdims=True)  # every row has the robot column: the max is finite
+        np.exp(a, out=a)
+        a /= a.sum(axis=2, keepdims=True)
+        h1 = a @ u[..., d:]
+        np.maximum(h1, 0.0, out=h1)
+        h1 += x  # H1 (G, P + O, D)
+        r = _matmul((a[:, :1] @ h1)[:, 0], self.w1)
+        np.maximum(r, 0.0, out=r)
+        r += h1[:, 0]
+        return r
 
     def embed(self, robot: np.ndarray, humans: np.ndarray):
         """Node features of M nodes with K robot states each: robot (M, K, 9), humans (M, N, 5)
@@ -213,9 +243,34 @@ class NumpyKernel:
                 self.graph.bind()
                 self.head.bind()
         if self.usable:
-            for mlp in (self.graph.f_r, self.graph.f_h, self.head):
+            for mlp in (*self.graph.mlps(), self.head):
                 mlp.sync()
         return self.usable
+
+    @property
+    def obstacle_nodes(self) -> bool:
+        """Whether the network reads obstacle edges (its graph has obstacle nodes)."""
+        return self.graph.f_o is not None
+
+    def obstacle_nodes_of(self, robot: np.ndarray, edges: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The obstacle nodes of G robot states robot (G, 9) seeing the real edges (O, 4) (m, world frame)
+        of the observation searched: their features (G, O', OBSTACLE_DIM) and which are real (G, O')
+        bool (within ``obstacle_range`` m of that state, as :func:`~rgl_agent.nets.obstacle_nodes_of`),
+        for the O' edges within range of at least one of the states; None when there is none.
+
+        Edges beyond the range of every state are dropped before the graph is built: they would
+        add exact zeros only, and without them a call whose edges are all out of range takes the
+        network's path without obstacles, whose values are bit for bit those of no edges."""
+        if edges is None or edges.shape[0] == 0:
+            return None
+        feats = obstacle_features(robot, edges[None])  # (G, O, 8)
+        real = feats[..., OBSTACLE_DISTANCE] <= self.module.obstacle_range
+        seen = real.any(axis=0)
+        if not seen.any():
+            return None
+        if not seen.all():
+            feats, real = feats[:, seen], real[:, seen]
+        return feats, real
 
 
 class NumpyMPRGLValue(NumpyKernel):
@@ -223,13 +278,19 @@ class NumpyMPRGLValue(NumpyKernel):
 
     __slots__ = ()
 
-    def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K).
+    def __call__(self, robot: np.ndarray, humans: np.ndarray, edges: np.ndarray | None = None) -> np.ndarray:
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K); edges (O, 4)
+        float32, the real obstacle edges of the observation (every node's), read with obstacle nodes
+        only (:meth:`_with_obstacles`).
 
         Only the robot row of the last layer is needed: relu(A[0] H1 W(1)) + H1[0] with
         H1 = relu(A X W(0)) + X. Its human part sum_i A_0i H1_i is computed without H1's human
         rows: A_0i >= 0 moves inside the ReLU, A_0i relu(A_i0 p_r + g_i q_i) = relu(alpha_i p_r
         + beta_i q_i), and sum_i A_0i x_h,i is one product."""
+        if self.obstacle_nodes:
+            nodes = self.obstacle_nodes_of(robot.reshape(-1, robot.shape[-1]), edges)
+            if nodes is not None:
+                return self._with_obstacles(robot, humans, *nodes)
         g = self.graph
         xr, xh, ur, uh = g.embed(robot, humans)
         d = xr.shape[-1]
@@ -253,6 +314,23 @@ class NumpyMPRGLValue(NumpyKernel):
         np.maximum(r, 0.0, out=r)
         r += h0
         return self.head(r)[..., 0]
+
+    def _with_obstacles(self, robot: np.ndarray, humans: np.ndarray, feats: np.ndarray, real: np.ndarray
+                        ) -> np.ndarray:
+        """Values (M, K) with obstacle nodes, feats (M K, O, 8) and real (M K, O) from
+        :meth:`obstacle_nodes_of`. The obstacle nodes are robot-centric (one set per robot state),
+        so nothing is shared between a node's K states but X_h: each of the M K graphs is
+        evaluated whole (:meth:`_Graph.robot_row_with_obstacles`)."""
+        g = self.graph
+        m, k, _ = robot.shape
+        n, o = humans.shape[1], feats.shape[1]
+        d = g.wa.shape[0]
+        x = np.empty((m, k, n + 1 + o, d), dtype=np.float32)
+        x[:, :, 0] = g.f_r(robot)
+        x[:, :, 1 : n + 1] = g.f_h(humans)[:, None]  # embedded once per node
+        x[:, :, n + 1 :] = g.f_o(feats).reshape(m, k, o, d)
+        r = g.robot_row_with_obstacles(x.reshape(m * k, n + 1 + o, d), real)
+        return self.head(r).reshape(m, k)
 
 
 class NumpyMotion(NumpyKernel):
@@ -301,17 +379,24 @@ class NumpyRGLLinearValue(NumpyKernel):
 
     __slots__ = ()
 
-    def __call__(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K)."""
+    def __call__(self, robot: np.ndarray, humans: np.ndarray, edges: np.ndarray | None = None) -> np.ndarray:
+        """robot (M, K, 9), humans (M, N, 5) float32, every human real -> values (M, K); edges (O, 4):
+        as :class:`NumpyMPRGLValue`'s (read with obstacle nodes only)."""
         g = self.graph
         m, k, _ = robot.shape
         n = humans.shape[1]
+        states = robot.reshape(m * k, -1)
+        nodes = self.obstacle_nodes_of(states, edges) if self.obstacle_nodes else None
+        o = 0 if nodes is None else nodes[0].shape[1]
         hs = np.broadcast_to(humans[:, None], (m, k, n, humans.shape[-1])).reshape(m * k, n, humans.shape[-1])
-        self_f, human_f = robot_frame_features(robot.reshape(m * k, -1), hs, self.module.unicycle)
+        self_f, human_f = robot_frame_features(states, hs, self.module.unicycle)
         d = g.wa.shape[0]
-        x = np.empty((m * k, n + 1, d), dtype=np.float32)
+        x = np.empty((m * k, n + 1 + o, d), dtype=np.float32)
         x[:, 0] = g.f_r(self_f.reshape(m * k, SELF_DIM))
-        x[:, 1:] = g.f_h(human_f.reshape(m * k, n, HUMAN_DIM))
+        x[:, 1 : n + 1] = g.f_h(human_f.reshape(m * k, n, HUMAN_DIM))
+        if nodes is not None:
+            x[:, n + 1 :] = g.f_o(nodes[0])
+            return self.head(g.robot_row_with_obstacles(x, nodes[1])).reshape(m, k)
         u = _matmul(x, np.concatenate([g.wa, g.w0], axis=1))  # X [W_a | W(0)]
         a = u[..., :d] @ x.transpose(0, 2, 1)  # (MK, N + 1, N + 1) logits
         a -= a.max(axis=2, keepdims=True)
@@ -327,9 +412,9 @@ class NumpyRGLLinearValue(NumpyKernel):
 
 
 def numpy_value(net: nn.Module) -> NumpyMPRGLValue | NumpyRGLLinearValue | None:
-    """The NumPy evaluator of a value network, or None when there is none for its type, its
-    parameters are not float32 on the CPU or it has obstacle nodes (no kernel reads them)."""
-    if not isinstance(net, nn.Module) or not _check_cpu_float32(net) or getattr(net, "obstacle_nodes", False):
+    """The NumPy evaluator of a value network (with or without obstacle nodes), or None when there
+    is none for its type or its parameters are not float32 on the CPU."""
+    if not isinstance(net, nn.Module) or not _check_cpu_float32(net):
         return None
     if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
         return NumpyMPRGLValue(net)

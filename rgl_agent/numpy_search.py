@@ -12,7 +12,8 @@ arithmetic:
 - the rewards' closest-approach geometry is laid out (M, N, K) so that the min over the humans
   runs over a leading axis;
 - in worlds with obstacles, the observation's real edges are shared by every node of its tree
-  (the obstacle gaps of :mod:`rgl_agent.obstacle_reward`, as in the planner's other paths).
+  (the obstacle gaps of :mod:`rgl_agent.obstacle_reward`, as in the planner's other paths, and
+  the obstacle nodes of a value network that has them).
 
 It makes the same network calls as the planner's other paths (one motion call and the chunked
 value calls per level), so ``forward_calls`` is the same number.
@@ -71,16 +72,20 @@ class NumpySearch:
 
     # ------------------------------------------------------------------ one step
     def _values(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """V of robot (M, K, 9) sharing humans (M, N, 5) per node, chunked by node as the planner."""
+        """V of robot (M, K, 9) sharing humans (M, N, 5) per node, chunked by node as the planner; a
+        value network with obstacle nodes also reads the observation's real edges."""
         m, k = robot.shape[:2]
+        edges = None
+        if self._edges is not None and self.value.obstacle_nodes:
+            edges = np.asarray(self._edges[0], dtype=np.float32)
         step = max(1, self.chunk_graphs // max(k, 1))
         if m <= step:
             self.calls += 1
-            return self.value(robot, humans)
+            return self.value(robot, humans, edges)
         parts = []
         for i in range(0, m, step):
             self.calls += 1
-            parts.append(self.value(robot[i : i + step], humans[i : i + step]))
+            parts.append(self.value(robot[i : i + step], humans[i : i + step], edges))
         return np.concatenate(parts, axis=0)
 
     def _predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
