@@ -41,6 +41,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from crowdnav_env.obstacle_geometry import point_segment_distance
+
 from .features import HUMAN_DIM, OBSTACLE_DISTANCE, SELF_DIM, obstacle_features, robot_frame_features
 from .lean import mlp_layers
 from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork
@@ -154,19 +156,23 @@ class _Graph:
 
         A = row-softmax(X W_a X^T) over the real columns (a masked obstacle column's logit is -inf,
         its weight exactly 0, as the module's block softmax), H1 = relu(A X W(0)) + X and the robot
-        row relu(A[0] H1 W(1)) + H1[0] (the module's robot_row_only)."""
+        row relu(A[0] H1 W(1)) + H1[0] (the module's robot_row_only).
+
+        A is held transposed, at[g, j, i] = A[g, i, j], so that the softmax's max and sum run over
+        axis 1 (NumPy reduces a short innermost axis about 3x slower); products read at's
+        transposed views."""
         d = self.wa.shape[0]
         p = x.shape[1] - obstacle_real.shape[1]
         u = _matmul(x, np.concatenate([self.wa, self.w0], axis=1))  # X [W_a | W(0)]
-        a = u[..., :d] @ x.transpose(0, 2, 1)  # (G, P + O, P + O) logits
-        np.copyto(a[:, :, p:], _NEG_INF, where=~obstacle_real[:, None, :])
-        a -= a.max(axis=2, keepdims=True)  # every row has the robot column: the max is finite
-        np.exp(a, out=a)
-        a /= a.sum(axis=2, keepdims=True)
-        h1 = a @ u[..., d:]
+        at = x @ u[..., :d].transpose(0, 2, 1)  # (G, P + O, P + O): logits, column j in row j
+        np.copyto(at[:, p:, :], _NEG_INF, where=~obstacle_real[:, :, None])
+        at -= at.max(axis=1, keepdims=True)  # every row of A has the robot column: the max is finite
+        np.exp(at, out=at)
+        at /= at.sum(axis=1, keepdims=True)
+        h1 = at.transpose(0, 2, 1) @ u[..., d:]
         np.maximum(h1, 0.0, out=h1)
         h1 += x  # H1 (G, P + O, D)
-        r = _matmul((a[:, :1] @ h1)[:, 0], self.w1)
+        r = _matmul((at[:, :, :1].transpose(0, 2, 1) @ h1)[:, 0], self.w1)
         np.maximum(r, 0.0, out=r)
         r += h1[:, 0]
         return r
@@ -252,6 +258,16 @@ class NumpyKernel:
         """Whether the network reads obstacle edges (its graph has obstacle nodes)."""
         return self.graph.f_o is not None
 
+    def _maybe_in_range(self, robot: np.ndarray, edges: np.ndarray) -> np.ndarray:
+        """(O,) bool: the edges (O, 4) that may be within range of one of the states robot (G, 9), by
+        the triangle inequality around the states' mean position c: d(p_g, e) >= d(c, e) - |p_g - c|.
+        A cheap, conservative filter (a margin of 1 mm absorbs float32 rounding) before the features."""
+        pos = robot[:, 0:2].astype(np.float64)
+        centre = pos.mean(axis=0)
+        spread = float(np.sqrt(((pos - centre) ** 2).sum(axis=1)).max())
+        dist = point_segment_distance(centre[None], edges.astype(np.float64))[0]
+        return dist - spread <= self.module.obstacle_range + 1e-3
+
     def obstacle_nodes_of(self, robot: np.ndarray, edges: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
         """The obstacle nodes of G robot states robot (G, 9) seeing the real edges (O, 4) (m, world frame)
         of the observation searched: their features (G, O', OBSTACLE_DIM) and which are real (G, O')
@@ -262,6 +278,9 @@ class NumpyKernel:
         add exact zeros only, and without them a call whose edges are all out of range takes the
         network's path without obstacles, whose values are bit for bit those of no edges."""
         if edges is None or edges.shape[0] == 0:
+            return None
+        edges = edges[self._maybe_in_range(robot, edges)]
+        if edges.shape[0] == 0:
             return None
         feats = obstacle_features(robot, edges[None])  # (G, O, 8)
         real = feats[..., OBSTACLE_DISTANCE] <= self.module.obstacle_range
