@@ -529,7 +529,9 @@ class PlanningPolicy(CrowdNavPolicy):
         ``predicted_humans`` (B, d, N, 5) along the chosen plan, ``value`` (B,) V(s) of the
         current state, ``forward_calls``; plus ``relation`` (B, N+1, N+1) for relational-graph
         value networks, ``attention`` (B, N) for SARL, ``motion_relation`` for MP-RGL's f_P.
-        With obstacle nodes ``relation`` is (B, N+1+O, N+1+O), the obstacle nodes last.
+        With obstacle nodes ``relation`` is (B, N+1+O, N+1+O), the obstacle nodes last (node
+        N + 1 + e is row e of the observation's edges), and ``obstacles`` (B, O, 4),
+        ``obstacle_mask`` (B, O) are those edges, what the obstacle nodes are drawn at.
         All NumPy arrays.
         """
         robot, humans, mask = self.observation_tensors(observation)
@@ -543,6 +545,8 @@ class PlanningPolicy(CrowdNavPolicy):
             }
             if self.obstacle_nodes:
                 out.update(self.value_net.explain(robot, humans, mask, edges, edge_mask))
+                if edges is not None:
+                    out["obstacles"], out["obstacle_mask"] = edges, edge_mask
             else:
                 out.update(self.value_net.explain(robot, humans, mask))
             if self.motion_net is not None:

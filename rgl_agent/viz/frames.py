@@ -45,11 +45,18 @@ def draw_overlays(ax, scene: Scene, explanation: Explanation, config: CrowdNavCo
                   relation_key: str = "relation", attention: bool = True, predictions: bool = True,
                   max_width: float = 12.0) -> dict:
     """Draw the overlays of one decision over a scene already drawn in ``ax``. Returns the
-    relation-graph edges drawn (``{"edges": [(i, j, strength, width)], "lines": LineCollection}``)."""
+    relation-graph edges drawn (``{"edges": [(i, j, strength, width)], "lines": LineCollection}``).
+
+    The value network's relation with obstacle nodes ((N+1+O)^2, :attr:`Explanation.obstacles`
+    set) is drawn with the robot's relations to the obstacle edges
+    (:func:`~rgl_agent.viz.overlays.draw_relation_graph`); f_P's relation has no obstacle nodes."""
     out: dict = {"edges": [], "lines": None}
     a = getattr(explanation, relation_key) if relation else None
     if a is not None:
-        out["lines"], out["edges"] = draw_relation_graph(ax, scene, a, max_width=max_width)
+        obstacles = explanation.obstacles if relation_key == "relation" else None
+        obstacle_mask = explanation.obstacle_mask if obstacles is not None else None
+        out["lines"], out["edges"] = draw_relation_graph(ax, scene, a, max_width=max_width, obstacles=obstacles,
+                                                         obstacle_mask=obstacle_mask)
     if attention and explanation.attention is not None:
         draw_attention(ax, scene, explanation.attention)
     if predictions:
@@ -125,6 +132,8 @@ class FrameRenderer:
         if a is not None:
             which = "f_V" if self.relation_key == "relation" else "f_P"
             parts.append(f"lines: relation A of {which}, width = strength (dark: robot row)")
+            if self.relation_key == "relation" and e.obstacles is not None:
+                parts.append("orange: robot row to obstacle edges (closest point)")
         if self.attention and e.attention is not None:
             parts.append("red: attention")
         if self.predictions and e.predicted_humans is not None:

@@ -2,7 +2,8 @@
 (:meth:`rgl_agent.PlanningPolicy.explain`), never from attributes of the policy or the env.
 
 - :func:`draw_relation_graph`: the relation matrix A as edges whose width is the relation
-  strength (robot row A[0, j + 1]; human pairs the mean of A[i, j] and A[j, i]);
+  strength (robot row A[0, j + 1]; human pairs the mean of A[i, j] and A[j, i]; with obstacle
+  nodes, the robot row's obstacle entries as edges to each obstacle edge's closest point);
 - :func:`draw_attention`: SARL attention weights on the humans;
 - :func:`draw_predictions`: predicted human positions along the chosen plan, and the robot's
   planned positions;
@@ -27,6 +28,7 @@ from crowdnav_env.kinematics import (
     heading_samples,
     speed_samples,
 )
+from crowdnav_env.obstacle_geometry import segment_offsets
 from crowdnav_env.render import Scene
 
 __all__ = [
@@ -44,6 +46,8 @@ __all__ = [
 
 RELATION_COLOR = "tab:blue"
 HUMAN_RELATION_COLOR = "tab:cyan"
+#: RGBA of the robot's relations to obstacle nodes (the robot row's human edges are dark blue)
+OBSTACLE_RELATION_RGBA = (0.85, 0.4, 0.05, 0.75)
 PREDICTION_COLOR = "tab:purple"
 PLAN_COLOR = "darkgoldenrod"
 
@@ -56,9 +60,12 @@ class Explanation:
     every action. planned_values (81,): d-step values of the expanded actions (NaN elsewhere), or
     None. plan_actions (d,): action indices of the chosen plan. predicted_humans (d, N, 5):
     predicted human states after each step of the plan. relation (N+1, N+1): A of the value
-    network (node 0 the robot, node j+1 observation row j), or None. attention (N,): SARL
+    network (node 0 the robot, node j+1 observation row j), or None; with obstacle nodes
+    (N+1+O, N+1+O), node N+1+e the observation's edge row e. attention (N,): SARL
     weights, or None. motion_relation (N+1, N+1): A of MP-RGL's motion network f_P, or None.
-    value: V(s) of the current state, or None.
+    value: V(s) of the current state, or None. obstacles (O, 4), obstacle_mask (O,): the
+    observation's edges (x1, y1, x2, y2 in m) that the relation's obstacle nodes stand for, or None
+    (no obstacle nodes).
     """
 
     action: int
@@ -70,6 +77,8 @@ class Explanation:
     attention: np.ndarray | None = None
     motion_relation: np.ndarray | None = None
     value: float | None = None
+    obstacles: np.ndarray | None = None
+    obstacle_mask: np.ndarray | None = None
 
     @classmethod
     def from_explain(cls, out: dict[str, Any], index: int = 0) -> "Explanation":
@@ -99,27 +108,48 @@ class Explanation:
             attention=row("attention"),
             motion_relation=row("motion_relation"),
             value=None if value is None else float(value),
+            obstacles=row("obstacles"),
+            obstacle_mask=row("obstacle_mask"),
         )
 
 
 # ---------------------------------------------------------------------- relation graph
-def relation_edges(relation: np.ndarray, human_index: np.ndarray,
-                   human_pairs: bool = True) -> list[tuple[int, int, float]]:
+def relation_edges(relation: np.ndarray, human_index: np.ndarray, human_pairs: bool = True,
+                   obstacle_slots: int = 0, obstacle_index: np.ndarray | None = None) -> list[tuple[int, int, float]]:
     """Edges (node i, node j, strength) of a relation matrix A (N+1, N+1) between the robot
     (node 0) and the real humans (nodes ``human_index + 1``): robot edges with strength
     A[0, j] (the robot's row, what its value is computed from), then, with ``human_pairs``,
-    every pair of humans with strength (A[i, j] + A[j, i]) / 2. Self-relations are left out."""
+    every pair of humans with strength (A[i, j] + A[j, i]) / 2. Self-relations are left out.
+
+    With obstacle nodes A is (N+1+O, N+1+O), ``obstacle_slots`` = O its last nodes (node N+1+e:
+    the observation's edge row e) and ``obstacle_index`` the rows of the real edges (None: all O):
+    robot edges (0, N+1+e, A[0, N+1+e]) follow, last, for each of them that is a node of the
+    robot's graph, A[0, N+1+e] > 0 (an edge beyond the network's sensing range is masked out of
+    the softmax: its weight is exactly 0). Relations of humans and obstacles among each other are
+    not edges here: the value reads the robot's row, and a human-obstacle pair has no one point of
+    the obstacle edge to draw it to."""
     a = np.asarray(relation, dtype=np.float64)
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"relation must be a square (N+1, N+1) matrix, got shape {a.shape}")
+    if (isinstance(obstacle_slots, bool) or not isinstance(obstacle_slots, (int, np.integer))
+            or not 0 <= obstacle_slots < a.shape[0]):
+        raise ValueError(f"obstacle_slots must be an integer in [0, {a.shape[0] - 1}] for a relation matrix of "
+                         f"shape {a.shape}, got {obstacle_slots!r}")
+    people = a.shape[0] - int(obstacle_slots)  # the robot and the human slots
     nodes = [int(j) + 1 for j in np.asarray(human_index).tolist()]
-    if nodes and max(nodes) >= a.shape[0]:
-        raise ValueError(f"relation matrix of shape {a.shape} has no node for human {max(nodes) - 1}")
+    if nodes and max(nodes) >= people:
+        raise ValueError(f"relation matrix of shape {a.shape} with {obstacle_slots} obstacle nodes has no node for "
+                         f"human {max(nodes) - 1}")
+    rows = list(range(int(obstacle_slots))) if obstacle_index is None else np.asarray(obstacle_index).tolist()
+    for e in rows:
+        if not 0 <= int(e) < obstacle_slots:
+            raise ValueError(f"obstacle row {e} is not among the relation matrix's {obstacle_slots} obstacle nodes")
     edges = [(0, j, float(a[0, j])) for j in nodes]
     if human_pairs:
         for x, i in enumerate(nodes):
             for j in nodes[x + 1 :]:
                 edges.append((i, j, 0.5 * float(a[i, j] + a[j, i])))
+    edges += [(0, people + int(e), float(a[0, people + int(e)])) for e in rows if a[0, people + int(e)] > 0.0]
     return edges
 
 
@@ -131,28 +161,46 @@ def edge_widths(strengths: np.ndarray, max_width: float = 12.0) -> np.ndarray:
     return max_width * s
 
 
-def _node_positions(scene: Scene) -> dict[int, np.ndarray]:
-    pos = {0: scene.robot_position[0]}
+def _node_positions(scene: Scene, obstacles: np.ndarray | None = None, people: int = 0) -> dict[int, np.ndarray]:
+    """Where each node is drawn (m): the robot, the real humans, and with ``obstacles`` (O, 4) the
+    obstacle node of edge row e (node ``people + e``) at that edge's closest point to the robot."""
+    robot = scene.robot_position[0]
+    pos = {0: robot}
     for p, j in zip(scene.human_position, scene.human_index):
         pos[int(j) + 1] = p
+    if obstacles is not None and len(obstacles):
+        closest = robot[None] - segment_offsets(robot[None], obstacles)  # (O, 2)
+        for e, c in enumerate(closest):
+            pos[people + e] = c
     return pos
 
 
 def draw_relation_graph(ax, scene: Scene, relation: np.ndarray, max_width: float = 12.0, human_pairs: bool = True,
-                        min_strength: float = 0.0):
+                        min_strength: float = 0.0, obstacles: np.ndarray | None = None,
+                        obstacle_mask: np.ndarray | None = None):
     """Draw A over ``scene`` as straight edges whose width is :func:`edge_widths` of the strengths
     of :func:`relation_edges` (robot edges blue, human pairs cyan). Edges weaker than
-    ``min_strength`` are left out. Returns (LineCollection or None, the drawn edges as
-    (i, j, strength, width))."""
+    ``min_strength`` are left out. With obstacle nodes, ``obstacles`` (O, 4) and ``obstacle_mask``
+    (O,) are the observation's edges (:attr:`Explanation.obstacles`), A's last O nodes: the robot's
+    relation to each obstacle node of its graph is an orange edge from the robot to the closest
+    point of that obstacle edge (where the node's features place it: cx', cy' in the robot's
+    frame). Returns (LineCollection or None, the drawn edges as (i, j, strength, width))."""
     from matplotlib.collections import LineCollection
 
-    edges = [e for e in relation_edges(relation, scene.human_index, human_pairs) if e[2] >= min_strength]
+    slots, index = 0, None
+    if obstacles is not None:
+        obstacles = np.asarray(obstacles, dtype=np.float64).reshape(-1, 4)
+        slots = obstacles.shape[0]
+        index = None if obstacle_mask is None else np.flatnonzero(np.asarray(obstacle_mask) > 0.5)
+    edges = [e for e in relation_edges(relation, scene.human_index, human_pairs, slots, index) if e[2] >= min_strength]
     if not edges:
         return None, []
     widths = edge_widths(np.array([e[2] for e in edges]), max_width)
-    pos = _node_positions(scene)
+    people = np.shape(relation)[0] - slots
+    pos = _node_positions(scene, obstacles, people)
     segments = [np.stack([pos[i], pos[j]]) for i, j, _ in edges]
-    colors = [(0.12, 0.35, 0.75, 0.75) if i == 0 else (0.3, 0.7, 0.85, 0.4) for i, _, _ in edges]
+    colors = [OBSTACLE_RELATION_RGBA if j >= people else (0.12, 0.35, 0.75, 0.75) if i == 0
+              else (0.3, 0.7, 0.85, 0.4) for i, j, _ in edges]
     lc = LineCollection(segments, linewidths=widths, colors=colors, zorder=1, capstyle="round")
     ax.add_collection(lc)
     return lc, [(i, j, s, float(w)) for (i, j, s), w in zip(edges, widths)]
