@@ -13,7 +13,10 @@ functions here compute the same numbers as the modules' own ``forward`` (see
   :meth:`~rgl_agent.nets.RelationalGraph.robot_row_shared`: on CPU, fewer and larger batched
   products beat more and smaller ones for crowds of this size;
 - the padding mask is applied only when there is padding (``pad`` is None otherwise): with
-  every slot real, a masked softmax equals the plain one, bit for bit.
+  every slot real, a masked softmax equals the plain one, bit for bit;
+- value networks with obstacle nodes (:class:`LeanObstacleValue`) build each robot state's graph
+  from its edges within the sensing range only (:func:`~rgl_agent.nets.obstacle_nodes_in_range`),
+  not from every edge slot of the world, and then run the module's own graph on those nodes.
 
 Every function must be called under ``torch.inference_mode()`` (they write into their own fresh
 intermediates in place). They accept the planner's shapes: M nodes, K robot states per node,
@@ -26,13 +29,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph
+from .nets import MotionNetwork, MPRGLValueNetwork, RelationalGraph, RGLLinearValueNetwork, obstacle_nodes_in_range
 
 __all__ = [
     "LeanGraph",
     "LeanMLP",
     "LeanMPRGLValue",
     "LeanMotion",
+    "LeanObstacleValue",
     "lean_motion",
     "lean_value",
     "mlp_layers",
@@ -119,6 +123,8 @@ class LeanMPRGLValue:
     """MP-RGL's f_V (:class:`~rgl_agent.nets.MPRGLValueNetwork`) on K robot states per node."""
 
     __slots__ = ("graph", "head", "net")
+    #: it takes the node padding of :func:`node_padding`, no edges
+    obstacle_nodes = False
 
     def __init__(self, net: MPRGLValueNetwork) -> None:
         self.net = net
@@ -181,10 +187,39 @@ class LeanMotion:
         return pred if pad is None else torch.where(mask[..., None] > 0.5, pred, humans)
 
 
-def lean_value(net: nn.Module) -> LeanMPRGLValue | None:
-    """The lean evaluator of a value network, or None when there is none for its type or it has
-    obstacle nodes (the planner then calls the module itself)."""
-    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2 and not net.obstacle_nodes:
+class LeanObstacleValue:
+    """A value network with obstacle nodes (:class:`~rgl_agent.nets.MPRGLValueNetwork` or
+    :class:`~rgl_agent.nets.RGLLinearValueNetwork`, ``obstacle_nodes``) on the planner's batches.
+
+    The module's forward embeds every edge slot of the observations for every robot state (f_o on
+    M K O rows, O = 36 in CrowdObstacles-v0) and masks the far ones; here each state's graph gets its
+    edges within the sensing range only (:func:`~rgl_agent.nets.obstacle_nodes_in_range`), the
+    rest is the module's own computation (:meth:`values_of_nodes`). Values equal the module's to
+    float rounding; a call in which no state has an edge in range is bit for bit the module's
+    values without edges, and a state without an edge in range gets bit for bit the values of no
+    edges whatever the other states have (the graph's block softmax adds exact zeros)."""
+
+    __slots__ = ("net",)
+    #: the planner passes the nodes' mask and obstacles to it, as to a module with obstacle nodes
+    obstacle_nodes = True
+
+    def __init__(self, net: MPRGLValueNetwork | RGLLinearValueNetwork) -> None:
+        self.net = net
+
+    def __call__(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                 obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """robot (M, K, 9), humans (M, N, 5), mask (M, N), obstacles (M, O, 4) and obstacle_mask (M, O)
+        (or neither) -> values (M, K)."""
+        feats, real = obstacle_nodes_in_range(robot, obstacles, obstacle_mask, self.net.obstacle_range)
+        return self.net.values_of_nodes(robot, humans, mask, feats, real)
+
+
+def lean_value(net: nn.Module) -> LeanMPRGLValue | LeanObstacleValue | None:
+    """The lean evaluator of a value network, or None when there is none for its type (the planner
+    then calls the module itself)."""
+    if type(net) in (MPRGLValueNetwork, RGLLinearValueNetwork) and net.obstacle_nodes:
+        return LeanObstacleValue(net)
+    if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
         return LeanMPRGLValue(net)
     return None
 

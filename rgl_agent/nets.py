@@ -27,6 +27,8 @@ from typing import Sequence
 import torch
 from torch import nn
 
+from crowdnav_env.obstacle_geometry import segment_offsets
+
 from .features import (
     HUMAN_DIM,
     JOINT_DIM,
@@ -56,6 +58,7 @@ __all__ = [
     "DEFAULT_OBSTACLE_RANGE",
     "check_obstacle_options",
     "init_relational_graphs",
+    "obstacle_nodes_in_range",
     "obstacle_nodes_of",
 ]
 
@@ -306,6 +309,37 @@ def obstacle_nodes_of(
     return feats, real
 
 
+def obstacle_nodes_in_range(
+    robot: torch.Tensor, obstacles: torch.Tensor | None, obstacle_mask: torch.Tensor | None, obstacle_range: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The obstacle nodes of :func:`obstacle_nodes_of` with the masked-out edges left out: each robot
+    state's real edges within ``obstacle_range`` m, gathered into the first slots in their row order,
+    O' = the most any state has (states with fewer have masked slots after theirs).
+
+    robot (M, K, 9), obstacles (M, O, 4), obstacle_mask (M, O) (or both None) -> features
+    (M, K, O', OBSTACLE_DIM) and real (M, K, O') bool. A graph's masked nodes add exact zeros (see
+    :meth:`RelationalGraph.forward_obstacles`), so the values equal those of :func:`obstacle_nodes_of`'s
+    nodes to float rounding, and bit for bit where no state has an edge in range (O' = 0). The
+    features are computed for the O' gathered edges only: the planner's lean path, where most edges
+    of a world are beyond the range of a robot state."""
+    m, k, _ = robot.shape
+    if (obstacles is None) != (obstacle_mask is None):
+        raise ValueError("obstacles and obstacle_mask must be given together")
+    if obstacles is None or obstacles.shape[1] == 0:
+        return obstacle_nodes_of(robot, None, None, obstacle_range)
+    offset = segment_offsets(robot[:, :, None, 0:2], obstacles[:, None])  # (M, K, O, 2), as obstacle_features
+    dist = torch.sqrt(offset[..., 0] ** 2 + offset[..., 1] ** 2)
+    real = (obstacle_mask > 0.5)[:, None, :] & (dist <= obstacle_range)  # (M, K, O)
+    count = int(real.sum(dim=-1).max())
+    if count == 0:
+        return obstacle_nodes_of(robot, None, None, obstacle_range)
+    order = torch.argsort((~real).to(torch.int8), dim=-1, stable=True)[..., :count]  # real edges first
+    o = obstacles.shape[1]
+    edges = obstacles[:, None].expand(m, k, o, obstacles.shape[-1]).gather(2, order[..., None].expand(m, k, count, 4))
+    feats = obstacle_features(robot.reshape(m * k, -1), edges.reshape(m * k, count, -1)).view(m, k, count, OBSTACLE_DIM)
+    return feats, real.gather(2, order)
+
+
 class _ObstacleOptions:
     """The obstacle-node settings shared by the value networks that can have them."""
 
@@ -336,7 +370,13 @@ class MPRGLValueNetwork(_ObstacleOptions, nn.Module):
         obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
         if not self.obstacle_nodes:
             return self.head(self.graph.robot_row_shared(robot, humans, mask))[..., 0]
-        feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
+        return self.values_of_nodes(robot, humans, mask, *obstacle_nodes_of(robot, obstacles, obstacle_mask,
+                                                                           self.obstacle_range))
+
+    def values_of_nodes(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, feats: torch.Tensor,
+                        real: torch.Tensor) -> torch.Tensor:
+        """Values (M, K) with the obstacle nodes given: features (M, K, O, OBSTACLE_DIM) and real (M, K, O)
+        (:func:`obstacle_nodes_of`, or :func:`obstacle_nodes_in_range` on the planner's lean path)."""
         h, _ = self.graph.forward_obstacles(robot, humans[:, None], mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
@@ -456,12 +496,18 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
                 obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
         """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K); obstacles (M, O, 4),
         obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
+        if self.obstacle_nodes:
+            return self.values_of_nodes(robot, humans, mask, *obstacle_nodes_of(robot, obstacles, obstacle_mask,
+                                                                               self.obstacle_range))
         self_f, human_f = self._features(robot, humans)
-        if not self.obstacle_nodes:
-            h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
-        else:
-            feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
-            h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
+        h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
+        return self.head(h[..., 0, :])[..., 0]
+
+    def values_of_nodes(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, feats: torch.Tensor,
+                        real: torch.Tensor) -> torch.Tensor:
+        """Values (M, K) with the obstacle nodes given, as :meth:`MPRGLValueNetwork.values_of_nodes`."""
+        self_f, human_f = self._features(robot, humans)
+        h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
     def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,

@@ -300,7 +300,9 @@ class Planner:
             reward, done = self._rewards_numpy(robot, humans, mask, next_humans, vel, pad is None, obstacles)
         else:
             reward, done = self.rewards(robot, humans, mask, next_humans, vel, obstacles)
-        if value is not None:
+        if value is not None and value.obstacle_nodes:  # the lean evaluator reads the mask and the edges
+            values = self._values(next_robot, next_humans, mask, value, obstacles)
+        elif value is not None:
             values = self._values(next_robot, next_humans, pad, value)
         else:
             values = self._values(next_robot, next_humans, mask, obstacles=obstacles)

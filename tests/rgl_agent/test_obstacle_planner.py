@@ -130,9 +130,10 @@ def test_recorded_obstacle_states_have_candidate_steps_into_obstacles(obstacle_s
 @pytest.mark.parametrize("name", ["rgl-linear", "mp-rgl-multistep", "mp-rgl-rc"])
 def test_obstacle_node_planners_agree_on_every_path(name, obstacle_states):
     policy = _policy(name, gym.make("CrowdObstacles-v0").observation_space, obstacle_nodes=True)
-    # the NumPy search's value kernels read obstacle nodes (f_P of mp-rgl-rc has no NumPy kernel)
+    # the NumPy search's value kernels and the lean torch path read obstacle nodes (f_P of mp-rgl-rc has
+    # no NumPy kernel)
     assert (policy.planner._numpy_search() is None) == (name == "mp-rgl-rc")
-    assert policy.planner._lean_evaluators()[0] is None
+    assert policy.planner._lean_evaluators()[0].obstacle_nodes
     _assert_same(*_both(policy, {k: v[::4] for k, v in obstacle_states.items()}))
     for one in _singles(obstacle_states, 11):
         _assert_same(*_both(policy, one, depth=2, width=3))
