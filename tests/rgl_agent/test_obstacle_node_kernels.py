@@ -17,6 +17,7 @@ import torch
 
 import crowdnav_env  # noqa: F401  (registers the ids)
 import rgl_agent
+import rgl_agent.lean
 from rgl_agent.lean_numpy import numpy_value
 from rgl_agent.nets import MPRGLValueNetwork, RGLLinearValueNetwork, obstacle_nodes_of
 
@@ -159,3 +160,39 @@ def test_numpy_search_with_obstacle_nodes_plans_the_reference_actions_on_recorde
         blind = policy.planner.plan(*policy.observation_tensors(obs), reference=True)  # no edges: no obstacle nodes
         differs += not torch.allclose(blind.action_values, ref.action_values, rtol=0, atol=1e-4)
     assert differs > len(observations) // 4  # the recorded states do put edges within the sensing range
+
+
+# ---------------------------------------------------------------------- the lean torch path (batches)
+@pytest.mark.parametrize("cls", NETS)
+def test_lean_obstacle_value_equals_the_module_and_states_without_edges_in_range_get_exactly_no_edges(cls):
+    net = _net(cls, seed=11)
+    robot, humans, mask, edges = _states(4, seed=11)
+    mask[1, 2:] = 0.0
+    node_edges = torch.stack([edges, edges.flip(0)])  # (M, E, 4): each node its own edges (other order)
+    edge_mask = torch.ones(M, E)
+    edge_mask[0, :2] = 0.0  # padding rows
+    robot[0, 0, 0:2] = 40.0  # a state far from every edge
+    lean = rgl_agent.lean.lean_value(net)
+    assert lean is not None and lean.obstacle_nodes
+    with torch.inference_mode():
+        got = lean(robot, humans, mask, node_edges, edge_mask)
+        want = net(robot, humans, mask, node_edges, edge_mask)
+        none = net(robot, humans, mask)
+        far = lean(robot, humans, mask, node_edges + 50.0, edge_mask)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
+    assert torch.equal(got[0, 0], none[0, 0])  # no edge within range of this state: the values of none
+    assert not torch.allclose(got, none, rtol=0, atol=1e-4)
+    assert torch.equal(far, none)
+
+
+@pytest.mark.parametrize("name", NODE_METHODS)
+def test_lean_batched_plans_with_obstacle_nodes_equal_the_reference_on_recorded_states(name, world_states):
+    world, observations = world_states
+    policy = _policy(name, world)
+    batch = {k: np.stack([o[k] for o in observations]) for k in observations[0]}
+    fast, ref = policy.plan(batch), _reference(policy, batch)
+    torch.testing.assert_close(fast.action, ref.action, rtol=0, atol=0)
+    torch.testing.assert_close(fast.plan_actions, ref.plan_actions, rtol=0, atol=0)
+    torch.testing.assert_close(fast.action_values, ref.action_values, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(fast.planned_values, ref.planned_values, rtol=1e-5, atol=1e-5, equal_nan=True)
+    assert fast.forward_calls == ref.forward_calls
