@@ -16,7 +16,7 @@ functions here compute the same numbers as the modules' own ``forward`` (see
   every slot real, a masked softmax equals the plain one, bit for bit;
 - value networks with obstacle nodes (:class:`LeanObstacleValue`) build each robot state's graph
   from its edges within the sensing range only (:func:`~rgl_agent.nets.obstacle_nodes_in_range`),
-  not from every edge slot of the world, and then run the module's own graph on those nodes.
+  not from every edge slot of the world, as one node matrix per state.
 
 Every function must be called under ``torch.inference_mode()`` (they write into their own fresh
 intermediates in place). They accept the planner's shapes: M nodes, K robot states per node,
@@ -189,29 +189,66 @@ class LeanMotion:
 
 class LeanObstacleValue:
     """A value network with obstacle nodes (:class:`~rgl_agent.nets.MPRGLValueNetwork` or
-    :class:`~rgl_agent.nets.RGLLinearValueNetwork`, ``obstacle_nodes``) on the planner's batches.
+    :class:`~rgl_agent.nets.RGLLinearValueNetwork`, ``obstacle_nodes``, two graph layers) on the
+    planner's batches: M nodes, K robot states per node, N human slots, O edge slots per node.
 
-    The module's forward embeds every edge slot of the observations for every robot state (f_o on
-    M K O rows, O = 36 in CrowdObstacles-v0) and masks the far ones; here each state's graph gets its
-    edges within the sensing range only (:func:`~rgl_agent.nets.obstacle_nodes_in_range`), the
-    rest is the module's own computation (:meth:`values_of_nodes`). Values equal the module's to
-    float rounding; a call in which no state has an edge in range is bit for bit the module's
-    values without edges, and a state without an edge in range gets bit for bit the values of no
-    edges whatever the other states have (the graph's block softmax adds exact zeros)."""
+    What it saves over the module's forward:
 
-    __slots__ = ("net",)
+    - the module embeds every edge slot of the observations for every robot state (f_o on M K O
+      rows, O = 36 in CrowdObstacles-v0) and masks the far ones; here each state's graph gets its
+      edges within the sensing range only (:func:`~rgl_agent.nets.obstacle_nodes_in_range`, O' the
+      most any state has), and f_o runs on the real (state, edge) pairs only (a masked node's row
+      feeds no real node: its column weight is exactly 0);
+    - the module's block form (people and obstacle blocks of A as separate products, and the full
+      A it returns for explanations) becomes one node matrix X = [x_r; X_h; X_o] per state and one
+      product per step, the robot row only in the last layer.
+
+    Values equal the module's to float32 rounding. Where no state of the call has an edge within
+    range (O' = 0), the result is bit for bit this evaluator's values without edges; a state without
+    an edge in range in a call where other states have some gets its no-edge values to rounding only
+    (its masked columns add exact zeros, but to sums of another length)."""
+
+    __slots__ = ("f_h", "f_o", "f_r", "graph", "head", "net")
     #: the planner passes the nodes' mask and obstacles to it, as to a module with obstacle nodes
     obstacle_nodes = True
 
     def __init__(self, net: MPRGLValueNetwork | RGLLinearValueNetwork) -> None:
-        self.net = net
+        if net.graph.num_layers != 2:
+            raise ValueError(f"the lean relational graph has 2 layers, got {net.graph.num_layers}")
+        self.net, self.graph = net, net.graph
+        self.f_r, self.f_h, self.f_o = LeanMLP(net.graph.f_r), LeanMLP(net.graph.f_h), LeanMLP(net.graph.f_o)
+        self.head = LeanMLP(net.head)
+
+    def _people(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Embedded robot (M, K, D) and human nodes (M, K, N, D) of each robot state."""
+        if type(self.net) is RGLLinearValueNetwork:  # robot-centric: per state
+            self_f, human_f = self.net.node_features(robot, humans)
+            return self.f_r(self_f), self.f_h(human_f)
+        m, k, _ = robot.shape
+        xh = self.f_h(humans)  # world frame: once per node, shared by its K states
+        return self.f_r(robot), xh[:, None].expand(m, k, *xh.shape[1:])
 
     def __call__(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
                  obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
         """robot (M, K, 9), humans (M, N, 5), mask (M, N), obstacles (M, O, 4) and obstacle_mask (M, O)
         (or neither) -> values (M, K)."""
         feats, real = obstacle_nodes_in_range(robot, obstacles, obstacle_mask, self.net.obstacle_range)
-        return self.net.values_of_nodes(robot, humans, mask, feats, real)
+        m, k, o = real.shape
+        g = self.graph
+        d = g.w_a.shape[0]
+        xr, xh = self._people(robot, humans)
+        xo = xr.new_zeros((m, k, o, d))
+        if o:
+            xo[real] = self.f_o(feats[real])
+        x = torch.cat([xr[:, :, None, :], xh, xo], dim=2)  # (M, K, T, D), T = N + 1 + O'
+        u = torch.matmul(x, torch.cat([g.w_a, g.w[0]], dim=1))  # X [W_a | W(0)]
+        logits = u[..., :d] @ x.transpose(-1, -2)  # (M, K, T, T)
+        robot_col = torch.ones((m, k, 1), dtype=torch.bool, device=real.device)
+        columns = torch.cat([robot_col, (mask > 0.5)[:, None].expand(m, k, mask.shape[1]), real], dim=2)
+        a = _softmax_rows_(logits, ~columns[:, :, None, :])  # masked columns (padding, far edges): exactly 0
+        h1 = (a @ u[..., d:]).relu_().add_(x)  # H1 = relu(A X W(0)) + X
+        r = torch.matmul((a[..., :1, :] @ h1)[..., 0, :], g.w[1]).relu_().add_(h1[..., 0, :])
+        return self.head(r)[..., 0]
 
 
 def lean_value(net: nn.Module) -> LeanMPRGLValue | LeanObstacleValue | None:

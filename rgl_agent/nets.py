@@ -484,7 +484,9 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
         self.graph = RelationalGraph(SELF_DIM, HUMAN_DIM, x_dim, obstacle_dim=obstacle_dim)
         self.head = mlp(x_dim, value_dims)
 
-    def _features(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def node_features(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The graph's robot-centric node inputs of K robot states per node: robot (M, K, 9), humans
+        (M, N, 5) -> self features (M, K, 6), human features (M, K, N, 7)."""
         m, k, _ = robot.shape
         n = humans.shape[1]
         r = robot.reshape(m * k, -1)
@@ -499,14 +501,14 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
         if self.obstacle_nodes:
             return self.values_of_nodes(robot, humans, mask, *obstacle_nodes_of(robot, obstacles, obstacle_mask,
                                                                                self.obstacle_range))
-        self_f, human_f = self._features(robot, humans)
+        self_f, human_f = self.node_features(robot, humans)
         h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
     def values_of_nodes(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, feats: torch.Tensor,
                         real: torch.Tensor) -> torch.Tensor:
         """Values (M, K) with the obstacle nodes given, as :meth:`MPRGLValueNetwork.values_of_nodes`."""
-        self_f, human_f = self._features(robot, humans)
+        self_f, human_f = self.node_features(robot, humans)
         h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
@@ -515,7 +517,7 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
                 ) -> dict[str, torch.Tensor]:
         """robot (B, 9) ... -> {"value": (B,), "relation": (B, N+1, N+1)} (with obstacle nodes
         (B, N+1+O, N+1+O), the obstacle nodes last)."""
-        self_f, human_f = self._features(robot[:, None], humans)
+        self_f, human_f = self.node_features(robot[:, None], humans)
         if self.obstacle_nodes:
             feats, real = obstacle_nodes_of(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
             h, a = self.graph.forward_obstacles(self_f[:, 0], human_f[:, 0], mask, feats[:, 0], real[:, 0],

@@ -1,8 +1,9 @@
-"""The NumPy kernels of value networks with obstacle nodes (rgl_agent.lean_numpy) against the modules'
-own forward, their exact masking (edges beyond the sensing range give bit for bit the kernel's values
-without edges), their invariance to edge order, and the single-observation planner (the NumPy search)
-against the reference path on states recorded in two obstacle worlds, for randomly initialised
-(seeded) obstacle-node networks of RGL-Linear and MP-RGL-Multistep.
+"""The fast paths of value networks with obstacle nodes against the modules' own forward: the NumPy
+kernels (rgl_agent.lean_numpy, one observation's search) and the lean torch evaluator (rgl_agent.lean,
+batches). Their exact masking (edges beyond the sensing range give bit for bit the path's values
+without edges), their invariance to edge order, and the planner's actions on both paths against the
+reference path on states recorded in two obstacle worlds, for randomly initialised (seeded)
+obstacle-node networks of RGL-Linear and MP-RGL-Multistep.
 
 Tolerances: the kernels compute the modules' function in float32 with another order of operations
 (transposed relation matrix, other matrix-product blocking, NumPy's exp / atan2), so values agree to
@@ -164,7 +165,7 @@ def test_numpy_search_with_obstacle_nodes_plans_the_reference_actions_on_recorde
 
 # ---------------------------------------------------------------------- the lean torch path (batches)
 @pytest.mark.parametrize("cls", NETS)
-def test_lean_obstacle_value_equals_the_module_and_states_without_edges_in_range_get_exactly_no_edges(cls):
+def test_lean_obstacle_value_equals_the_module_and_far_edges_give_bit_for_bit_its_values_without_edges(cls):
     net = _net(cls, seed=11)
     robot, humans, mask, edges = _states(4, seed=11)
     mask[1, 2:] = 0.0
@@ -177,12 +178,15 @@ def test_lean_obstacle_value_equals_the_module_and_states_without_edges_in_range
     with torch.inference_mode():
         got = lean(robot, humans, mask, node_edges, edge_mask)
         want = net(robot, humans, mask, node_edges, edge_mask)
-        none = net(robot, humans, mask)
+        module_none = net(robot, humans, mask)
+        none = lean(robot, humans, mask)
         far = lean(robot, humans, mask, node_edges + 50.0, edge_mask)
+        padded = lean(robot, humans, mask, node_edges, torch.zeros(M, E))
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6)
-    assert torch.equal(got[0, 0], none[0, 0])  # no edge within range of this state: the values of none
+    torch.testing.assert_close(none, module_none, rtol=1e-5, atol=1e-6)
+    assert torch.equal(far, none) and torch.equal(padded, none)
+    torch.testing.assert_close(got[0, 0], none[0, 0], rtol=1e-6, atol=1e-7)  # the far state: no edges, to rounding
     assert not torch.allclose(got, none, rtol=0, atol=1e-4)
-    assert torch.equal(far, none)
 
 
 @pytest.mark.parametrize("name", NODE_METHODS)
