@@ -21,6 +21,11 @@ What makes them cheap besides NumPy's lower per-op cost:
   A is held as (M, N + 1, K);
 - f_P (K = 1 or w) and RGL-Linear (robot-centric human features, nothing shared) evaluate their
   small graphs whole, which takes fewer NumPy calls;
+- value networks with obstacle nodes take the observation's real edges; the edges that no robot
+  state of a call has within its sensing range are dropped before any feature is computed (a
+  conservative distance bound, then the exact range test), so the graphs hold only edges that some
+  state sees, and a call with none takes the network's path without obstacle nodes. The graphs
+  with obstacle nodes are robot-centric per state and are evaluated whole;
 - products larger than OpenBLAS's one-thread bound are split into row blocks
   (:data:`BLAS_THREAD_MNK`).
 
