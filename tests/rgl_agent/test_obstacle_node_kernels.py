@@ -189,6 +189,22 @@ def test_lean_obstacle_value_equals_the_module_and_far_edges_give_bit_for_bit_it
     assert not torch.allclose(got, none, rtol=0, atol=1e-4)
 
 
+@pytest.mark.parametrize("cls", NETS)
+def test_lean_obstacle_value_does_not_depend_on_edge_order_or_padding_rows(cls):
+    net = _net(cls, seed=13)
+    robot, humans, mask, edges = _states(5, seed=13)
+    node_edges, edge_mask = edges[None].expand(M, E, 4), torch.ones(M, E)
+    perm = torch.randperm(E, generator=torch.Generator().manual_seed(0))
+    extra = torch.cat([node_edges, torch.full((M, 3, 4), 0.25)], dim=1)  # garbage in padding rows
+    extra_mask = torch.cat([edge_mask, torch.zeros(M, 3)], dim=1)
+    lean = rgl_agent.lean.lean_value(net)
+    with torch.inference_mode():
+        v = lean(robot, humans, mask, node_edges, edge_mask)
+        torch.testing.assert_close(lean(robot, humans, mask, node_edges[:, perm], edge_mask[:, perm]), v,
+                                   rtol=0, atol=1e-6)
+        torch.testing.assert_close(lean(robot, humans, mask, extra, extra_mask), v, rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize("name", NODE_METHODS)
 def test_lean_batched_plans_with_obstacle_nodes_equal_the_reference_on_recorded_states(name, world_states):
     world, observations = world_states
