@@ -90,12 +90,17 @@ def node_padding(mask: torch.Tensor) -> torch.Tensor | None:
 def _softmax_rows_(logits: torch.Tensor, pad: torch.Tensor | None) -> torch.Tensor:
     """Row softmax over real nodes, in place on ``logits`` (a fresh tensor).
 
-    Padded columns get exactly 0: their logit is set to the dtype's lowest value, whose exp
-    underflows to 0. Every row has the robot column, so the denominator is >= 1 and needs no
-    guard. Written out because ``torch.softmax`` on CPU is slower for rows this short."""
-    if pad is not None:
+    Padded columns get exactly 0: their logit is set to the dtype's lowest value for the row max,
+    then to 0 for the exp, whose result is set to 0 (torch's CPU exp of an argument below about -87,
+    where float32 underflows, takes a slow path: measured 20x to 40x the time of the whole exp on
+    (2025, 22, 22) logits with half the columns padded). Every row has the robot column, so the
+    denominator is >= 1 and needs no guard. Written out because ``torch.softmax`` on CPU is slower
+    for rows this short."""
+    if pad is None:
+        logits.sub_(logits.amax(dim=-1, keepdim=True)).exp_()
+    else:
         logits.masked_fill_(pad, torch.finfo(logits.dtype).min)
-    logits.sub_(logits.amax(dim=-1, keepdim=True)).exp_()
+        logits.sub_(logits.amax(dim=-1, keepdim=True)).masked_fill_(pad, 0.0).exp_().masked_fill_(pad, 0.0)
     return logits.div_(logits.sum(dim=-1, keepdim=True))
 
 
