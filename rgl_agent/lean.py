@@ -260,7 +260,7 @@ def lean_value(net: nn.Module) -> LeanMPRGLValue | LeanObstacleValue | None:
     """The lean evaluator of a value network, or None when there is none for its type (the planner
     then calls the module itself)."""
     if type(net) in (MPRGLValueNetwork, RGLLinearValueNetwork) and net.obstacle_nodes:
-        return LeanObstacleValue(net)
+        return LeanObstacleValue(net) if net.graph.num_layers == 2 else None
     if type(net) is MPRGLValueNetwork and net.graph.num_layers == 2:
         return LeanMPRGLValue(net)
     return None

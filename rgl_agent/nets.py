@@ -317,11 +317,12 @@ def obstacle_nodes_in_range(
     O' = the most any state has (states with fewer have masked slots after theirs).
 
     robot (M, K, 9), obstacles (M, O, 4), obstacle_mask (M, O) (or both None) -> features
-    (M, K, O', OBSTACLE_DIM) and real (M, K, O') bool. A graph's masked nodes add exact zeros (see
-    :meth:`RelationalGraph.forward_obstacles`), so the values equal those of :func:`obstacle_nodes_of`'s
-    nodes to float rounding, and bit for bit where no state has an edge in range (O' = 0). The
-    features are computed for the O' gathered edges only: the planner's lean path, where most edges
-    of a world are beyond the range of a robot state."""
+    (M, K, O', OBSTACLE_DIM) and real (M, K, O') bool; O' = 0 where no state has an edge in range.
+    A graph's masked nodes get weight exactly 0, so a graph of these nodes has the values of one of
+    :func:`obstacle_nodes_of`'s to float rounding (the order of the sums differs). The features are
+    computed for the O' gathered edges only: the planner's lean path
+    (:class:`~rgl_agent.lean.LeanObstacleValue`), where most edges of a world are beyond the range
+    of a robot state."""
     m, k, _ = robot.shape
     if (obstacles is None) != (obstacle_mask is None):
         raise ValueError("obstacles and obstacle_mask must be given together")
@@ -370,13 +371,7 @@ class MPRGLValueNetwork(_ObstacleOptions, nn.Module):
         obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
         if not self.obstacle_nodes:
             return self.head(self.graph.robot_row_shared(robot, humans, mask))[..., 0]
-        return self.values_of_nodes(robot, humans, mask, *obstacle_nodes_of(robot, obstacles, obstacle_mask,
-                                                                           self.obstacle_range))
-
-    def values_of_nodes(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, feats: torch.Tensor,
-                        real: torch.Tensor) -> torch.Tensor:
-        """Values (M, K) with the obstacle nodes given: features (M, K, O, OBSTACLE_DIM) and real (M, K, O)
-        (:func:`obstacle_nodes_of`, or :func:`obstacle_nodes_in_range` on the planner's lean path)."""
+        feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
         h, _ = self.graph.forward_obstacles(robot, humans[:, None], mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
@@ -498,18 +493,12 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
                 obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None) -> torch.Tensor:
         """robot (M, K, 9), humans (M, N, 5), mask (M, N) -> values (M, K); obstacles (M, O, 4),
         obstacle_mask (M, O): read only with ``obstacle_nodes`` (ignored otherwise)."""
-        if self.obstacle_nodes:
-            return self.values_of_nodes(robot, humans, mask, *obstacle_nodes_of(robot, obstacles, obstacle_mask,
-                                                                               self.obstacle_range))
         self_f, human_f = self.node_features(robot, humans)
-        h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
-        return self.head(h[..., 0, :])[..., 0]
-
-    def values_of_nodes(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, feats: torch.Tensor,
-                        real: torch.Tensor) -> torch.Tensor:
-        """Values (M, K) with the obstacle nodes given, as :meth:`MPRGLValueNetwork.values_of_nodes`."""
-        self_f, human_f = self.node_features(robot, humans)
-        h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
+        if not self.obstacle_nodes:
+            h, _ = self.graph(self_f, human_f, mask[:, None], robot_row_only=True)
+        else:
+            feats, real = obstacle_nodes_of(robot, obstacles, obstacle_mask, self.obstacle_range)
+            h, _ = self.graph.forward_obstacles(self_f, human_f, mask[:, None], feats, real, robot_row_only=True)
         return self.head(h[..., 0, :])[..., 0]
 
     def explain(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
