@@ -117,14 +117,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{t.name}\t{t.label}\t{dict(t.settings)}")
         return 0
     from .driver import run_sweep
-    from .ray_backend import init_ray, require_ray
+    from .ray_backend import TRAINING_PRELOAD, init_ray, require_ray
 
     try:
         ray = require_ray()
     except ImportError as e:
         print(f"crowdnav-sweep: error: {e}", file=sys.stderr)
         return 2
-    started = init_ray(args.address, args.num_cpus)
+    # a local instance's workers import the trainer while ray.init finishes, not when the first trial arrives
+    preload = TRAINING_PRELOAD if args.address is None and args.stage != "eval" else ()
+    started = init_ray(args.address, args.num_cpus, preload)
     try:
         report = run_sweep(grid, args.out, args.stage, cpus_per_trial=args.cpus_per_trial, retries=args.retries,
                            stop_after_s=None if args.stop_after_minutes is None else 60 * args.stop_after_minutes,

@@ -128,11 +128,13 @@ def test_importing_rgl_agent_never_imports_ray_and_a_missing_ray_names_the_distr
 # ---------------------------------------------------------------------------------------------- on a real local Ray
 @pytest.fixture(scope="module")
 def ray_local():
+    """A local Ray instance with 2 CPUs, its workers preloaded as crowdnav-sweep starts them, so the
+    tests below (the trained policies equal to those trained by hand) cover the preloaded workers."""
     pytest.importorskip("ray", reason='the sweep tests need Ray: pip install "crowdnav-rgl[distributed]"')
-    from rgl_agent.sweep.ray_backend import init_ray, require_ray
+    from rgl_agent.sweep.ray_backend import TRAINING_PRELOAD, init_ray, require_ray
 
     ray = require_ray()
-    started = init_ray(num_cpus=2)
+    started = init_ray(num_cpus=2, preload_modules=TRAINING_PRELOAD)
     yield ray
     if started:
         ray.shutdown()
