@@ -8,6 +8,7 @@ grid) never imports it; without Ray installed they raise an ImportError that nam
 from __future__ import annotations
 
 import importlib.util
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,8 @@ from crowdnav_env.optional import require
 from .grid import Trial
 from .trial import TrainFn, error_line, is_finished, run_attempt, train_run_folder
 
-__all__ = ["TRAINING_PRELOAD", "TrialOutcome", "run_chunks_on_ray", "init_ray", "require_ray", "run_trials"]
+__all__ = ["TRAINING_PRELOAD", "TrialOutcome", "init_ray", "require_ray", "run_chunks_on_ray", "run_trials",
+           "training_preload"]
 
 #: What a trial's worker imports before its first trial can start: the trial function's module
 #: (which imports torch and the agent, about 1.3 s of CPU on the 2-core development machine), the
@@ -27,6 +29,14 @@ __all__ = ["TRAINING_PRELOAD", "TrialOutcome", "run_chunks_on_ray", "init_ray", 
 #: has its workers import them as the workers start, during the end of ``ray.init``, instead of
 #: when the first trial arrives.
 TRAINING_PRELOAD = ("rgl_agent.sweep.trial", "rgl_agent.training.trainer", "torch._dynamo")
+
+
+def training_preload(trials_to_train: int, num_cpus: int | None, cpus_per_trial: float) -> tuple[str, ...]:
+    """What a new local instance for a sweep preloads: :data:`TRAINING_PRELOAD` when every worker
+    Ray starts with it (one per CPU; ``num_cpus`` None: every core) will train a trial, else nothing
+    (an idle preloaded worker would only hold torch's memory)."""
+    cpus = num_cpus if num_cpus is not None else (os.cpu_count() or 1)
+    return TRAINING_PRELOAD if cpus_per_trial <= 1 and trials_to_train >= cpus else ()
 
 
 def _check_preload(modules: Sequence[str]) -> list[str]:

@@ -1,12 +1,24 @@
 """Overhead of crowdnav-sweep: N tiny trials on a local Ray instance against the same trials run
-back to back by hand (``Trainer(config, folder).learn()`` in this process).
+back to back by hand, measured two ways in one process:
 
-    python benchmarks/experiments/sweep/overhead.py --trials 4 --cpus 2
+- in process (the strict baseline): ``Trainer(config, folder).learn()`` here, one trial after the
+  other; this process imported torch and the agent before the clock starts, and its first trial
+  pays torch's one-off import of ``torch._dynamo`` (at the first optimiser) once for all;
+- as commands (the literal baseline, what running them by hand means for a user): one
+  ``crowdnav-train`` process per trial (``python -m rgl_agent.training.cli``, what the entry point
+  runs, with the options :func:`rgl_agent.sweep.commands.train_argv` builds), each paying its own
+  interpreter start and imports.
 
-Reports the ratio sweep wall time / (sum of hand times / cores used), with cores used =
-min(trials, Ray CPUs): 1.0 would be perfect scaling; above 1 is Ray's cost (start-up, worker
-processes importing torch, scheduling) plus contention between the trials. The sweep time is
-given with and without ``ray.init``. Writes ``overhead.json`` and ``overhead.md`` beside this file.
+    python benchmarks/experiments/sweep/overhead.py --trials 8 --cpus 2 --cold --out /tmp/sweep_overhead
+
+Reports, for each baseline, the ratio sweep wall time / (sum of hand times / cores used), with
+cores used = min(trials, Ray CPUs), with and without ``ray.init``: 1.0 would be perfect scaling.
+The sweep starts its Ray instance as ``crowdnav-sweep`` does (its workers preloaded with
+:data:`~rgl_agent.sweep.ray_backend.TRAINING_PRELOAD` when the trials fill every CPU:
+:func:`~rgl_agent.sweep.ray_backend.training_preload`); ``--cold`` also runs the same sweep on an
+instance with Ray's default workers, for comparison. Every run trains the same policies (checked: the final
+policy files are compared byte for byte). Writes ``<stem>.json`` and ``<stem>.md`` under ``--out``
+(default beside this file).
 """
 
 from __future__ import annotations
@@ -14,78 +26,172 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+import rgl_agent
 from crowdnav_env.atomic import atomic_write
-from rgl_agent.sweep import SweepGrid, run_sweep
-from rgl_agent.sweep.ray_backend import init_ray, require_ray
+from rgl_agent.evaluation.provenance import git_rev, machine_line
+from rgl_agent.sweep import SweepGrid, Trial, run_sweep
+from rgl_agent.sweep.commands import train_argv
+from rgl_agent.sweep.ray_backend import init_ray, require_ray, training_preload
 from rgl_agent.training.trainer import Trainer
 
 HERE = Path(__file__).resolve().parent
+#: the checkout whose rgl_agent this script imported: the crowdnav-train processes import the same
+PACKAGE_ROOT = Path(rgl_agent.__file__).resolve().parents[1]
 SCHEDULE = {"il_episodes": 8, "il_epochs": 2, "rl_episodes": 8, "num_envs": 2, "val_episodes": 4, "train_batches": 20,
             "batch_size": 32, "async_collection": False}
+#: the literal baseline's program: the interpreter running this script, on the crowdnav-train module
+TRAIN_PROGRAM = [sys.executable, "-m", "rgl_agent.training.cli"]
+
+
+def hand_in_process(trials: list[Trial], root: Path) -> list[float]:
+    """Wall seconds of each trial trained here, back to back."""
+    walls = []
+    for t in trials:
+        t0 = time.perf_counter()
+        Trainer(t.config, root / t.name, progress=False).learn()
+        walls.append(time.perf_counter() - t0)
+    return walls
+
+
+def command_env() -> dict[str, str]:
+    """This environment with :data:`PACKAGE_ROOT` first on PYTHONPATH (the same package as here)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE_ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def hand_commands(trials: list[Trial], root: Path) -> list[float]:
+    """Wall seconds of each trial's ``crowdnav-train`` process (start to exit), back to back."""
+    walls, env = [], command_env()
+    root.mkdir(parents=True, exist_ok=True)
+    for t in trials:
+        t0 = time.perf_counter()
+        r = subprocess.run([*TRAIN_PROGRAM, *train_argv(t, root / t.name)], env=env, cwd=root,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False)
+        walls.append(time.perf_counter() - t0)
+        if r.returncode != 0:
+            raise RuntimeError(f"crowdnav-train for {t.name} exited {r.returncode}: {r.stderr.strip()[-2000:]}")
+    return walls
+
+
+def ray_sweep(grid: SweepGrid, out: Path, cpus: int, preload: tuple[str, ...]) -> dict[str, Any]:
+    """One sweep on a new local Ray instance: seconds of ray.init and of the sweep after it, and
+    each trial's wall seconds inside its Ray task."""
+    t0 = time.perf_counter()
+    init_ray(num_cpus=cpus, preload_modules=preload)
+    t1 = time.perf_counter()
+    try:
+        report = run_sweep(grid, out, "train")
+        t2 = time.perf_counter()
+    finally:
+        require_ray().shutdown()
+    statuses = sorted({e["train"]["status"] for e in report["trials"].values()})
+    if statuses != ["done"]:
+        raise RuntimeError(f"sweep trials ended {statuses}, not all done: {report['failed']}")
+    return {"preload": list(preload), "ray_init_s": t1 - t0, "sweep_s": t2 - t1, "sweep_with_init_s": t2 - t0,
+            "trial_wall_s_in_ray": [report["trials"][t.name]["train"]["wall_s"] for t in grid.trials()]}
+
+
+def same_policies(trials: list[Trial], roots: list[Path]) -> bool:
+    """Whether every run of each trial under ``roots`` wrote the same final policy file."""
+    return all(len({(r / t.name / "final.safetensors").read_bytes() for r in roots}) == 1 for t in trials)
+
+
+def ratios(sweep: dict[str, Any], ideals: dict[str, float]) -> dict[str, float]:
+    """sweep / ideal and (sweep + ray.init) / ideal against each baseline's ideal."""
+    out = {}
+    for name, ideal in ideals.items():
+        out[f"ratio_{name}"] = sweep["sweep_s"] / ideal
+        out[f"ratio_{name}_with_init"] = sweep["sweep_with_init_s"] / ideal
+    return out
+
+
+def _s(values: list[float]) -> str:
+    return ", ".join(f"{v:.2f}" for v in values)
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The result as the markdown report (every number also in the JSON)."""
+    cores = result["cores_used"]
+    lines = [
+        "# crowdnav-sweep overhead: local Ray against the same trials run back to back by hand", "",
+        (f"Command: `{result['command']}` ({result['date']}; {result['machine']}; git {result['git']}; load average "
+         f"before {result['loadavg_before'][0]:.2f}, after {result['loadavg_after'][0]:.2f})."), "",
+        (f"{result['trials']} tiny rgl-linear trials ({json.dumps(result['schedule'])}), Ray with "
+         f"{result['ray_cpus']} CPUs, 1 CPU per trial. The strict baseline trains them in the measuring process "
+         "(torch and the agent already imported); the literal one runs one `crowdnav-train` process per trial, "
+         "each starting its interpreter and imports."), "",
+        "| | s |", "|---|---|",
+        f"| by hand in process, each | {_s(result['hand_in_process_s'])} |",
+        f"| by hand in process, sum | {sum(result['hand_in_process_s']):.2f} |",
+        f"| by hand as crowdnav-train commands, each | {_s(result['hand_commands_s'])} |",
+        f"| by hand as crowdnav-train commands, sum | {sum(result['hand_commands_s']):.2f} |",
+        f"| ideal on {cores} cores, strict (in-process sum / {cores}) | {result['ideal_strict_s']:.2f} |",
+        f"| ideal on {cores} cores, literal (commands sum / {cores}) | {result['ideal_literal_s']:.2f} |",
+    ]
+    for sweep in result["sweeps"]:
+        what = "workers preloaded (as crowdnav-sweep)" if sweep["preload"] else "Ray's default (cold) workers"
+        lines += [f"| sweep, {what}: ray.init | {sweep['ray_init_s']:.2f} |",
+                  f"| sweep, {what}: after init | {sweep['sweep_s']:.2f} |",
+                  f"| sweep, {what}: each trial inside its Ray task | {_s(sweep['trial_wall_s_in_ray'])} |"]
+    lines += ["", "| sweep | strict ratio | strict, with ray.init | literal ratio | literal, with ray.init |",
+              "|---|---|---|---|---|"]
+    for sweep in result["sweeps"]:
+        what = "preloaded workers" if sweep["preload"] else "cold workers"
+        lines.append(f"| {what} | **{sweep['ratio_strict']:.2f}** | {sweep['ratio_strict_with_init']:.2f} | "
+                     f"**{sweep['ratio_literal']:.2f}** | {sweep['ratio_literal_with_init']:.2f} |")
+    lines += ["", f"Every run trained the same final policies: {result['same_policies']}.", ""]
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=4, help="trials (rgl-linear, seeds 0..N-1)")
+    ap.add_argument("--trials", type=int, default=8, help="trials (rgl-linear, seeds 0..N-1)")
     ap.add_argument("--cpus", type=int, default=os.cpu_count(), help="CPUs of the local Ray instance")
-    ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--cold", action="store_true", help="also sweep on an instance with Ray's default workers")
+    ap.add_argument("--out", type=Path, default=HERE, help="folder of the report files")
+    ap.add_argument("--stem", default="overhead", help="report file names: <stem>.json and <stem>.md")
     args = ap.parse_args(argv)
+    if args.trials < 1 or args.cpus < 1:
+        ap.error(f"--trials and --cpus must be >= 1, got {args.trials} and {args.cpus}")
     grid = SweepGrid.from_mapping({"methods": ["rgl-linear"], "seeds": list(range(args.trials)), "settings": SCHEDULE})
     trials = grid.trials()
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        hand = []
-        for t in trials:
-            t0 = time.perf_counter()
-            Trainer(t.config, Path(tmp) / "hand" / t.name, progress=False).learn()
-            hand.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        init_ray(num_cpus=args.cpus)
-        t1 = time.perf_counter()
-        report = run_sweep(grid, Path(tmp) / "sweep", "train")
-        t2 = time.perf_counter()
-        require_ray().shutdown()
-    statuses = sorted({e["train"]["status"] for e in report["trials"].values()})
-    if statuses != ["done"]:
-        print(f"overhead: trials ended {statuses}, not all done", file=sys.stderr)
-        return 1
+        root = Path(tmp)
+        in_process = hand_in_process(trials, root / "in_process")
+        commands = hand_commands(trials, root / "commands")
+        preload = training_preload(len(trials), args.cpus, 1.0)  # what crowdnav-sweep preloads for this sweep
+        runs = [(preload, root / "sweep_as_cli")] + ([((), root / "sweep_cold")] if args.cold and preload else [])
+        sweeps = [ray_sweep(grid, folder, args.cpus, modules) for modules, folder in runs]
+        same = same_policies(trials, [root / "in_process", root / "commands", *(f for _, f in runs)])
     cores = min(args.trials, args.cpus)
-    ideal = sum(hand) / cores
+    ideals = {"strict": sum(in_process) / cores, "literal": sum(commands) / cores}
     result = {
         "trials": args.trials, "ray_cpus": args.cpus, "cores_used": cores, "schedule": SCHEDULE,
-        "hand_s": hand, "hand_sum_s": sum(hand), "ideal_s": ideal,
-        "ray_init_s": t1 - t0, "sweep_s": t2 - t1, "sweep_with_init_s": t2 - t0,
-        "ratio": (t2 - t1) / ideal, "ratio_with_init": (t2 - t0) / ideal,
-        "trial_wall_s_in_ray": [report["trials"][t.name]["train"]["wall_s"] for t in trials],
+        "hand_in_process_s": in_process, "hand_commands_s": commands,
+        "ideal_strict_s": ideals["strict"], "ideal_literal_s": ideals["literal"],
+        "train_command": " ".join([*TRAIN_PROGRAM, *train_argv(trials[0], "<run folder>")]),
+        "sweeps": [{**s, **ratios(s, ideals)} for s in sweeps], "same_policies": same,
         "loadavg_before": load0, "loadavg_after": os.getloadavg(), "cpu_count": os.cpu_count(),
+        "machine": machine_line(), "git": git_rev(HERE),
         "command": ("python benchmarks/experiments/sweep/overhead.py "
                     + " ".join(sys.argv[1:] if argv is None else argv)),
         "date": time.strftime("%Y-%m-%d"),
     }
-    md = "\n".join([
-        "# crowdnav-sweep overhead: local Ray against trials run back to back by hand", "",
-        (f"Command: `{result['command']}` ({result['date']}; {os.cpu_count()} cores, load average before "
-        f"{load0[0]:.2f}, after {result['loadavg_after'][0]:.2f})."), "",
-        (f"{args.trials} tiny rgl-linear trials ({json.dumps(SCHEDULE)}), "
-         f"Ray with {args.cpus} CPUs, 1 CPU per trial."), "",
-        "| | s |", "|---|---|",
-        f"| by hand, each | {', '.join(f'{h:.2f}' for h in hand)} |",
-        f"| by hand, sum | {sum(hand):.2f} |",
-        f"| ideal on {cores} cores (sum / cores) | {ideal:.2f} |",
-        f"| ray.init | {t1 - t0:.2f} |",
-        f"| sweep (after init) | {t2 - t1:.2f} |",
-        f"| each trial inside its Ray task | {', '.join(f'{w:.2f}' for w in result['trial_wall_s_in_ray'])} |", "",
-        f"Ratio sweep / ideal: **{result['ratio']:.2f}** ({result['ratio_with_init']:.2f} counting ray.init).", "",
-    ])
-    atomic_write(args.out / "overhead.json", json.dumps(result, indent=2) + "\n")
-    atomic_write(args.out / "overhead.md", md)
+    md = markdown(result)
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write(args.out / f"{args.stem}.json", json.dumps(result, indent=2) + "\n")
+    atomic_write(args.out / f"{args.stem}.md", md)
     print(md)
-    return 0
+    return 0 if same else 1
 
 
 if __name__ == "__main__":

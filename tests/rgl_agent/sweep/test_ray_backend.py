@@ -14,7 +14,7 @@ from conftest import REPO
 
 pytest.importorskip("ray", reason='the sweep tests need Ray: pip install "crowdnav-rgl[distributed]"')
 
-from rgl_agent.sweep.ray_backend import TRAINING_PRELOAD, init_ray  # noqa: E402
+from rgl_agent.sweep.ray_backend import TRAINING_PRELOAD, init_ray, training_preload  # noqa: E402
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
@@ -32,6 +32,19 @@ def test_a_bad_preload_raises_one_error_naming_it_before_ray_starts(kwargs, mess
     monkeypatch.setattr(ray, "init", no_init)
     with pytest.raises(ValueError, match="^" + re.escape(message)):
         init_ray(**kwargs)
+
+
+@pytest.mark.parametrize(("trials", "cpus", "cpus_per_trial", "preloaded"), [
+    (8, 2, 1.0, True), (2, 2, 1.0, True), (1, 2, 1.0, False), (8, 2, 2.0, False), (4, 2, 0.5, True),
+    (0, 2, 1.0, False)])
+def test_workers_are_preloaded_only_when_every_worker_ray_starts_will_train_a_trial(trials, cpus, cpus_per_trial,
+                                                                                    preloaded):
+    assert training_preload(trials, cpus, cpus_per_trial) == (TRAINING_PRELOAD if preloaded else ())
+
+
+def test_without_num_cpus_the_preload_rule_counts_every_core(monkeypatch):
+    monkeypatch.setattr("os.cpu_count", lambda: 6)
+    assert training_preload(5, None, 1.0) == () and training_preload(6, None, 1.0) == TRAINING_PRELOAD
 
 
 _PROBE = """
