@@ -70,9 +70,9 @@ def init_ray(address: str | None = None, num_cpus: int | None = None,
     preload_modules: modules every worker of a new local instance imports as it starts, before
     it takes a task (e.g. :data:`TRAINING_PRELOAD`). Ray starts one worker per CPU while
     ``ray.init`` runs, so their imports overlap its end rather than following the first task; the
-    cost is each worker's memory for those modules (torch: some 300 MB) whether or not a trial
-    runs in it. Passed as Ray's ``preload_python_modules`` setting, which the raylet hands to
-    every Python worker it starts."""
+    cost is each worker's memory for those modules (the training preload: 347 MB resident
+    against 77 MB for a cold worker) whether or not a trial runs in it. Passed as Ray's
+    ``preload_python_modules`` setting, which the raylet hands to every Python worker it starts."""
     ray = require_ray()
     if address is not None and num_cpus is not None:
         raise ValueError("num_cpus applies to a local Ray instance only, not with an address (the cluster has its own)")
