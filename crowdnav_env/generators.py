@@ -19,7 +19,15 @@ import numpy as np
 
 from .config import ConfigError, CrowdNavConfig
 from .scenario import HumanSpec, RobotSpec, Scenario, polygon_edges
-from .scenarios import SpawnRules, check_density, circle_candidates, spawn, spawn_counted, square_candidates
+from .scenarios import (
+    SpawnRules,
+    UniformCandidates,
+    check_density,
+    circle_candidates,
+    spawn,
+    spawn_counted,
+    square_candidates,
+)
 from .state import AgentArrays
 
 __all__ = [
@@ -175,14 +183,14 @@ class Corridor(ScenarioGenerator):
         h, w = self.length / 2.0, self.width / 2.0
         end = h - 1.0
 
-        def draw(cfg, rng, v_pref, n):
-            u = rng.random((n, 5))
+        def from_uniforms(cfg, u, v_pref):
             sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
             x_half = w - 0.5  # centres at least 0.5 m from the walls; the spawn check enforces r + 0.2
             start = np.stack([(u[:, 1] * 2.0 - 1.0) * x_half, -sign * (0.5 + u[:, 2] * (h - 1.0))], axis=1)
             goal = np.stack([(u[:, 3] * 2.0 - 1.0) * x_half, sign * (3.0 + u[:, 4] * (h - 3.5))], axis=1)
             return start, goal
 
+        draw = UniformCandidates(from_uniforms, 5)
         return _obstacle_rules(SpawnRules(draw, False, (0.0, -end), (0.0, end), "human_num"), polygons, segments)
 
 
@@ -219,8 +227,8 @@ class Doorway(ScenarioGenerator):
     def spawn_rules(self, config, polygons=(), segments=()):
         r = config.circle_radius
 
-        def draw(cfg, rng, v_pref, n):
-            u = rng.random((n, 5))
+        def from_uniforms(cfg, u, v_pref):
+            n = u.shape[0]
             c = (u[:, 0] * 2.0 - 1.0) * 0.2
             rho = 1.5 + u[:, 1] * (r - 1.0)
             s = (0.6 + u[:, 2] * 0.4) * np.where(u[:, 3] > 0.5, 1.0, -1.0)  # sin of the direction
@@ -229,6 +237,7 @@ class Doorway(ScenarioGenerator):
             centre = np.stack([c, np.zeros(n)], axis=1)
             return centre + d, centre - d
 
+        draw = UniformCandidates(from_uniforms, 5)
         return _obstacle_rules(SpawnRules(draw, True, (0.0, -r), (0.0, r), "circle_radius"), polygons, segments)
 
 

@@ -10,9 +10,12 @@ Square crossing: robot 0 as above. Other agents start at (U * W/2 * sign, (U - 0
 random sign and aim at a goal drawn the same way on the opposite half; starts keep the clearance
 from other starts and goals from other goals.
 
-Rejection sampling is bounded: ``config.spawn_max_attempts`` candidates per agent, drawn in small
-vectorised batches; past that a :class:`~crowdnav_env.config.ConfigError` says which setting
-to change.
+Rejection sampling is bounded: ``config.spawn_max_attempts`` candidates per agent, drawn in rounds
+of 16, 32, ... (:mod:`crowdnav_env.placement`); past that the scene is drawn again, and past the
+restart limits a :class:`~crowdnav_env.config.ConfigError` says which setting to change. Draws made
+of ``rng.random`` rows (:class:`UniformCandidates`: every built-in world) with fixed human
+attributes draw the doubles of many rounds at once (:class:`~crowdnav_env.uniform_stream.UniformStream`)
+and leave the Generator exactly where drawing the rounds one at a time leaves it.
 """
 
 from __future__ import annotations
@@ -24,12 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import ConfigError, CrowdNavConfig
-from .obstacle_geometry import points_clearance
+from .placement import FIRST_BATCH, PlacedPoints, RoundsFn, StreamRounds, first_fit, rng_rounds
 from .state import AgentArrays
+from .uniform_stream import UniformStream
 
 __all__ = [
-    "SpawnRules", "check_capacity", "check_density", "circle_candidates", "crossing_rules", "respawn_human", "spawn",
-    "spawn_counted", "square_candidates",
+    "SpawnRules", "UniformCandidates", "check_capacity", "check_density", "circle_candidates", "crossing_rules",
+    "respawn_human", "spawn", "spawn_counted", "square_candidates",
 ]
 
 #: draw(config, rng, v_pref, n) -> n candidate (start, goal) pairs, each (n, 2) in m
@@ -67,27 +71,34 @@ def crossing_rules(config: CrowdNavConfig) -> SpawnRules:
     r = config.circle_radius
     circle = config.scenario == "circle_crossing"
     return SpawnRules(
-        _draw_candidates, circle, (0.0, -r), (0.0, r), "circle_radius" if circle else "square_width", mirrored=circle
+        circle_candidates if circle else square_candidates, circle, (0.0, -r), (0.0, r),
+        "circle_radius" if circle else "square_width", mirrored=circle,
     )
 
-_FIRST_BATCH = 16  # candidates drawn in the first vectorised rejection-sampling round
-_MAX_BATCH = 4096  # each failed round doubles the batch, up to this
+#: from_uniforms(config, u, v_pref) -> the (start, goal) pairs, each (n, 2) in m, of the n candidates
+#: that the rows of ``u`` (n, width), uniform doubles in [0, 1), make
+UniformsFn = Callable[[CrowdNavConfig, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
 
 
-def _draw_candidates(
-    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """n candidate (start, goal) pairs for one agent of ``config.scenario``'s crossing, each (n, 2)."""
-    if config.scenario == "circle_crossing":
-        return circle_candidates(config, rng, v_pref, n)
-    return square_candidates(config, rng, v_pref, n)
+@dataclass(frozen=True)
+class UniformCandidates:
+    """A :data:`DrawFn` whose n candidates are ``from_uniforms(config, rng.random((n, width)), v_pref)``:
+    row by row, so candidate i is made of doubles i * width .. (i + 1) * width - 1 of the draw.
+    Placement then draws the candidates of many rounds in one block (:func:`spawn`)."""
+
+    from_uniforms: UniformsFn
+    width: int
+
+    def __call__(
+        self, config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return self.from_uniforms(config, rng.random((n, self.width)), v_pref)
 
 
-def circle_candidates(
-    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Circle crossing: n (start, goal) pairs on the circle of radius ``circle_radius``, each (n, 2)."""
-    u = rng.random((n, 3))
+def _circle_from_uniforms(config: CrowdNavConfig, u: np.ndarray, v_pref: float) -> tuple[np.ndarray, np.ndarray]:
+    """Circle crossing: the (start, goal) pairs, each (n, 2), on the circle of radius ``circle_radius``
+    that the rows of ``u`` (n, 3) make: angle, x noise, y noise."""
+    n = u.shape[0]
     angle = u[:, 0] * (2.0 * math.pi)
     # start = R (cos a, sin a) + (u1 - 0.5, u2 - 0.5) * v_pref, in as few NumPy calls as it takes
     start = np.empty((n, 2))
@@ -100,11 +111,9 @@ def circle_candidates(
     return start, -start
 
 
-def square_candidates(
-    config: CrowdNavConfig, rng: np.random.Generator, v_pref: float, n: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Square crossing: n (start, goal) pairs across the ``square_width`` square, each (n, 2)."""
-    u = rng.random((n, 5))
+def _square_from_uniforms(config: CrowdNavConfig, u: np.ndarray, v_pref: float) -> tuple[np.ndarray, np.ndarray]:
+    """Square crossing: the (start, goal) pairs, each (n, 2), across the ``square_width`` square
+    that the rows of ``u`` (n, 5) make: side, start x, start y, goal x, goal y."""
     sign = np.where(u[:, 0] > 0.5, 1.0, -1.0)
     w = config.square_width
     start = np.stack([u[:, 1] * w * 0.5 * sign, (u[:, 2] - 0.5) * w], axis=1)
@@ -112,114 +121,21 @@ def square_candidates(
     return start, goal
 
 
-#: Rounds of at most _SCALAR_ROUND candidates against at most _SCALAR_REFS placed points are checked
-#: one by one in Python, stopping at the first that fits (sparse crowds take the first candidate);
-#: larger rounds, and dense crowds, whose candidates are mostly rejected, are checked as arrays.
-_SCALAR_ROUND = 32
-_SCALAR_REFS = 24
-
-Refs = list[tuple[float, float, float]]  # (x, y, squared clearance) of each placed point
-
-
-def _first_clear(starts: list, goals: list, start_refs: Refs, goal_refs: Refs, blocked: list | None) -> int:
-    """Index of the first candidate whose start keeps its clearance from every start ref and whose
-    goal from every goal ref (``blocked``: candidates already rejected), or -1. A point is too
-    close to a ref when dx * dx + dy * dy < clearance * clearance (in this order of operations,
-    as :func:`_too_close` does it on arrays)."""
-    for m, ((sx, sy), (gx, gy)) in enumerate(zip(starts, goals)):
-        if blocked is not None and blocked[m]:
-            continue
-        for rx, ry, c2 in start_refs:
-            dx, dy = sx - rx, sy - ry
-            if dx * dx + dy * dy < c2:
-                break
-        else:
-            for rx, ry, c2 in goal_refs:
-                dx, dy = gx - rx, gy - ry
-                if dx * dx + dy * dy < c2:
-                    break
-            else:
-                return m
-    return -1
-
-
-def _too_close(points: np.ndarray, refs: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> np.ndarray:
-    """(B,) True where a candidate point (B, 2) is too close to any ref; refs as (1, M) arrays of x,
-    y and squared clearance (None: no refs)."""
-    if refs is None:
-        return np.zeros(points.shape[0], dtype=bool)
-    rx, ry, c2 = refs
-    dx = points[:, 0:1] - rx
-    dx *= dx
-    dy = points[:, 1:2] - ry
-    dy *= dy
-    dx += dy
-    return (dx < c2).any(axis=1)
-
-
-def _ref_arrays(refs: Refs) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    return tuple(np.array(col, dtype=np.float64)[None, :] for col in zip(*refs)) if refs else None
+#: circle_candidates(config, rng, v_pref, n): n circle-crossing (start, goal) pairs, each (n, 2)
+circle_candidates = UniformCandidates(_circle_from_uniforms, 3)
+#: square_candidates(config, rng, v_pref, n): n square-crossing (start, goal) pairs, each (n, 2)
+square_candidates = UniformCandidates(_square_from_uniforms, 5)
 
 
 def _place(
-    config: CrowdNavConfig,
-    rng: np.random.Generator,
-    radius: float,
-    v_pref: float,
-    starts: np.ndarray,
-    goals: np.ndarray,
-    radii: np.ndarray,
-    what: str,
-    index: int = 0,
-    rules: SpawnRules | None = None,
-    mirrored: bool = False,
+    config: CrowdNavConfig, rounds: RoundsFn, radius: float, v_pref: float, placed: PlacedPoints, what: str,
+    index: int, rules: SpawnRules,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Draw a start and goal for one agent that keep clearance from the placed ones.
-
-    mirrored: the placed starts and goals are symmetric about the origin and so are the drawn
-    pairs (see :class:`SpawnRules`), so goals need no test of their own. Small rounds are checked
-    in Python, large ones as arrays, with the same operations.
-    """
-    rules = crossing_rules(config) if rules is None else rules
-    sep = config.human_separation
-    squared = [c * c for c in [radius + r + sep for r in radii.tolist()]]  # the arrays' (radius + radii + sep) ** 2
-    obstacle_clear = radius + sep
-    placed_starts, placed_goals = starts.tolist(), goals.tolist()
-    if rules.pairwise_all:
-        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts + placed_goals, squared + squared)]
-        goal_refs = [] if mirrored else start_refs
-    else:
-        start_refs = [(x, y, c2) for (x, y), c2 in zip(placed_starts, squared)]
-        goal_refs = [(x, y, c2) for (x, y), c2 in zip(placed_goals, squared)]
-    ref_arrays = None  # made on the first round checked as arrays
-    scalar = len(start_refs) + len(goal_refs) <= _SCALAR_REFS
-    tried, batch = 0, _FIRST_BATCH
-    # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
-    max_batch = max(_FIRST_BATCH, min(_MAX_BATCH, 1_000_000 // max(1, 2 * len(radii))))
-    while tried < config.spawn_max_attempts:
-        n = min(batch, config.spawn_max_attempts - tried)
-        tried += n
-        batch = min(2 * batch, max_batch)
-        start, goal = rules.draw(config, rng, v_pref, n)
-        blocked = None
-        if rules.edges.shape[0]:
-            blocked = points_clearance(start, rules.edges, list(rules.polygons)) < obstacle_clear
-            blocked |= points_clearance(goal, rules.edges, list(rules.polygons)) < obstacle_clear
-        if n <= _SCALAR_ROUND and scalar:
-            rejected = None if blocked is None else blocked.tolist()
-            m = _first_clear(start.tolist(), goal.tolist(), start_refs, goal_refs, rejected)
-        else:
-            if ref_arrays is None:
-                ref_arrays = _ref_arrays(start_refs), _ref_arrays(goal_refs)
-            bad = _too_close(start, ref_arrays[0])
-            if ref_arrays[1] is not None:
-                bad |= _too_close(goal, ref_arrays[1])
-            if blocked is not None:
-                bad |= blocked
-            m = int(bad.argmin())  # the first False, if any
-            m = -1 if bad[m] else m
-        if m >= 0:
-            return start[m], goal[m]
+    """Start and goal ((2,) each, m) of one agent that keep clearance from ``placed`` and the obstacles
+    (:func:`~crowdnav_env.placement.first_fit`), or a :class:`_PlacementError` naming ``what``."""
+    fit = first_fit(rounds, radius, v_pref, placed, config.spawn_max_attempts, rules.edges, rules.polygons)
+    if fit is not None:
+        return fit
     size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
@@ -316,41 +232,54 @@ def spawn_counted(
     tries = max(1, min(_SCENE_RESTARTS, _RESTART_BUDGET // max(total, 1)))
     if max_restarts is not None:
         tries = min(tries, max_restarts + 1)
-    for restart in range(tries):
-        try:
-            return (*_spawn_once(config, rng, rules), restart)
-        except _PlacementError as error:
-            last = error
+    stream = None
+    if isinstance(rules.draw, UniformCandidates) and not config.randomize_attributes:
+        # nothing else is drawn between the rounds: make the candidates of many rounds at once
+        stream = UniformStream(rng)
+        rounds = StreamRounds(config, rules.draw, stream, FIRST_BATCH * max(total - 1, 1))
+    else:
+        rounds = rng_rounds(config, rng, rules.draw)
+    try:
+        for restart in range(tries):
+            try:
+                return (*_spawn_once(config, rng, rounds, rules), restart)
+            except _PlacementError as error:
+                last = error
+    finally:
+        if stream is not None:
+            stream.close()  # rng as drawing the rounds one at a time leaves it
     raise ConfigError(f"{last} (the whole scene was drawn {tries} times: the crowd is too dense to place)")
 
 
-def _spawn_once(config: CrowdNavConfig, rng: np.random.Generator, rules: SpawnRules) -> tuple[AgentArrays, AgentArrays]:
+def _spawn_once(
+    config: CrowdNavConfig, rng: np.random.Generator, rounds: RoundsFn, rules: SpawnRules
+) -> tuple[AgentArrays, AgentArrays]:
+    """One try at placing the scene: candidates from ``rounds``, human attributes from ``rng``."""
     k, n = config.robot_num, config.human_num
+    placed = PlacedPoints(rules.pairwise_all, rules.mirrored, config.human_separation)
+    placed.add(rules.robot_start, rules.robot_goal, config.robot_radius)
+    starts, goals = [list(rules.robot_start)], [list(rules.robot_goal)]
+    radii, v_prefs = [config.robot_radius] * k, [config.robot_v_pref] * k
+    for i in range(1, k + n):
+        if i < k:
+            radius, v_pref, what = config.robot_radius, config.robot_v_pref, f"robot {i}"
+        else:
+            radius, v_pref = _human_attributes(config, rng)
+            radii.append(radius)
+            v_prefs.append(v_pref)
+            what = f"human {i - k}"
+        start, goal = _place(config, rounds, radius, v_pref, placed, what, i, rules)
+        start, goal = start.tolist(), goal.tolist()
+        placed.add(start, goal, radius)
+        starts.append(start)
+        goals.append(goal)
     robots, humans = AgentArrays.empty(k), AgentArrays.empty(n)
-    starts = np.zeros((k + n, 2))
-    goals = np.zeros((k + n, 2))
-    radii = np.zeros(k + n)
-    starts[0], goals[0], radii[0] = rules.robot_start, rules.robot_goal, config.robot_radius
-    for i in range(1, k):
-        starts[i], goals[i] = _place(
-            config, rng, config.robot_radius, config.robot_v_pref, starts[:i], goals[:i], radii[:i], f"robot {i}", i,
-            rules, rules.mirrored,
-        )
-        radii[i] = config.robot_radius
-    robots.radius[:] = config.robot_radius
-    robots.v_pref[:] = config.robot_v_pref
-    for j in range(n):
-        i = k + j
-        radius, v_pref = _human_attributes(config, rng)
-        starts[i], goals[i] = _place(
-            config, rng, radius, v_pref, starts[:i], goals[:i], radii[:i], f"human {j}", i, rules, rules.mirrored
-        )
-        radii[i] = radius
-        humans.radius[j], humans.v_pref[j] = radius, v_pref
-    robots.position[:], robots.goal[:] = starts[:k], goals[:k]
-    humans.position[:], humans.goal[:] = starts[k:], goals[k:]
-    # Robots face their goal (robot 0: +y, theta = pi/2); humans too.
-    for agents in (robots, humans):
+    position, goal_array = np.array(starts, dtype=np.float64), np.array(goals, dtype=np.float64)
+    radius_array, v_pref_array = np.array(radii, dtype=np.float64), np.array(v_prefs, dtype=np.float64)
+    for agents, rows in ((robots, slice(0, k)), (humans, slice(k, k + n))):
+        agents.position[:], agents.goal[:] = position[rows], goal_array[rows]
+        agents.radius[:], agents.v_pref[:] = radius_array[rows], v_pref_array[rows]
+        # Robots face their goal (robot 0: +y, theta = pi/2); humans too.
         d = agents.goal - agents.position
         agents.theta[:] = np.arctan2(d[:, 1], d[:, 0])
     return robots, humans
@@ -367,18 +296,19 @@ def respawn_human(
     ``spawn_max_attempts`` candidates the human stays at its goal (False) and the simulator
     tries again on the next step.
     """
-    others = np.ones(len(humans), dtype=bool)
-    others[index] = False
-    pos = np.concatenate([robots.position, humans.position[others]])
-    goal = np.concatenate([robots.goal, humans.goal[others]])
-    radii = np.concatenate([robots.radius, humans.radius[others]])
-    try:
-        start, new_goal = _place(
-            config, rng, float(humans.radius[index]), float(humans.v_pref[index]), pos, goal, radii,
-            f"human {index} (respawn)", rules=rules,
-        )
-    except _PlacementError:
+    rules = crossing_rules(config) if rules is None else rules
+    placed = PlacedPoints(rules.pairwise_all, False, config.human_separation)  # positions are not mirrored
+    for agents, skip in ((robots, -1), (humans, index)):
+        for j, (p, g, r) in enumerate(zip(agents.position.tolist(), agents.goal.tolist(), agents.radius.tolist())):
+            if j != skip:
+                placed.add(p, g, r)
+    fit = first_fit(
+        rng_rounds(config, rng, rules.draw), float(humans.radius[index]), float(humans.v_pref[index]), placed,
+        config.spawn_max_attempts, rules.edges, rules.polygons,
+    )
+    if fit is None:
         return False
+    start, new_goal = fit
     humans.position[index], humans.goal[index] = start, new_goal
     humans.velocity[index] = 0.0
     d = new_goal - start
