@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
+import crowdnav_env.placement as placement
 import crowdnav_env.scenarios as scenarios
 from crowdnav_env import CrowdNavConfig
 from crowdnav_env.actions import ActionCheck, validate_action
@@ -141,16 +142,15 @@ def _scenes(config: CrowdNavConfig, seeds) -> list[np.ndarray]:
 @pytest.mark.parametrize(
     ("scenario", "human_num"), [("circle_crossing", 20), ("square_crossing", 15), ("circle_crossing", 6)]
 )
-def test_placement_draws_the_same_scenes_with_python_checks_array_checks_and_no_mirror_shortcut(
+def test_placement_draws_the_same_scenes_with_python_head_checks_array_checks_and_no_mirror_shortcut(
     monkeypatch, scenario, human_num
 ):
     config = CrowdNavConfig(human_num=human_num, scenario=scenario)
     seeds = range(12)
     default = _scenes(config, seeds)
-    monkeypatch.setattr(scenarios, "_SCALAR_ROUND", 0)  # every round checked as arrays
+    monkeypatch.setattr(placement, "SCALAR_TESTS", 0)  # every candidate checked as arrays
     arrays_only = _scenes(config, seeds)
-    monkeypatch.setattr(scenarios, "_SCALAR_ROUND", 10**9)
-    monkeypatch.setattr(scenarios, "_SCALAR_REFS", 10**9)  # every round checked in Python
+    monkeypatch.setattr(placement, "SCALAR_TESTS", 10**9)  # each first round checked in Python
     python_only = _scenes(config, seeds)
     monkeypatch.setattr(scenarios, "crossing_rules", _unmirrored(scenarios.crossing_rules))  # goals tested too
     unmirrored = _scenes(config, seeds)
