@@ -67,17 +67,34 @@ class StreamRounds:
         self._next = 0  # the block's row of the next candidate
         self._v_pref: float | None = None
 
-    def __call__(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        self.position = 0  # candidates taken so far
+
+    def peek(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` candidates (start, goal), (n, 2) views each, without taking them."""
         i, width = self._next, self._width
         if i + n > self._start.shape[0] or v_pref != self._v_pref:
+            # the rows made for this v_pref stay; the doubles after them become new rows
+            kept = self._start.shape[0] - i if v_pref == self._v_pref else 0
             u = self._stream.window(n * width, self._ahead * width)
-            u = u[:u.shape[0] - u.shape[0] % width].reshape(-1, width)
-            self._start, self._goal = self._draw.from_uniforms(self._config, u, v_pref)
-            self._v_pref, i = v_pref, 0
+            u = u[kept * width:u.shape[0] - u.shape[0] % width].reshape(-1, width)
+            start, goal = self._draw.from_uniforms(self._config, u, v_pref)
+            if kept:
+                start, goal = np.concatenate([self._start[i:], start]), np.concatenate([self._goal[i:], goal])
+            self._start, self._goal = start, goal
+            self._v_pref, self._next, i = v_pref, 0, 0
             self._ahead = min(max(self._ahead, self._stream.drawn // (2 * width)), MAX_AHEAD)
-        self._next = i + n
-        self._stream.take(n * width)
         return self._start[i:i + n], self._goal[i:i + n]
+
+    def take(self, n: int) -> None:
+        """Take the next ``n`` candidates, which :meth:`peek` has shown."""
+        self._stream.take(n * self._width)
+        self._next += n
+        self.position += n
+
+    def __call__(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        start, goal = self.peek(v_pref, n)
+        self.take(n)
+        return start, goal
 
 
 class _RefSet:
@@ -191,6 +208,8 @@ def first_fit(
     """The start and goal ((2,) each, m) of the first candidate from ``rounds`` that keeps clearance
     from ``placed`` and is ``radius + separation`` m clear of the obstacle ``edges`` (M, 4) and
     ``polygons``; None when none of ``max_attempts`` candidates does (all of them drawn)."""
+    # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
+    max_batch = max(FIRST_BATCH, min(MAX_BATCH, 1_000_000 // max(1, 2 * placed.agents)))
     tests = placed.tests()
     start_refs = placed.start_refs.refs(radius)
     goal_refs = [] if placed.goal_refs is None else placed.goal_refs.refs(radius)
@@ -198,8 +217,6 @@ def first_fit(
     head = 0 if placed.crowded else SCALAR_TESTS // max(tests, 1)  # checked in Python, ahead of the first round
     obstacle_clear = radius + placed.separation
     tried, batch = 0, FIRST_BATCH
-    # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
-    max_batch = max(FIRST_BATCH, min(MAX_BATCH, 1_000_000 // max(1, 2 * placed.agents)))
     while tried < max_attempts:
         n = min(batch, max_attempts - tried)
         tried += n
