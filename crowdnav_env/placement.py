@@ -67,34 +67,28 @@ class StreamRounds:
         self._next = 0  # the block's row of the next candidate
         self._v_pref: float | None = None
 
-        self.position = 0  # candidates taken so far
-
-    def peek(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``n`` candidates (start, goal), (n, 2) views each, without taking them."""
-        i, width = self._next, self._width
+    def __call__(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` candidates (start, goal), (n, 2) views each; their doubles are taken."""
+        i = self._next
         if i + n > self._start.shape[0] or v_pref != self._v_pref:
-            # the rows made for this v_pref stay; the doubles after them become new rows
-            kept = self._start.shape[0] - i if v_pref == self._v_pref else 0
-            u = self._stream.window(n * width, self._ahead * width)
-            u = u[kept * width:u.shape[0] - u.shape[0] % width].reshape(-1, width)
-            start, goal = self._draw.from_uniforms(self._config, u, v_pref)
-            if kept:
-                start, goal = np.concatenate([self._start[i:], start]), np.concatenate([self._goal[i:], goal])
-            self._start, self._goal = start, goal
-            self._v_pref, self._next, i = v_pref, 0, 0
-            self._ahead = min(max(self._ahead, self._stream.drawn // (2 * width)), MAX_AHEAD)
+            self._new_block(v_pref, n)
+            i = 0
+        self._next = i + n
+        self._stream.take(n * self._width)
         return self._start[i:i + n], self._goal[i:i + n]
 
-    def take(self, n: int) -> None:
-        """Take the next ``n`` candidates, which :meth:`peek` has shown."""
-        self._stream.take(n * self._width)
-        self._next += n
-        self.position += n
-
-    def __call__(self, v_pref: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-        start, goal = self.peek(v_pref, n)
-        self.take(n)
-        return start, goal
+    def _new_block(self, v_pref: float, n: int) -> None:
+        """A block from the next candidate on, of at least ``n`` rows: the rows made for this v_pref
+        stay, the doubles after them become new rows."""
+        i, width = self._next, self._width
+        kept = self._start.shape[0] - i if v_pref == self._v_pref else 0
+        u = self._stream.window(n * width, self._ahead * width)
+        u = u[kept * width:u.shape[0] - u.shape[0] % width].reshape(-1, width)
+        start, goal = self._draw.from_uniforms(self._config, u, v_pref)
+        if kept:
+            start, goal = np.concatenate([self._start[i:], start]), np.concatenate([self._goal[i:], goal])
+        self._start, self._goal, self._v_pref, self._next = start, goal, v_pref, 0
+        self._ahead = min(max(self._ahead, self._stream.drawn // (2 * width)), MAX_AHEAD)
 
 
 class _RefSet:
@@ -104,7 +98,7 @@ class _RefSet:
     def __init__(self, separation: float) -> None:
         self._sep = separation
         self.points: list[tuple[float, float, float]] = []
-        self._tables: dict[float, tuple[Refs, list]] = {}  # radius -> (refs, [arrays or None, their length])
+        self._tables: dict[float, tuple[Refs, list]] = {}  # radius -> (refs, [(3, capacity) array, rows filled])
 
     def __len__(self) -> int:
         return len(self.points)
@@ -116,7 +110,7 @@ class _RefSet:
         """(x, y, (radius + r + separation) ** 2) of every point (in this order of operations)."""
         table = self._tables.get(radius)
         if table is None:
-            table = self._tables[radius] = ([], [None, 0])
+            table = self._tables[radius] = ([], [np.empty((3, 0)), 0])
         refs, sep = table[0], self._sep
         for x, y, r in self.points[len(refs):]:
             c = radius + r + sep
@@ -126,13 +120,19 @@ class _RefSet:
     def arrays(self, radius: float) -> RefArrays | None:
         """:meth:`refs` as (1, M) arrays of x, y and squared clearance (None: no points)."""
         refs = self.refs(radius)
-        cache = self._tables[radius][1]
-        if not refs:
+        m = len(refs)
+        if not m:
             return None
-        if cache[1] != len(refs):
-            cache[0] = tuple(np.array(col, dtype=np.float64)[None, :] for col in zip(*refs))
-            cache[1] = len(refs)
-        return cache[0]
+        cache = self._tables[radius][1]
+        columns, filled = cache
+        if filled < m:  # copy the new refs in (the same floats), growing the array as needed
+            if m > columns.shape[1]:
+                grown = np.empty((3, max(2 * columns.shape[1], m, 16)))
+                grown[:, :filled] = columns[:, :filled]
+                cache[0] = columns = grown
+            columns[:, filled:m] = np.array(refs[filled:m], dtype=np.float64).T
+            cache[1] = m
+        return columns[0:1, :m], columns[1:2, :m], columns[2:3, :m]
 
 
 class PlacedPoints:
