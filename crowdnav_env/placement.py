@@ -204,17 +204,14 @@ def too_close(points: np.ndarray, refs: RefArrays | None) -> np.ndarray:
 def first_fit(
     rounds: RoundsFn, radius: float, v_pref: float, placed: PlacedPoints, max_attempts: int,
     edges: np.ndarray, polygons: tuple[np.ndarray, ...] = (),
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The start and goal ((2,) each, m) of the first candidate from ``rounds`` that keeps clearance
+) -> tuple[list[float], list[float]] | None:
+    """The start and goal ([x, y] each, m) of the first candidate from ``rounds`` that keeps clearance
     from ``placed`` and is ``radius + separation`` m clear of the obstacle ``edges`` (M, 4) and
     ``polygons``; None when none of ``max_attempts`` candidates does (all of them drawn)."""
     # keep each round's (candidates x placed agents) distance matrix to about 1e6 entries
     max_batch = max(FIRST_BATCH, min(MAX_BATCH, 1_000_000 // max(1, 2 * placed.agents)))
-    tests = placed.tests()
-    start_refs = placed.start_refs.refs(radius)
-    goal_refs = [] if placed.goal_refs is None else placed.goal_refs.refs(radius)
+    head = 0 if placed.crowded else SCALAR_TESTS // max(placed.tests(), 1)  # checked in Python, ahead of round 1
     ref_arrays = None  # made on the first round checked as arrays
-    head = 0 if placed.crowded else SCALAR_TESTS // max(tests, 1)  # checked in Python, ahead of the first round
     obstacle_clear = radius + placed.separation
     tried, batch = 0, FIRST_BATCH
     while tried < max_attempts:
@@ -230,9 +227,11 @@ def first_fit(
         if head:
             checked, head = min(head, n), 0
             rejected = None if blocked is None else blocked[:checked].tolist()
-            m = first_clear(start[:checked].tolist(), goal[:checked].tolist(), start_refs, goal_refs, rejected)
+            head_start, head_goal = start[:checked].tolist(), goal[:checked].tolist()
+            goal_refs = [] if placed.goal_refs is None else placed.goal_refs.refs(radius)
+            m = first_clear(head_start, head_goal, placed.start_refs.refs(radius), goal_refs, rejected)
             if m >= 0:
-                return start[m], goal[m]
+                return head_start[m], head_goal[m]
             placed.crowded = True
         if checked < n:
             if ref_arrays is None:
@@ -250,5 +249,5 @@ def first_fit(
                     bad |= blocked[lo:hi]
                 m = int(bad.argmin())  # the first False, if any
                 if not bad[m]:
-                    return part_start[m], part_goal[m]
+                    return part_start[m].tolist(), part_goal[m].tolist()
     return None

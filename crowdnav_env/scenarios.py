@@ -128,14 +128,17 @@ square_candidates = UniformCandidates(_square_from_uniforms, 5)
 
 
 def _place(
-    config: CrowdNavConfig, rounds: RoundsFn, radius: float, v_pref: float, placed: PlacedPoints, what: str,
-    index: int, rules: SpawnRules,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Start and goal ((2,) each, m) of one agent that keep clearance from ``placed`` and the obstacles
-    (:func:`~crowdnav_env.placement.first_fit`), or a :class:`_PlacementError` naming ``what``."""
+    config: CrowdNavConfig, rounds: RoundsFn, radius: float, v_pref: float, placed: PlacedPoints, index: int,
+    rules: SpawnRules,
+) -> tuple[list[float], list[float]]:
+    """Start and goal ([x, y] each, m) of agent ``index`` (robots first, then humans) that keep clearance
+    from ``placed`` and the obstacles (:func:`~crowdnav_env.placement.first_fit`), or a
+    :class:`_PlacementError` naming the agent."""
     fit = first_fit(rounds, radius, v_pref, placed, config.spawn_max_attempts, rules.edges, rules.polygons)
     if fit is not None:
         return fit
+    k = config.robot_num
+    what = f"robot {index}" if index < k else f"human {index - k}"
     size = rules.size_setting
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
@@ -260,16 +263,19 @@ def _spawn_once(
     placed.add(rules.robot_start, rules.robot_goal, config.robot_radius)
     starts, goals = [list(rules.robot_start)], [list(rules.robot_goal)]
     radii, v_prefs = [config.robot_radius] * k, [config.robot_v_pref] * k
-    for i in range(1, k + n):
-        if i < k:
-            radius, v_pref, what = config.robot_radius, config.robot_v_pref, f"robot {i}"
-        else:
+    for i in range(1, k):
+        start, goal = _place(config, rounds, config.robot_radius, config.robot_v_pref, placed, i, rules)
+        placed.add(start, goal, config.robot_radius)
+        starts.append(start)
+        goals.append(goal)
+    randomized = config.randomize_attributes
+    radius, v_pref = config.human_radius, config.human_v_pref
+    for i in range(k, k + n):
+        if randomized:
             radius, v_pref = _human_attributes(config, rng)
-            radii.append(radius)
-            v_prefs.append(v_pref)
-            what = f"human {i - k}"
-        start, goal = _place(config, rounds, radius, v_pref, placed, what, i, rules)
-        start, goal = start.tolist(), goal.tolist()
+        radii.append(radius)
+        v_prefs.append(v_pref)
+        start, goal = _place(config, rounds, radius, v_pref, placed, i, rules)
         placed.add(start, goal, radius)
         starts.append(start)
         goals.append(goal)
@@ -311,8 +317,7 @@ def respawn_human(
     start, new_goal = fit
     humans.position[index], humans.goal[index] = start, new_goal
     humans.velocity[index] = 0.0
-    d = new_goal - start
-    humans.theta[index] = math.atan2(d[1], d[0])
+    humans.theta[index] = math.atan2(new_goal[1] - start[1], new_goal[0] - start[0])
     return True
 
 

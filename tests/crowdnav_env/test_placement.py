@@ -5,6 +5,7 @@ world that places humans, crowded ones near the refusal limit included."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -173,4 +174,7 @@ def test_nonstop_respawn_equals_the_reference_fit_against_the_current_agents():
         if moved:
             assert humans.position[index].tolist() == list(expected[0])
             assert humans.goal[index].tolist() == list(expected[1])
+            (sx, sy), (gx, gy) = expected
+            assert humans.theta[index] == math.atan2(gy - sy, gx - sx)
+            assert humans.velocity[index].tolist() == [0.0, 0.0]
         assert _same_state(rng.bit_generator.state, reference_rng.bit_generator.state)
