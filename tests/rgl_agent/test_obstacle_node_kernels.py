@@ -143,6 +143,16 @@ def _reference(policy, obs):
     return policy.planner.plan(robot, humans, mask, reference=True, obstacles=edges, obstacle_mask=edge_mask)
 
 
+def _assert_same_plans(fast, ref) -> None:
+    """The fast path's plan equals the reference's: the same actions and network calls, values to
+    float32 rounding (the kernels sum in another order)."""
+    torch.testing.assert_close(fast.action, ref.action, rtol=0, atol=0)
+    torch.testing.assert_close(fast.plan_actions, ref.plan_actions, rtol=0, atol=0)
+    torch.testing.assert_close(fast.action_values, ref.action_values, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(fast.planned_values, ref.planned_values, rtol=1e-5, atol=1e-5, equal_nan=True)
+    assert fast.forward_calls == ref.forward_calls
+
+
 @pytest.mark.parametrize("name", NODE_METHODS)
 def test_numpy_search_with_obstacle_nodes_plans_the_reference_actions_on_recorded_states(name, world_states):
     world, observations = world_states
@@ -152,11 +162,7 @@ def test_numpy_search_with_obstacle_nodes_plans_the_reference_actions_on_recorde
     differs = 0
     for obs in observations:
         fast, ref = policy.plan(obs), _reference(policy, obs)
-        torch.testing.assert_close(fast.action, ref.action, rtol=0, atol=0)
-        torch.testing.assert_close(fast.plan_actions, ref.plan_actions, rtol=0, atol=0)
-        torch.testing.assert_close(fast.action_values, ref.action_values, rtol=1e-5, atol=1e-5)
-        torch.testing.assert_close(fast.planned_values, ref.planned_values, rtol=1e-5, atol=1e-5, equal_nan=True)
-        assert fast.forward_calls == ref.forward_calls
+        _assert_same_plans(fast, ref)
         assert int(policy.predict(obs, deterministic=True)[0]) == int(ref.action[0])
         blind = policy.planner.plan(*policy.observation_tensors(obs), reference=True)  # no edges: no obstacle nodes
         differs += not torch.allclose(blind.action_values, ref.action_values, rtol=0, atol=1e-4)
@@ -211,8 +217,4 @@ def test_lean_batched_plans_with_obstacle_nodes_equal_the_reference_on_recorded_
     policy = _policy(name, world)
     batch = {k: np.stack([o[k] for o in observations]) for k in observations[0]}
     fast, ref = policy.plan(batch), _reference(policy, batch)
-    torch.testing.assert_close(fast.action, ref.action, rtol=0, atol=0)
-    torch.testing.assert_close(fast.plan_actions, ref.plan_actions, rtol=0, atol=0)
-    torch.testing.assert_close(fast.action_values, ref.action_values, rtol=1e-5, atol=1e-5)
-    torch.testing.assert_close(fast.planned_values, ref.planned_values, rtol=1e-5, atol=1e-5, equal_nan=True)
-    assert fast.forward_calls == ref.forward_calls
+    _assert_same_plans(fast, ref)
