@@ -8,6 +8,13 @@ test seeds of CrowdCircle-v0, and the table is written with the paper's numbers 
     crowdnav-bench --human-num 10 --robot-visible --split val
     crowdnav-bench --checkpoint mp-rgl-multistep=runs/x/best.safetensors
     crowdnav-bench --suite generalisation --episodes 100   # every method over the worlds of docs/worlds.md
+    crowdnav-bench --suite generalisation --methods rgl-linear --variants generalist
+    crowdnav-bench --suite generalisation --methods rgl-linear --variants generalist \
+        --checkpoint rgl-linear:generalist=runs/generalist/rgl-linear-generalist-seed0/best.safetensors
+
+Rows are (method, checkpoint variant): the specialists (trained in the paper's setting) by default,
+and with ``--suite`` every variant shipped (``rgl_agent.pretrained.VARIANTS``, e.g. the generalists
+trained on a mix of worlds), labelled ``RGL-Linear (generalist)``.
 
 Outputs, each written atomically under ``--out`` (default ``./crowdnav-results/table1``):
 ``table.md`` (paper layout, ours beside the paper's), ``summary.json`` (per row and per training
@@ -31,56 +38,95 @@ from crowdnav_env.atomic import atomic_write
 from crowdnav_env.config import CrowdNavConfig
 
 from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_dir
+from ..pretrained import VARIANTS
 from .evaluate import BACKENDS, CASES, case_seeds, check_specs, evaluate_specs
 from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
 from .suite import SUITES, run_suite, write_suite
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
-__all__ = ["main", "build_parser", "default_specs", "pretrained_seeds", "shipped_methods", "LEARNED", "ALL_METHODS",
-           "DEFAULT_OUT"]
+__all__ = ["main", "build_parser", "default_specs", "default_rows", "pretrained_seeds", "shipped_methods", "LEARNED",
+           "ALL_METHODS", "DEFAULT_OUT"]
 
 LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc", "ppo-rgl")
 ALL_METHODS = ("orca",) + LEARNED
+#: A row group: (method, checkpoint variant); ORCA's variant is always the default.
+Row = tuple[str, str]
 
 
-def shipped_methods() -> list[str]:
-    """The default rows: ORCA and every learned method with a shipped checkpoint."""
+def shipped_methods(variant: str = "specialist") -> list[str]:
+    """ORCA and every learned method with a shipped checkpoint of ``variant`` (default: the
+    specialists, Table 1's default rows)."""
     from rgl_agent.pretrained import available
 
-    shipped = available()
+    shipped = available(variant)
     return ["orca"] + [m for m in LEARNED if shipped.get(m)]
+
+
 ORCA_ENV = {"action_type": "continuous"}  # ORCA is a velocity controller
 DEFAULT_OUT = Path("crowdnav-results") / "table1"
 
 
-def pretrained_seeds(method: str) -> list[int]:
-    """Training seeds of the checkpoints shipped for ``method``."""
+def pretrained_seeds(method: str, variant: str = "specialist") -> list[int]:
+    """Training seeds of the checkpoints shipped for ``method`` in ``variant``."""
     from rgl_agent.pretrained import available
 
-    seeds = available().get(method, [])
+    seeds = available(variant).get(method, [])
     if not seeds:
-        raise FileNotFoundError(f"no pretrained checkpoint is shipped for {method!r}; train one with crowdnav-train")
+        what = repr(method) if variant == "specialist" else f"{method!r} (variant {variant!r})"
+        raise FileNotFoundError(f"no pretrained checkpoint is shipped for {what}; train one with crowdnav-train")
     return seeds
 
 
-def default_specs(methods: Sequence[str], checkpoints: dict[str, list[str]], train_seeds: list[int] | None,
-                  orca_margins: Sequence[float]) -> list[PolicySpec]:
-    """The rows to run: ORCA once per margin, each learned method once per checkpoint (its files
-    from ``checkpoints``, else the shipped ones of ``train_seeds``, default all shipped)."""
-    specs = []
+def default_rows(methods: Sequence[str] | None, variants: Sequence[str] | None, suite: bool) -> list[Row]:
+    """The (method, variant) row groups to run, ORCA once.
+
+    ``variants`` None: the specialists for the table, every variant for a suite, each learned
+    method keeping those it ships (a named method that ships none of them -> FileNotFoundError);
+    named variants are kept whether shipped or not (a missing checkpoint fails when its rows are
+    built, or a ``--checkpoint`` file stands in). ``methods`` None: ORCA and every learned method
+    that ships a checkpoint of one of the variants."""
+    from rgl_agent.pretrained import VARIANTS, available_variants, check_variant
+
+    chosen = list(variants) if variants is not None else (list(VARIANTS) if suite else ["specialist"])
+    for v in chosen:
+        check_variant(v)
+    shipped = available_variants()
+    if methods is None:
+        methods = ["orca"] + [m for m in LEARNED if any(shipped[v].get(m) for v in chosen)]
+    rows: list[Row] = []
     for method in methods:
+        if method == "orca":
+            rows.append(("orca", "specialist"))
+            continue
+        kept = chosen if variants is not None else [v for v in chosen if shipped[v].get(method)]
+        if not kept:
+            pretrained_seeds(method, chosen[0])  # raises, naming the method
+        rows.extend((method, v) for v in kept)
+    return rows
+
+
+def default_specs(rows: Sequence[Row | str], checkpoints: dict[Row, list[str]], train_seeds: list[int] | None,
+                  orca_margins: Sequence[float]) -> list[PolicySpec]:
+    """The specs to run: ORCA once per margin, each learned (method, variant) once per checkpoint
+    (its files from ``checkpoints``, else the shipped ones of ``train_seeds``, default all
+    shipped). A ``rows`` entry may be a bare method (its specialist). ``checkpoints`` of a row not
+    in ``rows`` are run after them."""
+    pairs = [(r, "specialist") if isinstance(r, str) else tuple(r) for r in rows]
+    pairs += [r for r in checkpoints if r not in pairs]
+    specs = []
+    for method, variant in pairs:
         if method == "orca":
             for margin in orca_margins:
                 label = "orca" if margin == 0 else f"orca (margin {margin:g})"
                 specs.append(PolicySpec("orca", label=label, policy_kwargs={"safety_margin": margin},
                                         env_overrides=ORCA_ENV))
-        elif method in checkpoints:
-            specs.extend(PolicySpec(method, checkpoint=path, train_seed=k)
-                         for k, path in enumerate(checkpoints[method]))
+        elif (method, variant) in checkpoints:
+            specs.extend(PolicySpec(method, checkpoint=path, train_seed=k, variant=variant)
+                         for k, path in enumerate(checkpoints[(method, variant)]))
         else:
-            seeds = train_seeds if train_seeds is not None else pretrained_seeds(method)
-            specs.extend(PolicySpec(method, train_seed=s) for s in seeds)
+            seeds = train_seeds if train_seeds is not None else pretrained_seeds(method, variant)
+            specs.extend(PolicySpec(method, train_seed=s, variant=variant) for s in seeds)
     return specs
 
 
@@ -97,15 +143,22 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def _parse_checkpoints(items: Sequence[str]) -> dict[str, list[str]]:
-    out: dict[str, list[str]] = defaultdict(list)
+def _parse_checkpoints(items: Sequence[str]) -> dict[Row, list[str]]:
+    """``METHOD[:VARIANT]=PATH`` items -> {(method, variant): [paths]} (variant default specialist)."""
+    from rgl_agent.pretrained import VARIANTS
+
+    out: dict[Row, list[str]] = defaultdict(list)
     for item in items:
         if "=" not in item:
-            raise CLIError(f"--checkpoint expects METHOD=PATH, got {item!r}")
-        m, p = item.split("=", 1)
+            raise CLIError(f"--checkpoint expects METHOD[:VARIANT]=PATH, got {item!r}")
+        key, p = item.split("=", 1)
+        m, _, variant = key.partition(":")
+        variant = variant or "specialist"
         if m not in LEARNED:
             raise CLIError(f"--checkpoint {item}: unknown method {m!r}; valid are {list(LEARNED)}")
-        out[m].append(str(existing_file(p, f"--checkpoint {m}=")))
+        if variant not in VARIANTS:
+            raise CLIError(f"--checkpoint {item}: unknown variant {variant!r}; valid are {list(VARIANTS)}")
+        out[(m, variant)].append(str(existing_file(p, f"--checkpoint {key}=")))
     return dict(out)
 
 
@@ -128,8 +181,12 @@ def build_parser() -> ArgumentParser:
                     help=f"subset of {list(ALL_METHODS)} (default: ORCA and every method with a shipped checkpoint)")
     ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
                     help="training seeds of the shipped checkpoints (default: all shipped)")
-    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD=PATH",
-                    help="evaluate these policy files instead of the shipped ones (repeat for several seeds)")
+    ap.add_argument("--variants", nargs="+", default=None, choices=VARIANTS, metavar="VARIANT",
+                    help=f"checkpoint variants of the learned methods, of {list(VARIANTS)} (default: specialist; "
+                         "with --suite every variant shipped)")
+    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD[:VARIANT]=PATH",
+                    help="evaluate these policy files instead of the shipped ones of that method and variant "
+                         "(repeat for several seeds)")
     ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0, 0.2],
                     help="ORCA safety margins (m) to report")
     ap.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: all cores)")
@@ -161,8 +218,8 @@ def _body(argv: Sequence[str] | None) -> int:
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out)
-    methods = args.methods if args.methods is not None else shipped_methods()
-    specs = default_specs(methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    specs = default_specs(default_rows(args.methods, args.variants, suite=False), _parse_checkpoints(args.checkpoint),
+                          args.train_seeds, args.orca_margins)
     check_specs(specs, env_kwargs)
     bar = None
     if not args.no_progress:
@@ -226,8 +283,8 @@ def _suite_body(args, argv: Sequence[str] | None) -> int:
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out if args.out is not None else Path("crowdnav-results") / args.suite)
-    methods = args.methods if args.methods is not None else shipped_methods()
-    specs = default_specs(methods, _parse_checkpoints(args.checkpoint), args.train_seeds, args.orca_margins)
+    specs = default_specs(default_rows(args.methods, args.variants, suite=True), _parse_checkpoints(args.checkpoint),
+                          args.train_seeds, args.orca_margins)
     for world in worlds:
         check_specs(specs, world.env_kwargs())
     bar = None

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-__all__ = ["PolicySpec", "resolve_policy", "PLANNING_SETTINGS"]
+__all__ = ["PolicySpec", "resolve_policy", "row_name", "PLANNING_SETTINGS"]
 
 #: Settings of the planning policies that a spec may change at test time.
 PLANNING_SETTINGS = ("depth", "width")
@@ -31,7 +31,11 @@ class PolicySpec:
     label (defaults to the method). policy_kwargs: ``safety_margin`` (m) for ORCA; ``depth`` and
     ``width`` for the planning policies. env_overrides: env settings this method needs (ORCA runs
     with continuous actions: it is a velocity controller). factory: instead of a method, any
-    module-level ``env -> policy`` callable whose policy has SB3's ``predict``.
+    module-level ``env -> policy`` callable whose policy has SB3's ``predict``. variant: what the
+    checkpoint was trained on (``rgl_agent.pretrained.VARIANTS``): picks the shipped files of that
+    variant (a ``checkpoint`` file is only labelled by it), names the row (``"rgl-linear
+    (generalist)"``) and adds the variant's env settings (``VARIANT_ENV``, e.g. a unicycle robot)
+    under ``env_overrides``.
     """
 
     method: str
@@ -41,32 +45,58 @@ class PolicySpec:
     policy_kwargs: Mapping[str, Any] = field(default_factory=dict)
     env_overrides: Mapping[str, Any] = field(default_factory=dict)
     factory: Callable[[Any], Any] | None = None
+    variant: str = "specialist"
+
+    def __post_init__(self) -> None:
+        from ..pretrained import DEFAULT_VARIANT, VARIANT_ENV, check_variant
+
+        check_variant(self.variant)
+        if self.variant != DEFAULT_VARIANT and self.method == "orca":
+            raise ValueError(f"orca has no trained variants (it has no weights); got variant={self.variant!r}")
+        # frozen: the variant's robot joins the env settings once, the spec's own overrides on top
+        object.__setattr__(self, "env_overrides", {**VARIANT_ENV[self.variant], **dict(self.env_overrides)})
 
     @property
     def row(self) -> str:
-        return self.label or self.method
+        return self.label or row_name(self.method, self.variant)
 
     def build(self, env) -> Any:
-        """The policy for ``env`` (a ``CrowdNavEnv``), in evaluation mode."""
+        """The policy for ``env`` (a ``CrowdNavEnv``), in evaluation mode. A policy trained for
+        another robot kinematics than ``env``'s -> ValueError."""
         if self.factory is not None:
             return self.factory(env)
-        return resolve_policy(self.checkpoint if self.checkpoint is not None else self.method,
-                              seed=None if self.checkpoint is not None else self.train_seed,
-                              observation_space=env.observation_space, expect_method=self.method,
-                              config=env.config if self.method == "orca" else None, **dict(self.policy_kwargs))
+        policy = resolve_policy(self.checkpoint if self.checkpoint is not None else self.method,
+                                seed=None if self.checkpoint is not None else self.train_seed,
+                                observation_space=env.observation_space, expect_method=self.method,
+                                config=env.config if self.method == "orca" else None,
+                                variant=self.variant if self.checkpoint is None else "specialist",
+                                **dict(self.policy_kwargs))
+        trained = getattr(getattr(policy, "config", None), "kinematics", None)
+        if trained is not None and trained != env.config.kinematics:
+            source = self.checkpoint or f"{self.method} ({self.variant})"
+            raise ValueError(f"{source} steers a {trained} robot, but the env's kinematics is "
+                             f"{env.config.kinematics!r}: give the spec env_overrides={{'kinematics': {trained!r}}} "
+                             f"(or the variant it was trained as)")
+        return policy
+
+
+def row_name(method: str, variant: str = "specialist") -> str:
+    """A table row's key: the method, with the variant in brackets unless it is the specialist."""
+    return method if variant == "specialist" else f"{method} ({variant})"
 
 
 def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observation_space=None,
                    expect_method: str | None = None, untrained: bool = False, config=None, device: str = "cpu",
-                   **settings: Any):
+                   variant: str = "specialist", **settings: Any):
     """A policy in evaluation mode from ``source``:
 
     - a path to a policy file (``seed`` must be None; ``expect_method``: refuse a file holding
       another method), or to an SB3 model zip of ``crowdnav-train --algo`` (SB3 unpickles parts of
       it: only your own files);
     - ``"orca"`` (no weights; ``safety_margin`` in ``settings``, default 0, a continuous controller);
-    - a learned method name: its shipped checkpoint of training seed ``seed`` (None: the lowest
-      shipped), or with ``untrained`` fresh weights drawn from ``seed`` (for trying tools out).
+    - a learned method name: its shipped checkpoint of ``variant`` and training seed ``seed``
+      (None: the lowest shipped), or with ``untrained`` fresh weights drawn from ``seed`` (for
+      trying tools out).
 
     ``observation_space``: the Dict space of the env the policy will act in (any human count);
     None keeps the policy's own. ``config``: the env settings of ORCA or of an untrained policy
@@ -78,9 +108,13 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
 
     settings = dict(settings)
     planning = {k: settings.pop(k) for k in PLANNING_SETTINGS if k in settings}
-    from ..pretrained import PRETRAINED_NAMES, SB3_NAMES
+    from ..pretrained import DEFAULT_VARIANT, PRETRAINED_NAMES, SB3_NAMES, check_variant
 
     source_str = os.fspath(source)
+    check_variant(variant)
+    if variant != DEFAULT_VARIANT and (untrained or source_str not in PRETRAINED_NAMES or source_str == "orca"):
+        raise ValueError(f"variant {variant!r} picks a shipped checkpoint of a learned method, not {source_str!r}"
+                         + (" untrained" if untrained else ""))
     is_path = isinstance(source, os.PathLike) or source_str not in PRETRAINED_NAMES
     if is_path:
         if source_str.endswith(".safetensors") or os.sep in source_str or Path(source_str).exists():
@@ -127,7 +161,8 @@ def resolve_policy(source: str | os.PathLike, *, seed: int | None = None, observ
             kwargs = {"seed": 0 if seed is None else seed}
         policy = rgl_agent.make_policy(source_str, space, make_action_space(cfg), config=cfg, **kwargs).to(device)
     else:
-        policy = rgl_agent.load_pretrained(source_str, seed=seed, device=device, observation_space=observation_space)
+        policy = rgl_agent.load_pretrained(source_str, seed=seed, device=device, observation_space=observation_space,
+                                           variant=variant)
     if settings:
         raise ValueError(f"unknown policy setting(s) {sorted(settings)} for {source_str!r}; valid are "
                          f"{['safety_margin'] if source_str == 'orca' else list(PLANNING_SETTINGS)}")

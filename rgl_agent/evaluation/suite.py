@@ -26,7 +26,7 @@ from crowdnav_env.atomic import atomic_write
 from .evaluate import evaluate_specs
 from .paper import TABLE1
 from .resolve import PolicySpec
-from .table import LABELS, aggregate
+from .table import aggregate, row_label
 
 __all__ = ["World", "GENERALISATION", "SUITES", "SUITE_METRICS", "run_suite", "write_suite", "suite_markdown"]
 
@@ -110,7 +110,7 @@ def suite_markdown(result: dict[str, Any], worlds: Sequence[World], meta: dict[s
                 if name == paper_world and paper:
                     cell += f" (paper {paper[0]:.{digits}f})"
                 cells.append(cell)
-            lines.append(f"| {LABELS.get(row, row)} | " + " | ".join(cells) + " |")
+            lines.append(f"| {row_label(row)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 
@@ -136,7 +136,7 @@ def suite_png(result: dict[str, Any], worlds: Sequence[World]) -> bytes:
                     ax.text(j, i, f"{grid[i, j]:.{digits}f}", ha="center", va="center", fontsize=7,
                             bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
         ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=7)
-        ax.set_yticks(range(len(rows)), [LABELS.get(r, r) for r in rows], fontsize=7)
+        ax.set_yticks(range(len(rows)), [row_label(r) for r in rows], fontsize=7)
         ax.set_title(metric, fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()

@@ -16,7 +16,7 @@ from crowdnav_env.metrics import SUMMARY_KEYS, summarize
 
 from .paper import TABLE1
 
-__all__ = ["LABELS", "aggregate", "markdown_table", "bar_chart_png", "records_csv", "paper_row"]
+__all__ = ["LABELS", "row_label", "aggregate", "markdown_table", "bar_chart_png", "records_csv", "paper_row"]
 
 LABELS = {
     "orca": "ORCA",
@@ -28,6 +28,16 @@ LABELS = {
     "ppo-rgl": "PPO + relational-graph extractor (SB3)",
     "mp-rgl-rc": "MP-RGL-Multistep, robot-centric (d=2, w=2)",
 }
+
+
+def row_label(row: str) -> str:
+    """A row's display label: :data:`LABELS` of its method, the checkpoint variant kept in brackets
+    (``"rgl-linear (generalist)"`` -> ``"RGL-Linear (generalist)"``, the keys of
+    :func:`rgl_agent.evaluation.resolve.row_name`); any other row as it is."""
+    if row in LABELS:
+        return LABELS[row]
+    method, sep, rest = row.partition(" (")
+    return f"{LABELS[method]} ({rest}" if sep and method in LABELS else row
 
 
 def aggregate(records: list[dict[str, Any]], config: CrowdNavConfig) -> dict[str, dict[str, Any]]:
@@ -96,7 +106,7 @@ def markdown_table(summary: dict[str, dict[str, Any]], meta: dict[str, Any]) -> 
         extra = [_fmt(m["timeout"], sd["timeout"], n, 3), _fmt(m["discomfort_per_s"], None, n, 3),
                  _fmt(m["discomfort_min_dist"], None, n, 3), _fmt(m["path_length"], None, n, 2),
                  _fmt(m["discounted_return"], None, n, 3)]
-        lines.append(f"| {LABELS.get(row, row)} | {n} | " + " | ".join(cells + extra) + " |")
+        lines.append(f"| {row_label(row)} | {n} | " + " | ".join(cells + extra) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -118,7 +128,7 @@ def bar_chart_png(summary: dict[str, dict[str, Any]], meta: dict[str, Any]) -> b
         paper = [paper_row(r, meta).get(key, (np.nan,))[0] for r in rows]
         ax.bar(x - 0.2, ours, 0.4, yerr=err, label="ours", color="tab:blue")
         ax.bar(x + 0.2, paper, 0.4, label="paper", color="tab:gray")
-        ax.set_xticks(x, [LABELS.get(r, r) for r in rows], rotation=45, ha="right", fontsize=7)
+        ax.set_xticks(x, [row_label(r) for r in rows], rotation=45, ha="right", fontsize=7)
         ax.set_title(title)
     axes[0].legend()
     fig.tight_layout()

@@ -3,10 +3,15 @@
     python -m rgl_agent.training.report evaluate POLICY.safetensors|orca [--margin M] --out result.json
     python -m rgl_agent.training.report plot RUN_DIR --out curves.png
     python -m rgl_agent.training.report ship RUN_DIR --dest rgl_agent/pretrained [--test result.json] [--note TEXT]
+        [--variant specialist|generalist|unicycle-generalist]
+    python -m rgl_agent.training.report copy-logs RUN_DIR --dest LOG_DIR
 
 ``ship`` copies the run's best-validation policy to ``DEST/<method>-seed<k>.safetensors``
 with ``<method>-seed<k>.json``: the full TrainConfig, the schedule actually run (episodes done,
 whether it was stopped early by a wall-clock budget), wall times, validation and test metrics.
+With ``--variant`` other than ``specialist`` the files are ``<method>-<variant>-seed<k>.*``
+(:func:`rgl_agent.pretrained.checkpoint_stem`). ``copy-logs`` copies a run's CSV logs, config and
+timing (:data:`RUN_LOGS`) into a folder, each file atomically.
 """
 
 from __future__ import annotations
@@ -23,7 +28,12 @@ import numpy as np
 
 from crowdnav_env.atomic import atomic_write
 
-__all__ = ["evaluate_file", "plot_run", "ship_run", "main"]
+from ..pretrained import VARIANTS, checkpoint_stem
+
+__all__ = ["evaluate_file", "plot_run", "ship_run", "copy_logs", "RUN_LOGS", "main"]
+
+#: The files of a run folder kept beside a shipped checkpoint (columns: docs/training.md).
+RUN_LOGS = ("episodes.csv", "il.csv", "val.csv", "config.json", "timing.json")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -120,15 +130,29 @@ def plot_run(run_dir: Path, out: Path, title: str | None = None) -> None:
     plt.close(fig)
 
 
-def ship_run(run_dir: Path, test: Path | None, note: str, dest: Path) -> Path:
-    """Copy ``run_dir``'s best-validation policy into ``dest`` as ``<method>-seed<k>.safetensors``
-    with its ``.json`` record (see the module docstring)."""
+def copy_logs(run_dir: Path, dest: Path) -> list[Path]:
+    """Copy the :data:`RUN_LOGS` files of ``run_dir`` into ``dest`` (created), each atomically;
+    a missing one -> FileNotFoundError naming it. Returns the written paths."""
+    run_dir, dest = Path(run_dir), Path(dest)
+    missing = [f for f in RUN_LOGS if not (run_dir / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{run_dir} lacks {missing}: is it a finished crowdnav-train run folder?")
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in RUN_LOGS:
+        atomic_write(dest / f, (run_dir / f).read_bytes())
+    return [dest / f for f in RUN_LOGS]
+
+
+def ship_run(run_dir: Path, test: Path | None, note: str, dest: Path, variant: str = "specialist") -> Path:
+    """Copy ``run_dir``'s best-validation policy into ``dest`` as the shipped file of ``variant``
+    (``<method>-seed<k>.safetensors``, or ``<method>-<variant>-seed<k>.safetensors``) with its
+    ``.json`` record (see the module docstring)."""
     from .config import TrainConfig
 
     run_dir = Path(run_dir)
     cfg = TrainConfig.load(run_dir / "config.json")
     dest = Path(dest)
-    name = f"{cfg.method}-seed{cfg.seed}"
+    name = checkpoint_stem(cfg.method, cfg.seed, variant)  # validates the variant before any file is written
     timing = json.loads((run_dir / "timing.json").read_text()) if (run_dir / "timing.json").is_file() else {}
     val = _rows(run_dir / "val.csv")
     best = [r for r in val if r["best"] == "1"]
@@ -138,6 +162,7 @@ def ship_run(run_dir: Path, test: Path | None, note: str, dest: Path) -> Path:
     meta = {
         "method": cfg.method,
         "seed": cfg.seed,
+        "variant": variant,
         "checkpoint": "best validation average return",
         "best_val": best[-1] if best else None,
         "schedule_run": {
@@ -183,6 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--dest", required=True, help="folder to ship into (the repo's rgl_agent/pretrained to release it)")
     s.add_argument("--test", default=None, help="the run's test result JSON (from evaluate) to include")
     s.add_argument("--note", default="", help="free text kept in the record")
+    s.add_argument("--variant", default="specialist", choices=VARIANTS,
+                   help="what the run was trained on; names the shipped files (default specialist: <method>-seed<k>)")
+    c = sub.add_parser("copy-logs", help="copy a run's CSV logs, config and timing into a folder")
+    c.add_argument("run_dir", help="a finished crowdnav-train run folder")
+    c.add_argument("--dest", required=True, help="folder to copy them into (created)")
     a = p.parse_args(argv)
     if a.cmd == "evaluate":
         r = evaluate_file(a.policy, a.split, a.margin, a.workers)
@@ -191,8 +221,10 @@ def main(argv: list[str] | None = None) -> int:
                                             "max_diff", "wall_s")}))
     elif a.cmd == "plot":
         plot_run(Path(a.run_dir), Path(a.out), a.title)
+    elif a.cmd == "copy-logs":
+        copy_logs(Path(a.run_dir), Path(a.dest))
     else:
-        print(ship_run(Path(a.run_dir), None if a.test is None else Path(a.test), a.note, Path(a.dest)))
+        print(ship_run(Path(a.run_dir), None if a.test is None else Path(a.test), a.note, Path(a.dest), a.variant))
     return 0
 
 

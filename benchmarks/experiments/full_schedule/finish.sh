@@ -5,16 +5,12 @@
 # curves as curves/METHOD-seedSEED.png and the run's logs in logs/METHOD-seedSEED/; then ships the
 # best checkpoint with its record (NOTE kept in it) into rgl_agent/pretrained.
 # Run it inside the environment where crowdnav-rgl is installed, from any folder: it works in the
-# repository root of the checkout it belongs to. Every file is written atomically (the logs are copied
-# to a temporary name, then renamed).
+# repository root of the checkout it belongs to. Every file is written atomically.
 set -euo pipefail
 if [ $# -lt 2 ]; then echo "usage: $0 METHOD SEED [NOTE]" >&2; exit 2; fi
 cd "$(dirname "$0")/../../.."
 m=$1; k=$2; name=$m-seed$k; run=runs/full/$name; R=benchmarks/experiments/full_schedule
 python -m rgl_agent.training.report evaluate "$run/best.safetensors" --out "$R/test/$name.json"
 python -m rgl_agent.training.report plot "$run" --out "$R/curves/$name.png"
-mkdir -p "$R/logs/$name"
-for f in episodes.csv il.csv val.csv config.json timing.json; do
-  cp "$run/$f" "$R/logs/$name/.$f.$$.tmp" && mv -f "$R/logs/$name/.$f.$$.tmp" "$R/logs/$name/$f"
-done
+python -m rgl_agent.training.report copy-logs "$run" --dest "$R/logs/$name"
 python -m rgl_agent.training.report ship "$run" --dest rgl_agent/pretrained --test "$R/test/$name.json" --note "${3:-}"

@@ -81,8 +81,8 @@ def _body(argv: list[str] | None) -> int:
     specs = []
     for method in args.methods:
         sources = (
-            [dict(checkpoint=p, train_seed=k) for k, p in enumerate(checkpoints[method])]
-            if method in checkpoints
+            [dict(checkpoint=p, train_seed=k) for k, p in enumerate(checkpoints[(method, "specialist")])]
+            if (method, "specialist") in checkpoints
             else [dict(train_seed=s)
                   for s in (args.train_seeds if args.train_seeds is not None else pretrained_seeds(method))]
         )
