@@ -444,16 +444,20 @@ def test_benchmark_tables_survive_sigkill(tmp_path):
 
 # ---------------------------------------------------------------------- shipped checkpoints
 def _shipped() -> list[Path]:
-    from rgl_agent.pretrained import SB3_NAMES, pretrained_dir
+    from rgl_agent.pretrained import SB3_NAMES, parse_checkpoint_name, pretrained_dir
 
-    sb3 = tuple(f"{n}-seed" for n in SB3_NAMES)  # SB3 weights: tests/rgl_agent/sb3/test_sb3_pretrained.py
-    return sorted(p for p in Path(pretrained_dir()).glob("*.safetensors") if not p.name.startswith(sb3))
+    # SB3 weights: tests/rgl_agent/sb3/test_sb3_pretrained.py
+    return sorted(p for p in Path(pretrained_dir()).glob("*.safetensors")
+                  if (parse_checkpoint_name(p.name) or ("",))[0] not in SB3_NAMES)
 
 
 @pytest.mark.parametrize("path", _shipped(), ids=lambda p: p.name)
 def test_shipped_checkpoints_pass_the_load_checks(path, no_unpickling):
     """Every checkpoint shipped in rgl_agent/pretrained loads through the validated path
     (metadata, layout, weights), without unpickling, with finite weights."""
+    from rgl_agent.pretrained import parse_checkpoint_name
+
     policy = load_policy(path)
-    assert policy.method == path.name.split("-seed")[0]
+    assert parse_checkpoint_name(path.name) is not None, f"{path.name} is no <name>[-<variant>]-seed<k> file"
+    assert policy.method == parse_checkpoint_name(path.name)[0]
     assert all(torch.isfinite(t).all() for t in policy.state_dict().values() if t.is_floating_point())
