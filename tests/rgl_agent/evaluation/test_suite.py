@@ -8,7 +8,9 @@ import pytest
 
 from rgl_agent.evaluation.cli import _parse_checkpoints, default_rows, default_specs
 from rgl_agent.evaluation.cli import main as bench
+from rgl_agent.evaluation.resolve import row_name
 from rgl_agent.evaluation.suite import GENERALISATION
+from rgl_agent.evaluation.table import row_label
 
 TINY = ["--suite", "generalisation", "--methods", "orca", "--orca-margins", "0", "--episodes", "2", "--workers", "1",
         "--no-progress"]
@@ -82,3 +84,11 @@ def test_a_checkpoint_named_with_a_variant_stands_in_for_that_rows_shipped_files
     assert bench([*TINY, "--checkpoint", f"rgl-linear:unicycle={path}", "--out", str(tmp_path / "x")]) == 2
     assert "unknown variant 'unicycle'; valid are ['specialist', 'generalist', 'unicycle-generalist']" in (
         capsys.readouterr().err)
+
+
+def test_a_variant_rows_label_is_its_methods_label_with_the_variant():
+    assert row_label("rgl-linear") == "RGL-Linear"
+    assert row_label(row_name("rgl-linear", "generalist")) == "RGL-Linear (generalist)"
+    assert row_label(row_name("mp-rgl-rc", "unicycle-generalist")) == (
+        "MP-RGL-Multistep, robot-centric (d=2, w=2) (unicycle-generalist)")
+    assert row_name("rgl-linear", "specialist") == "rgl-linear" and row_label("my policy") == "my policy"
