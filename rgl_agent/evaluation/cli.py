@@ -86,7 +86,7 @@ def default_rows(methods: Sequence[str] | None, variants: Sequence[str] | None, 
     named variants are kept whether shipped or not (a missing checkpoint fails when its rows are
     built, or a ``--checkpoint`` file stands in). ``methods`` None: ORCA and every learned method
     that ships a checkpoint of one of the variants."""
-    from rgl_agent.pretrained import VARIANTS, available_variants, check_variant
+    from rgl_agent.pretrained import available_variants, check_variant
 
     chosen = list(variants) if variants is not None else (list(VARIANTS) if suite else ["specialist"])
     for v in chosen:
@@ -101,7 +101,8 @@ def default_rows(methods: Sequence[str] | None, variants: Sequence[str] | None, 
             continue
         kept = chosen if variants is not None else [v for v in chosen if shipped[v].get(method)]
         if not kept:
-            pretrained_seeds(method, chosen[0])  # raises, naming the method
+            raise FileNotFoundError(f"no pretrained checkpoint is shipped for {method!r} in variant(s) {chosen}; "
+                                    "train one with crowdnav-train")
         rows.extend((method, v) for v in kept)
     return rows
 
@@ -145,8 +146,6 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 def _parse_checkpoints(items: Sequence[str]) -> dict[Row, list[str]]:
     """``METHOD[:VARIANT]=PATH`` items -> {(method, variant): [paths]} (variant default specialist)."""
-    from rgl_agent.pretrained import VARIANTS
-
     out: dict[Row, list[str]] = defaultdict(list)
     for item in items:
         if "=" not in item:

@@ -57,7 +57,8 @@ def test_the_suite_default_rows_add_every_shipped_variant_and_the_table_keeps_th
                                                     ("rgl-linear", "generalist")]
     assert default_rows(None, None, suite=False) == [("orca", "specialist"), ("rgl-linear", "specialist")]
     assert default_rows(["rgl-linear"], ["generalist"], suite=False) == [("rgl-linear", "generalist")]
-    with pytest.raises(FileNotFoundError, match="no pretrained checkpoint is shipped for 'mp-rgl-onestep'"):
+    with pytest.raises(FileNotFoundError, match=r"shipped for 'mp-rgl-onestep' in variant\(s\) \['specialist', "
+                                                r"'generalist', 'unicycle-generalist'\]"):
         default_rows(["mp-rgl-onestep"], None, suite=True)
 
 
