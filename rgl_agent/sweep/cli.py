@@ -117,18 +117,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{t.name}\t{t.label}\t{dict(t.settings)}")
         return 0
     from .driver import run_sweep
-    from .ray_backend import init_ray, require_ray, training_preload
-    from .trial import is_finished
+    from .ray_backend import init_ray, require_ray
 
     try:
         ray = require_ray()
     except ImportError as e:
         print(f"crowdnav-sweep: error: {e}", file=sys.stderr)
         return 2
-    # a local instance's workers import the trainer while ray.init finishes, not when the first trial arrives
-    to_train = 0 if args.stage == "eval" else sum(not is_finished(args.out / t.name, t.config) for t in trials)
-    preload = () if args.address is not None else training_preload(to_train, args.num_cpus, args.cpus_per_trial)
-    started = init_ray(args.address, args.num_cpus, preload)
+    started = init_ray(args.address, args.num_cpus)
     try:
         report = run_sweep(grid, args.out, args.stage, cpus_per_trial=args.cpus_per_trial, retries=args.retries,
                            stop_after_s=None if args.stop_after_minutes is None else 60 * args.stop_after_minutes,

@@ -7,9 +7,7 @@ grid) never imports it; without Ray installed they raise an ImportError that nam
 
 from __future__ import annotations
 
-import importlib.util
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,41 +17,7 @@ from crowdnav_env.optional import require
 from .grid import Trial
 from .trial import TrainFn, error_line, is_finished, run_attempt, train_run_folder
 
-__all__ = ["TRAINING_PRELOAD", "TrialOutcome", "init_ray", "require_ray", "run_chunks_on_ray", "run_trials",
-           "training_preload"]
-
-#: What a trial's worker imports before its first trial can start: the trial function's module
-#: (which imports torch and the agent, about 1.3 s of CPU on the 2-core development machine), the
-#: trainer, and ``torch._dynamo``, which ``torch.optim`` imports when the first optimiser is built
-#: (about 1.2 s more, paid inside the first trial). A local instance started with these preloaded
-#: has its workers import them as the workers start, during the end of ``ray.init``, instead of
-#: when the first trial arrives.
-TRAINING_PRELOAD = ("rgl_agent.sweep.trial", "rgl_agent.training.trainer", "torch._dynamo")
-
-
-def training_preload(trials_to_train: int, num_cpus: int | None, cpus_per_trial: float) -> tuple[str, ...]:
-    """What a new local instance for a sweep preloads: :data:`TRAINING_PRELOAD` when every worker
-    Ray starts with it (one per CPU; ``num_cpus`` None: every core) will train a trial, else nothing
-    (an idle preloaded worker would only hold torch's memory)."""
-    cpus = num_cpus if num_cpus is not None else (os.cpu_count() or 1)
-    return TRAINING_PRELOAD if cpus_per_trial <= 1 and trials_to_train >= cpus else ()
-
-
-def _check_preload(modules: Sequence[str]) -> list[str]:
-    """``modules`` as a list, each found on this interpreter's path (a worker that cannot import
-    one only logs it, so a misspelt name is caught here)."""
-    if isinstance(modules, str):
-        raise ValueError(f"preload_modules must be a sequence of module names, got the string {modules!r}")
-    names = list(modules)
-    for name in names:
-        try:
-            found = isinstance(name, str) and importlib.util.find_spec(name) is not None
-        except (ImportError, ValueError):
-            found = False
-        if not found:
-            raise ValueError(f"preload module {name!r} cannot be imported here; give importable module names, "
-                             f"e.g. {list(TRAINING_PRELOAD)}")
-    return names
+__all__ = ["TrialOutcome", "init_ray", "require_ray", "run_chunks_on_ray", "run_trials"]
 
 
 def require_ray():
@@ -61,30 +25,20 @@ def require_ray():
     return require("ray", "crowdnav-sweep (and crowdnav-bench --backend ray)", "distributed")
 
 
-def init_ray(address: str | None = None, num_cpus: int | None = None,
-             preload_modules: Sequence[str] = ()) -> bool:
+def init_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
     """Start a local Ray instance (``num_cpus``: default every core) or join the cluster at
     ``address``; reuses an instance this process already started. Returns whether this call
     started it (then the caller shuts it down).
 
-    preload_modules: modules every worker of a new local instance imports as it starts, before
-    it takes a task (e.g. :data:`TRAINING_PRELOAD`). Ray starts one worker per CPU while
-    ``ray.init`` runs, so their imports overlap its end rather than following the first task; the
-    cost is each worker's memory for those modules (the training preload: 347 MB resident
-    against 77 MB for a cold worker) whether or not a trial runs in it. Passed as Ray's
-    ``preload_python_modules`` setting, which the raylet hands to every Python worker it starts."""
+    Its workers start cold and import the trainer with their first trial: preloading it was
+    measured to gain nothing (benchmarks/experiments/sweep/README.md)."""
     ray = require_ray()
     if address is not None and num_cpus is not None:
         raise ValueError("num_cpus applies to a local Ray instance only, not with an address (the cluster has its own)")
-    if address is not None and preload_modules:
-        raise ValueError("preload_modules applies to a local Ray instance only, not with an address "
-                         "(a cluster's workers were started with its nodes)")
-    preload = _check_preload(preload_modules)
     if ray.is_initialized():
         return False
-    extra: dict[str, Any] = {"_system_config": {"preload_python_modules": preload}} if preload else {}
     ray.init(address=address, num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
-             logging_level="WARNING", **extra)
+             logging_level="WARNING")
     return True
 
 

@@ -9,16 +9,14 @@ back to back by hand, measured two ways in one process:
   runs, with the options :func:`rgl_agent.sweep.commands.train_argv` builds), each paying its own
   interpreter start and imports.
 
-    python benchmarks/experiments/sweep/overhead.py --trials 8 --cpus 2 --cold --out /tmp/sweep_overhead
+    python benchmarks/experiments/sweep/overhead.py --trials 8 --cpus 2 --out /tmp/sweep_overhead
 
 Reports, for each baseline, the ratio sweep wall time / (sum of hand times / cores used), with
 cores used = min(trials, Ray CPUs), with and without ``ray.init``: 1.0 would be perfect scaling.
-The sweep starts its Ray instance as ``crowdnav-sweep`` does (its workers preloaded with
-:data:`~rgl_agent.sweep.ray_backend.TRAINING_PRELOAD` when the trials fill every CPU:
-:func:`~rgl_agent.sweep.ray_backend.training_preload`); ``--cold`` also runs the same sweep on an
-instance with Ray's default workers, for comparison. Every run trains the same policies (checked: the final
-policy files are compared byte for byte). Writes ``<stem>.json`` and ``<stem>.md`` under ``--out``
-(default beside this file).
+The sweep starts its Ray instance as ``crowdnav-sweep`` does
+(:func:`~rgl_agent.sweep.ray_backend.init_ray`). Every run trains the same policies (checked: the
+final policy files are compared byte for byte). Writes ``<stem>.json`` and ``<stem>.md`` under
+``--out`` (default beside this file).
 """
 
 from __future__ import annotations
@@ -38,7 +36,7 @@ from crowdnav_env.atomic import atomic_write
 from rgl_agent.evaluation.provenance import git_rev, machine_line
 from rgl_agent.sweep import SweepGrid, Trial, run_sweep
 from rgl_agent.sweep.commands import train_argv
-from rgl_agent.sweep.ray_backend import init_ray, require_ray, training_preload
+from rgl_agent.sweep.ray_backend import init_ray, require_ray
 from rgl_agent.training.trainer import Trainer
 
 HERE = Path(__file__).resolve().parent
@@ -81,11 +79,11 @@ def hand_commands(trials: list[Trial], root: Path) -> list[float]:
     return walls
 
 
-def ray_sweep(grid: SweepGrid, out: Path, cpus: int, preload: tuple[str, ...]) -> dict[str, Any]:
+def ray_sweep(grid: SweepGrid, out: Path, cpus: int) -> dict[str, Any]:
     """One sweep on a new local Ray instance: seconds of ray.init and of the sweep after it, and
     each trial's wall seconds inside its Ray task."""
     t0 = time.perf_counter()
-    init_ray(num_cpus=cpus, preload_modules=preload)
+    init_ray(num_cpus=cpus)
     t1 = time.perf_counter()
     try:
         report = run_sweep(grid, out, "train")
@@ -95,7 +93,7 @@ def ray_sweep(grid: SweepGrid, out: Path, cpus: int, preload: tuple[str, ...]) -
     statuses = sorted({e["train"]["status"] for e in report["trials"].values()})
     if statuses != ["done"]:
         raise RuntimeError(f"sweep trials ended {statuses}, not all done: {report['failed']}")
-    return {"preload": list(preload), "ray_init_s": t1 - t0, "sweep_s": t2 - t1, "sweep_with_init_s": t2 - t0,
+    return {"ray_init_s": t1 - t0, "sweep_s": t2 - t1, "sweep_with_init_s": t2 - t0,
             "trial_wall_s_in_ray": [report["trials"][t.name]["train"]["wall_s"] for t in grid.trials()]}
 
 
@@ -136,18 +134,15 @@ def markdown(result: dict[str, Any]) -> str:
         f"| ideal on {cores} cores, strict (in-process sum / {cores}) | {result['ideal_strict_s']:.2f} |",
         f"| ideal on {cores} cores, literal (commands sum / {cores}) | {result['ideal_literal_s']:.2f} |",
     ]
-    for sweep in result["sweeps"]:
-        what = "workers preloaded (as crowdnav-sweep)" if sweep["preload"] else "Ray's default (cold) workers"
-        lines += [f"| sweep, {what}: ray.init | {sweep['ray_init_s']:.2f} |",
-                  f"| sweep, {what}: after init | {sweep['sweep_s']:.2f} |",
-                  f"| sweep, {what}: each trial inside its Ray task | {_s(sweep['trial_wall_s_in_ray'])} |"]
-    lines += ["", "| sweep | strict ratio | strict, with ray.init | literal ratio | literal, with ray.init |",
-              "|---|---|---|---|---|"]
-    for sweep in result["sweeps"]:
-        what = "preloaded workers" if sweep["preload"] else "cold workers"
-        lines.append(f"| {what} | **{sweep['ratio_strict']:.2f}** | {sweep['ratio_strict_with_init']:.2f} | "
-                     f"**{sweep['ratio_literal']:.2f}** | {sweep['ratio_literal_with_init']:.2f} |")
-    lines += ["", f"Every run trained the same final policies: {result['same_policies']}.", ""]
+    sweep = result["sweep"]
+    lines += [f"| sweep: ray.init | {sweep['ray_init_s']:.2f} |",
+              f"| sweep: after init | {sweep['sweep_s']:.2f} |",
+              f"| sweep: each trial inside its Ray task | {_s(sweep['trial_wall_s_in_ray'])} |",
+              "", "| strict ratio | strict, with ray.init | literal ratio | literal, with ray.init |",
+              "|---|---|---|---|",
+              (f"| **{sweep['ratio_strict']:.2f}** | {sweep['ratio_strict_with_init']:.2f} | "
+               f"**{sweep['ratio_literal']:.2f}** | {sweep['ratio_literal_with_init']:.2f} |"),
+              "", f"Every run trained the same final policies: {result['same_policies']}.", ""]
     return "\n".join(lines)
 
 
@@ -155,7 +150,6 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=8, help="trials (rgl-linear, seeds 0..N-1)")
     ap.add_argument("--cpus", type=int, default=os.cpu_count(), help="CPUs of the local Ray instance")
-    ap.add_argument("--cold", action="store_true", help="also sweep on an instance with Ray's default workers")
     ap.add_argument("--out", type=Path, default=HERE, help="folder of the report files")
     ap.add_argument("--stem", default="overhead", help="report file names: <stem>.json and <stem>.md")
     args = ap.parse_args(argv)
@@ -168,10 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         root = Path(tmp)
         in_process = hand_in_process(trials, root / "in_process")
         commands = hand_commands(trials, root / "commands")
-        preload = training_preload(len(trials), args.cpus, 1.0)  # what crowdnav-sweep preloads for this sweep
-        runs = [(preload, root / "sweep_as_cli")] + ([((), root / "sweep_cold")] if args.cold and preload else [])
-        sweeps = [ray_sweep(grid, folder, args.cpus, modules) for modules, folder in runs]
-        same = same_policies(trials, [root / "in_process", root / "commands", *(f for _, f in runs)])
+        sweep = ray_sweep(grid, root / "sweep", args.cpus)
+        same = same_policies(trials, [root / "in_process", root / "commands", root / "sweep"])
     cores = min(args.trials, args.cpus)
     ideals = {"strict": sum(in_process) / cores, "literal": sum(commands) / cores}
     result = {
@@ -179,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         "hand_in_process_s": in_process, "hand_commands_s": commands,
         "ideal_strict_s": ideals["strict"], "ideal_literal_s": ideals["literal"],
         "train_command": " ".join([*TRAIN_PROGRAM, *train_argv(trials[0], "<run folder>")]),
-        "sweeps": [{**s, **ratios(s, ideals)} for s in sweeps], "same_policies": same,
+        "sweep": {**sweep, **ratios(sweep, ideals)}, "same_policies": same,
         "loadavg_before": load0, "loadavg_after": os.getloadavg(), "cpu_count": os.cpu_count(),
         "machine": machine_line(), "git": git_rev(HERE),
         "command": ("python benchmarks/experiments/sweep/overhead.py "

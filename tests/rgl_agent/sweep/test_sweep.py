@@ -112,26 +112,6 @@ def test_a_bad_grid_fails_with_one_error_line_and_exit_code_2_before_any_ray_wor
     assert not (tmp_path / "sweep").exists()
 
 
-@pytest.mark.parametrize(("argv", "preloaded"), [
-    (["--seeds", "0", "1", "--num-cpus", "2"], True),
-    (["--seeds", "0", "--num-cpus", "2"], False),  # one trial: one of the two workers would idle
-    (["--seeds", "0", "1", "--num-cpus", "2", "--cpus-per-trial", "2"], False),
-    (["--seeds", "0", "1", "--num-cpus", "2", "--stage", "eval"], False),
-    (["--seeds", "0", "1", "--address", "auto"], False),
-])
-def test_the_cli_preloads_a_local_instances_workers_when_its_trials_fill_every_cpu(argv, preloaded, tmp_path,
-                                                                                   monkeypatch):
-    pytest.importorskip("ray", reason='the sweep tests need Ray: pip install "crowdnav-rgl[distributed]"')
-    import rgl_agent.sweep.driver as driver
-    import rgl_agent.sweep.ray_backend as backend
-
-    started = []
-    monkeypatch.setattr(backend, "init_ray", lambda address, num_cpus, preload: started.append(preload) or False)
-    monkeypatch.setattr(driver, "run_sweep", lambda *a, **k: {"trials": {}, "failed": [], "table": None})
-    assert main(["--out", str(tmp_path), "--methods", "rgl-linear", *argv]) == 0
-    assert started == [backend.TRAINING_PRELOAD if preloaded else ()]
-
-
 def test_importing_rgl_agent_never_imports_ray_and_a_missing_ray_names_the_distributed_extra(tmp_path):
     code = (
         "import sys\n"
@@ -148,13 +128,12 @@ def test_importing_rgl_agent_never_imports_ray_and_a_missing_ray_names_the_distr
 # ---------------------------------------------------------------------------------------------- on a real local Ray
 @pytest.fixture(scope="module")
 def ray_local():
-    """A local Ray instance with 2 CPUs, its workers preloaded as crowdnav-sweep starts them, so the
-    tests below (the trained policies equal to those trained by hand) cover the preloaded workers."""
+    """A local Ray instance with 2 CPUs, started as crowdnav-sweep starts one."""
     pytest.importorskip("ray", reason='the sweep tests need Ray: pip install "crowdnav-rgl[distributed]"')
-    from rgl_agent.sweep.ray_backend import TRAINING_PRELOAD, init_ray, require_ray
+    from rgl_agent.sweep.ray_backend import init_ray, require_ray
 
     ray = require_ray()
-    started = init_ray(num_cpus=2, preload_modules=TRAINING_PRELOAD)
+    started = init_ray(num_cpus=2)
     yield ray
     if started:
         ray.shutdown()
