@@ -24,8 +24,7 @@ __all__ = ["load_pretrained", "available", "available_variants", "PRETRAINED_NAM
            "DEFAULT_VARIANT", "VARIANT_ENV", "pretrained_dir", "metadata", "checkpoint_stem", "parse_checkpoint_name",
            "check_variant"]
 
-#: Every name :func:`load_pretrained` knows; ``mp-rgl-rc`` ships no checkpoint yet (loading it
-#: raises FileNotFoundError until one is added).
+#: Every name :func:`load_pretrained` knows (``mp-rgl-rc``: the robot-centric MP-RGL-Multistep).
 PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc",
                     "ppo-rgl")
 #: Shipped names trained with Stable-Baselines3 (``crowdnav-train --algo``), loaded as SB3 policies.

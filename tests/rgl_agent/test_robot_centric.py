@@ -169,7 +169,7 @@ def test_lean_plan_equals_reference_for_mp_rgl_rc(env, states):
 
 
 # --------------------------------------------------------------------------- settings and files
-def test_mp_rgl_rc_settings_and_bad_frames_are_rejected_naming_the_value(env):
+def test_mp_rgl_rc_settings_bad_frames_rejected_naming_the_value_and_the_shipped_checkpoint_has_them(env):
     p = make_policy("mp-rgl-rc", env.observation_space, env.action_space, seed=0)
     assert isinstance(p, MPRGLRobotCentricPolicy) and not isinstance(p, MPRGLMultistepPolicy)
     assert isinstance(p.value_net, RGLLinearValueNetwork) and isinstance(p.motion_net, RobotCentricMotionNetwork)
@@ -183,8 +183,10 @@ def test_mp_rgl_rc_settings_and_bad_frames_are_rejected_naming_the_value(env):
     from rgl_agent.evaluation.table import LABELS
 
     assert LABELS["mp-rgl-rc"] == "MP-RGL-Multistep, robot-centric (d=2, w=2)"
-    with pytest.raises(FileNotFoundError, match="no pretrained checkpoint for 'mp-rgl-rc'"):
-        rgl_agent.load_pretrained("mp-rgl-rc")
+    shipped = rgl_agent.load_pretrained("mp-rgl-rc")
+    assert type(shipped) is MPRGLRobotCentricPolicy
+    assert (shipped.depth, shipped.width, shipped.value_frame, shipped.motion_frame) == (2, 2, "robot-centric",
+                                                                                           "robot-centric")
 
 
 def test_save_load_round_trip_gives_identical_actions(env, states, tmp_path):

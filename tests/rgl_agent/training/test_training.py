@@ -288,10 +288,7 @@ def test_imitation_learning_beats_a_random_policy():
 
 
 # --------------------------------------------------------------------------- pretrained
-UNSHIPPED = ("mp-rgl-rc",)  # known names without a checkpoint yet
-
-
-@pytest.mark.parametrize("name", [n for n in PRETRAINED_NAMES if n not in UNSHIPPED])
+@pytest.mark.parametrize("name", PRETRAINED_NAMES)
 def test_load_pretrained_loads_and_acts(name):
     shipped = available()
     assert name == "orca" or shipped[name], f"no checkpoint shipped for {name}"
@@ -313,10 +310,6 @@ def test_load_pretrained_errors():
     with pytest.raises(FileNotFoundError, match="seed"):
         load_pretrained("rgl-linear", seed=987654)
     assert set(PRETRAINED_NAMES) == set(POLICY_NAMES) | set(SB3_NAMES)  # our methods, and the SB3-trained ones
-    for name in UNSHIPPED:
-        assert available()[name] == []
-        with pytest.raises(FileNotFoundError, match=f"no pretrained checkpoint for '{name}'"):
-            load_pretrained(name)
 
 
 def _autograd_and_hand_written(f, robot, humans, mask, target, nxt, motion_weight):
