@@ -95,8 +95,17 @@ def masked_softmax(logits: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
         w = torch.softmax(logits.masked_fill(~real, torch.finfo(logits.dtype).min), dim=-1)
         return w * real.to(w.dtype)
     z = logits.masked_fill(~real, torch.finfo(logits.dtype).min)
-    e = torch.exp(z - z.amax(dim=-1, keepdim=True)) * real.to(logits.dtype)
+    e = _masked_exp(z - z.amax(dim=-1, keepdim=True), real)
     return e / e.sum(dim=-1, keepdim=True).clamp(min=torch.finfo(logits.dtype).tiny)
+
+
+def _masked_exp(shifted: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+    """exp(shifted) where ``real``, exactly 0 elsewhere. The padded entries' exponents are set to 0
+    before the exp, not left at about -3.4e38: x86 ``exp`` takes a slow path for arguments below
+    about -87 (results in or under the denormal range), 10 to 40 times slower per entry, and graphs
+    with many padded obstacle columns spent most of their time there. The result is the same bit
+    for bit (a padded entry is multiplied by 0 either way)."""
+    return torch.exp(shifted.masked_fill(~real, 0.0)) * real.to(shifted.dtype)
 
 
 def _node_mask(mask: torch.Tensor) -> torch.Tensor:
@@ -121,8 +130,8 @@ def _block_softmax(
     top = zp.amax(dim=-1, keepdim=True)
     if zo.shape[-1]:
         top = torch.maximum(top, zo.amax(dim=-1, keepdim=True))
-    ep = torch.exp(zp - top) * real_p.to(zp.dtype)
-    eo = torch.exp(zo - top) * real_o.to(zo.dtype)
+    ep = _masked_exp(zp - top, real_p)
+    eo = _masked_exp(zo - top, real_o)
     den = ep.sum(dim=-1, keepdim=True) + eo.sum(dim=-1, keepdim=True)
     return ep / den, eo / den
 

@@ -48,6 +48,7 @@ from ..nets import (
     RobotCentricMotionNetwork,
     _node_mask,
     masked_softmax,
+    obstacle_nodes_of,
 )
 
 __all__ = ["FusedGraphs", "can_fuse"]
@@ -103,12 +104,12 @@ def _first_layer_positions(g: RelationalGraph) -> tuple[int, int]:
 def can_fuse(value_net: nn.Module, motion_net: nn.Module | None) -> bool:
     """True for MP-RGL (f_V and f_P graphs of one shape, or RGL-Linear's value network as f_V:
     graphs that differ only in their input features) and for RGL-Linear's value network alone
-    (no motion network), with plain Linear/ReLU MLPs everywhere. False for a value network with
-    obstacle nodes (the hand-written gradients do not cover f_o and the obstacle blocks)."""
-    if getattr(value_net, "obstacle_nodes", False):
-        return False
+    (no motion network), with plain Linear/ReLU MLPs everywhere; the value network may have obstacle
+    nodes (its graph's f_o a plain MLP too)."""
     graphs = _graphs(value_net, motion_net)
     if graphs is None:
+        return False
+    if getattr(value_net, "obstacle_nodes", False) and not _is_plain_mlp(value_net.graph.f_o, True):
         return False
     heads = [value_net.head] + ([motion_net.head] if motion_net is not None else [])
     if not (all(g.num_layers == graphs[0].num_layers for g in graphs)
@@ -153,6 +154,10 @@ class FusedGraphs(nn.Module):
         self._features = [_feature_key(value_net)] + ([_feature_key(motion_net)] if motion_net is not None else [])
         #: the motion network predicts in the robot-centric frame (its loss target is mapped there)
         self._motion_robot_centric = isinstance(motion_net, RobotCentricMotionNetwork)
+        #: the value graph's obstacle-edge embedding f_o (None without obstacle nodes): its nodes join
+        #: the value graph only, after the humans; f_P's graph has none
+        self.f_o = value_net.graph.f_o if getattr(value_net, "obstacle_nodes", False) else None
+        self.obstacle_range = getattr(value_net, "obstacle_range", None)
         self.stacked = nn.ParameterList()
         #: first-layer weights of different shapes, one per graph, kept apart (the modules' own)
         self.per_graph = nn.ParameterList()
@@ -210,30 +215,40 @@ class FusedGraphs(nn.Module):
                     self.per_graph[j].grad = gj
 
     def _forward_parts(
-        self, robots: list[torch.Tensor], humans: list[torch.Tensor], mask: torch.Tensor
+        self, robots: list[torch.Tensor], humans: list[torch.Tensor], mask: torch.Tensor,
+        obstacle_nodes: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> dict[str, Any]:
         """The stacked forward, keeping every intermediate the hand-written backward needs.
 
-        robots [(B, R_g)], humans [(B, N, F_g)]: each graph's node inputs (:meth:`_inputs`).
-        Shapes: G graphs (graph index 0 is f_V's, 1 f_P's), B samples, N humans, M = N + 1 nodes,
-        D = x_dim. r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) /
-        f_h (G, B N, .), the input a list of G tensors where the graphs' inputs differ in shape;
-        x: X (G B, M, D); xw: X W_a; a: A (G B, M, M); hs: [H(0), ..., H(L)],
-        zs / ss: per layer H(l) W(l) and A H(l) W(l); v_acts / m_acts: [input, output of each
-        Linear] of the value head on f_V's robot row (B, D) and of the motion head on f_P's human
-        rows (B N, D) (None without a motion network). Differentiable (autograd sees it when
-        :meth:`forward` runs with grad on)."""
+        robots [(B, R_g)], humans [(B, N, F_g)]: each graph's node inputs (:meth:`_inputs`);
+        obstacle_nodes: the value graph's obstacle nodes, edge features (B, O, 8) and which are real
+        (B, O) bool (:meth:`_obstacle_nodes`), or None without obstacle nodes.
+        Shapes: G graphs (graph index 0 is f_V's, 1 f_P's), B samples, N humans, D = x_dim.
+        r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) / f_h
+        (G, B N, .), the input a list of G tensors where the graphs' inputs differ in shape; o_acts
+        the same of f_o (1, B O, .) (None without obstacle nodes). ``relations``: one entry per
+        group of graphs with one node count M (:meth:`_relation_forward`): all graphs in one group
+        (M = N + 1) without obstacle nodes; with them the value graph alone (M = N + 1 + O, the
+        obstacle nodes after the humans), then f_P's graph (M = N + 1). v_acts / m_acts: [input,
+        output of each Linear] of the value head on f_V's robot row (B, D) and of the motion head
+        on f_P's human rows (B N, D) (None without a motion network). Differentiable (autograd sees
+        it when :meth:`forward` runs with grad on)."""
         fr, fh, w_a, ws = self._split()
         g = self.num_graphs
         b, n = mask.shape
-        m = n + 1
         if isinstance(fr[0], list):  # inputs of per-graph shapes: the first layers run once per graph
             r_acts: list[Any] = [robots]
             h_acts: list[Any] = [[h.reshape(b * n, h.shape[-1]) for h in humans]]
         else:  # graphs of one shape read the same inputs (MP-RGL's f_V and f_P, or a single graph): no copy
             r_acts = [robots[0].expand(g, b, robots[0].shape[-1])]
             h_acts = [humans[0].reshape(1, b * n, humans[0].shape[-1]).expand(g, b * n, humans[0].shape[-1])]
-        for acts, params in ((r_acts, fr), (h_acts, fh)):
+        stacks = [(r_acts, fr), (h_acts, fh)]
+        o_acts: list[Any] | None = None
+        if obstacle_nodes is not None:
+            feats = obstacle_nodes[0]
+            o_acts = [feats.reshape(1, b * feats.shape[1], feats.shape[-1])]
+            stacks.append((o_acts, self._f_o_params()))
+        for acts, params in stacks:
             for i in range(0, len(params), 2):
                 if isinstance(params[i], list):
                     y = torch.stack([torch.addmm(params[i + 1][k], acts[-1][k], params[i][k].t()) for k in range(g)])
@@ -242,11 +257,35 @@ class FusedGraphs(nn.Module):
                 acts.append(y.relu_())
         xr, xh = r_acts[-1], h_acts[-1]
         d = xr.shape[-1]
-        x = torch.cat([xr[:, :, None, :], xh.view(g, b, n, d)], dim=2).view(g * b, m, d)
+        x = torch.cat([xr[:, :, None, :], xh.view(g, b, n, d)], dim=2)  # (G, B, N+1, D)
+        real = _node_mask(mask)[:, None, :]  # (B, 1, N+1)
+        if o_acts is None:
+            relations = [self._relation_forward(x, real, w_a, ws)]
+        else:
+            xo = o_acts[-1].view(1, b, -1, d)
+            relations = [self._relation_forward(torch.cat([x[:1], xo], dim=2),
+                                                torch.cat([real, obstacle_nodes[1][:, None, :]], dim=-1),
+                                                w_a[:1], [w[:1] for w in ws])]
+            if g > 1:
+                relations.append(self._relation_forward(x[1:], real, w_a[1:], [w[1:] for w in ws]))
+        tops = [t for r in relations for t in r["hs"][-1].view(-1, b, r["m"], d)]  # per graph (B, M_g, D)
+        motion = None if self.motion_head is None else self._head_forward(
+            self.motion_head, tops[1][:, 1 : n + 1, :].reshape(b * n, d))
+        return {"r_acts": r_acts, "h_acts": h_acts, "o_acts": o_acts, "relations": relations,
+                "v_acts": self._head_forward(self.value_head, tops[0][:, 0, :]), "m_acts": motion}
+
+    @staticmethod
+    def _relation_forward(x: torch.Tensor, real: torch.Tensor, w_a: torch.Tensor, ws: list[torch.Tensor]) -> dict:
+        """Relation matrix and GCN layers of G' graphs of M nodes: x (G', B, M, D) node embeddings,
+        real (B, 1, M) bool which nodes are real, w_a (G', D, D), ws [W(l) (G', D, D)].
+        Returns {"m": M, "x": X (G' B, M, D), "xw": X W_a, "a": A (G' B, M, M), "hs": [H(0), ..., H(L)],
+        "zs" / "ss": per layer H(l) W(l) and A H(l) W(l)}."""
+        g, b, m, d = x.shape
+        x = x.reshape(g * b, m, d)
         # products with a weight matrix fold the batch into rows: one (G, B M, D) bmm each
         xw = torch.bmm(x.view(g, b * m, d), w_a).view(g * b, m, d)
         logits = torch.bmm(xw, x.transpose(1, 2))
-        a = masked_softmax(logits.view(g, b, m, m), _node_mask(mask)[:, None, :]).view(g * b, m, m)
+        a = masked_softmax(logits.view(g, b, m, m), real).view(g * b, m, m)
         hs, zs, ss = [x], [], []
         for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
             z = torch.bmm(hs[-1].view(g, b * m, d), w).view(g * b, m, d)
@@ -254,72 +293,19 @@ class FusedGraphs(nn.Module):
             zs.append(z)
             ss.append(s_)
             hs.append(torch.relu(s_) + hs[-1])
-        top = hs[-1].view(g, b, m, d)
-        motion = (
-            None
-            if self.motion_head is None
-            else self._head_forward(self.motion_head, top[1, :, 1:, :].reshape(b * n, d))
-        )
-        return {"r_acts": r_acts, "h_acts": h_acts, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss,
-                "v_acts": self._head_forward(self.value_head, top[0, :, 0, :]), "m_acts": motion}
+        return {"m": m, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss}
 
-    def forward(
-        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5),
-        or None without a motion network)."""
-        f = self._forward_parts(*self._inputs(robot, humans), mask)
-        if f["m_acts"] is None:
-            return f["v_acts"][-1][:, 0], None
-        pred = f["m_acts"][-1].view(humans.shape)
-        if self._motion_robot_centric:
-            pred = humans_from_robot_frame(robot, pred)
-        return f["v_acts"][-1][:, 0], torch.where(mask[..., None] > 0.5, pred, humans)
-
-    @torch.no_grad()
-    def loss_and_grad(
-        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
-        next_humans: torch.Tensor | None = None, motion_weight: float = 1.0,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The training losses and their gradients, without autograd.
-
-        robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
-        next_humans (B, N, 5) the true next world-frame human states (MP-RGL; expressed in the
-        robot-centric frame of ``robot`` here for the robot-centric f_P, whose prediction is in that
-        frame). Returns (value loss, motion
-        loss): ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w
-        the mask (0 without a motion network), the same as the eager training step, and sets
-        ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
-        ``value loss + motion_weight * motion loss``.
-        """
-        fr, fh, w_a, ws = self._split()
-        g = self.num_graphs
-        b, n = mask.shape
-        m = n + 1
-        f = self._forward_parts(*self._inputs(robot, humans), mask)
-        r_acts, h_acts, x, xw, a, hs, zs, ss = (f[k] for k in ("r_acts", "h_acts", "x", "xw", "a", "hs", "zs", "ss"))
-        v_acts, m_acts = f["v_acts"], f["m_acts"]
-        d = x.shape[-1]
-        err_v = v_acts[-1][:, 0] - target
-        loss_v = (err_v * err_v).mean()
-        # ---- backward
-        g_h = torch.zeros(g, b, m, d, dtype=x.dtype)
-        g_h[0, :, 0] = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
-        if m_acts is None:
-            loss_m = torch.zeros((), dtype=loss_v.dtype)
-        else:
-            hd = humans.shape[-1]
-            pred = m_acts[-1].view(b, n, hd)
-            if self._motion_robot_centric:
-                next_humans = humans_to_robot_frame(robot, next_humans)
-            w_m = mask[..., None].to(pred.dtype)
-            err_m = pred - next_humans
-            err_mw = err_m * w_m
-            den = (w_m.sum() * hd).clamp(min=1.0)
-            loss_m = (err_mw * err_m).sum() / den
-            g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
-            g_h[1, :, 1:] = g_hm.view(b, n, d)
-        g_h = g_h.view(g * b, m, d)
+    @staticmethod
+    def _relation_backward(
+        r: dict, g_h: torch.Tensor, w_a: torch.Tensor, ws: list[torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
+        """The backward of :meth:`_relation_forward` ``r`` from g_h = dLoss/dH(L) (G' B, M, D):
+        returns (dLoss/dX (G' B, M, D), dLoss/dW_a (G', D, D), [dLoss/dW(l) (G', D, D)]).
+        Padded nodes (a = 0 in their columns) get exactly 0."""
+        x, xw, a, hs, zs, ss = r["x"], r["xw"], r["a"], r["hs"], r["zs"], r["ss"]
+        gb, m, d = x.shape
+        g = w_a.shape[0]
+        b = gb // g
         g_a = torch.zeros_like(a)
         g_ws = []
         for layer in range(len(ws) - 1, -1, -1):
@@ -337,11 +323,104 @@ class FusedGraphs(nn.Module):
             + torch.bmm(g_logits.transpose(1, 2), xw)
             + torch.bmm(g_xw.view(g, b * m, d), w_a.transpose(1, 2)).view(g * b, m, d)
         )
-        g_x = g_x.view(g, b, m, d)
-        grads = self._mlp_backward(r_acts, fr, g_x[:, :, 0, :]) + self._mlp_backward(
-            h_acts, fh, g_x[:, :, 1:, :].reshape(g, b * n, d)
+        return g_x, g_wa, g_ws
+
+    def _f_o_params(self) -> list[torch.Tensor]:
+        """f_o's [w1, b1, w2, b2] viewed with a leading graph dim of 1 (the value graph's alone)."""
+        return [q[None] for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)]
+
+    def _obstacle_nodes(
+        self, robot: torch.Tensor, obstacles: torch.Tensor | None, obstacle_mask: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The value graph's obstacle nodes of states robot (B, 9) with edges obstacles (B, O, 4) and
+        obstacle_mask (B, O) (the network's own :func:`~rgl_agent.nets.obstacle_nodes_of`): features
+        (B, O, 8) and real (B, O) bool; None for a value network without obstacle nodes. Both None
+        (a world without obstacles): O = 0 nodes."""
+        if self.f_o is None:
+            return None
+        feats, real = obstacle_nodes_of(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
+        return feats[:, 0], real[:, 0]
+
+    def forward(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+        obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """robot (B, 9), humans (B, N, 5), mask (B, N) -> (V (B,), predicted next humans (B, N, 5),
+        or None without a motion network); obstacles (B, O, 4), obstacle_mask (B, O) are read by a
+        value graph with obstacle nodes only."""
+        f = self._forward_parts(*self._inputs(robot, humans), mask,
+                                self._obstacle_nodes(robot, obstacles, obstacle_mask))
+        if f["m_acts"] is None:
+            return f["v_acts"][-1][:, 0], None
+        pred = f["m_acts"][-1].view(humans.shape)
+        if self._motion_robot_centric:
+            pred = humans_from_robot_frame(robot, pred)
+        return f["v_acts"][-1][:, 0], torch.where(mask[..., None] > 0.5, pred, humans)
+
+    @torch.no_grad()
+    def loss_and_grad(
+        self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
+        next_humans: torch.Tensor | None = None, motion_weight: float = 1.0,
+        obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The training losses and their gradients, without autograd.
+
+        robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
+        next_humans (B, N, 5) the true next world-frame human states (MP-RGL; expressed in the
+        robot-centric frame of ``robot`` here for the robot-centric f_P, whose prediction is in that
+        frame); obstacles (B, O, 4) and obstacle_mask (B, O), the states' obstacle edges, for a value
+        graph with obstacle nodes (both None: no obstacles). Returns (value loss, motion
+        loss): ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w
+        the mask (0 without a motion network), the same as the eager training step, and sets
+        ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
+        ``value loss + motion_weight * motion loss``.
+        """
+        fr, fh, w_a, ws = self._split()
+        g = self.num_graphs
+        b, n = mask.shape
+        f = self._forward_parts(*self._inputs(robot, humans), mask,
+                                self._obstacle_nodes(robot, obstacles, obstacle_mask))
+        relations, v_acts, m_acts = f["relations"], f["v_acts"], f["m_acts"]
+        d = relations[0]["x"].shape[-1]
+        err_v = v_acts[-1][:, 0] - target
+        loss_v = (err_v * err_v).mean()
+        # ---- backward: dLoss/dH(L) of every group of graphs, (G', B, M, D)
+        g_tops = [torch.zeros(r["x"].shape[0] // b, b, r["m"], d, dtype=v_acts[-1].dtype) for r in relations]
+        g_tops[0][0, :, 0] = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
+        if m_acts is None:
+            loss_m = torch.zeros((), dtype=loss_v.dtype)
+        else:
+            hd = humans.shape[-1]
+            pred = m_acts[-1].view(b, n, hd)
+            if self._motion_robot_centric:
+                next_humans = humans_to_robot_frame(robot, next_humans)
+            w_m = mask[..., None].to(pred.dtype)
+            err_m = pred - next_humans
+            err_mw = err_m * w_m
+            den = (w_m.sum() * hd).clamp(min=1.0)
+            loss_m = (err_mw * err_m).sum() / den
+            g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
+            g_tops[-1][-1, :, 1 : n + 1] = g_hm.view(b, n, d)  # f_P's graph: the last of the last group
+        if len(relations) == 1:
+            back = [self._relation_backward(relations[0], g_tops[0].view(-1, relations[0]["m"], d), w_a, ws)]
+        else:  # the value graph with obstacle nodes, then f_P's graph
+            back = [self._relation_backward(relations[0], g_tops[0].view(-1, relations[0]["m"], d),
+                                            w_a[:1], [w[:1] for w in ws]),
+                    self._relation_backward(relations[1], g_tops[1].view(-1, relations[1]["m"], d),
+                                            w_a[1:], [w[1:] for w in ws])]
+        g_xs = [gx.view(-1, b, gx.shape[1], d) for gx, _, _ in back]
+        g_x = g_xs[0] if len(back) == 1 else torch.cat([g_xs[0][:, :, : n + 1], g_xs[1]])
+        g_wa = back[0][1] if len(back) == 1 else torch.cat([back[0][1], back[1][1]])
+        g_ws = back[0][2] if len(back) == 1 else [torch.cat(p) for p in zip(back[0][2], back[1][2])]
+        grads = self._mlp_backward(f["r_acts"], fr, g_x[:, :, 0, :]) + self._mlp_backward(
+            f["h_acts"], fh, g_x[:, :, 1 : n + 1, :].reshape(g, b * n, d)
         )
         self._graph_grads(grads + [g_wa] + g_ws)
+        if f["o_acts"] is not None:
+            g_o = g_xs[0][:, :, n + 1 :, :].reshape(1, -1, d)
+            f_o_grads = self._mlp_backward(f["o_acts"], self._f_o_params(), g_o)
+            for param, grad in zip((q for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)), f_o_grads):
+                param.grad = grad.view(param.shape)
         return loss_v, loss_m
 
     @staticmethod

@@ -5,10 +5,10 @@ minimises the value loss (MSE to the targets) plus ``motion_loss_weight`` times 
 (masked MSE of the predicted next human states). With ``fused_update`` the losses and gradients
 come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
 :class:`~rgl_agent.training.sarl_grad.SARLGradients` (LM-SARL), without an autograd graph;
-otherwise from autograd on the eager networks (always with obstacle nodes, which the fused
-path does not cover: :func:`~rgl_agent.training.fused.can_fuse` is False for them; their value
-network reads the minibatch's obstacle edges from the memory). The target network V_target is a frozen
-copy of f_V; the replay memory caches V_target(s') per transition (see
+otherwise from autograd on the eager networks. A value network with obstacle nodes reads the
+minibatch's obstacle edges from the memory on either path (:class:`~rgl_agent.training.fused.FusedGraphs`
+adds them to the value graph; ``compile_update`` covers them too). The target network V_target is a
+frozen copy of f_V; the replay memory caches V_target(s') per transition (see
 :meth:`Updater.sync_target`).
 """
 
@@ -134,6 +134,8 @@ class Updater:
         None (read by a value network with obstacle nodes only)."""
         if self.fused is not None:  # MP-RGL, RGL-Linear, LM-SARL: the losses and their gradients by hand
             args = (robot, humans, mask, target, next_humans, self.motion_loss_weight)
+            if obstacles is not None:  # read by a value graph with obstacle nodes (FusedGraphs only)
+                args += obstacles
             loss_v, loss_m = self._compiled_loss_and_grad(*args) if self._uses_compiled(robot) else \
                 self.fused.loss_and_grad(*args)
             self.optimizer.step()
