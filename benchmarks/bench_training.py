@@ -1,6 +1,7 @@
 """Speed of the training loop: ms per update (batch 100) and episodes per second per phase.
 
-    python benchmarks/bench_training.py [--updates 200] [--repeats 3] [--methods ...] [--value-frame] [--out DIR]
+    python benchmarks/bench_training.py [--updates 200] [--repeats 3] [--methods ...] [--value-frame]
+        [--obstacle-nodes] [--out DIR]
 
 Writes ``training_speed.json`` into ``--out`` (default: ``benchmarks/results`` beside this script).
 
@@ -19,7 +20,9 @@ batched across envs), and per method the projection of the paper's schedule (45,
 RL updates) from the method's shipped full-schedule ``timing.json`` with its update time scaled by
 the measured current / previous ratio (collection runs beside the updates: the slower counts).
 ``--compiled`` adds ``compiled`` (the current update under ``torch.compile``, ``compile_update``)
-with the time its first update took (the compile) and its own projection.
+with the time its first update took (the compile) and its own projection. ``--obstacle-nodes``
+measures only the value networks with obstacle nodes on a world mix with obstacles
+(:func:`bench_obstacle_nodes`) and writes ``training_speed_obstacle_nodes.json``.
 """
 
 from __future__ import annotations
@@ -225,6 +228,54 @@ def bench_value_frame(updates: int, repeats: int) -> dict:
             "robot_centric_fused_over_world_fused": med["robot_centric_fused"] / med["world_fused"]}
 
 
+#: The world mix of :func:`bench_obstacle_nodes` (``TrainConfig.worlds``): the paper's circle crossing
+#: and the three worlds with obstacles, so that a minibatch mixes states with and without edges in range.
+OBSTACLE_MIX = ((1, {"human_num": 5}), (1, {"env_id": "CrowdCorridor-v0"}), (1, {"env_id": "CrowdDoorway-v0"}),
+                (1, {"env_id": "CrowdObstacles-v0"}))
+
+
+def bench_obstacle_nodes(methods: list[str], updates: int, repeats: int, compiled: bool) -> dict:
+    """CPU ms per update (batch 100) of value networks with obstacle nodes on :data:`OBSTACLE_MIX`
+    (the memory filled by 40 ORCA episodes of the mix: humans padded to its largest count, edges to
+    its largest edge count), interleaved in one process per method: ``obstacle_autograd`` (autograd on
+    the eager networks: the path before the hand-written update covered obstacle nodes),
+    ``obstacle_fused`` (the hand-written update), ``plain_fused`` (the same method without obstacle
+    nodes) and with ``compiled`` also ``obstacle_compiled`` and ``plain_compiled`` (``compile_update``).
+    Ratios are medians of per-repeat ratios to ``plain_compiled`` (or ``plain_fused``)."""
+    out: dict = {"worlds": [[w, dict(st)] for w, st in OBSTACLE_MIX]}
+    for method in methods:
+        cfg = TrainConfig(method=method, il_episodes=40, il_epochs=0, rl_episodes=0, val_episodes=0, num_envs=8,
+                          worlds=OBSTACLE_MIX)
+        variants = {"obstacle_autograd": cfg.replace(obstacle_nodes=True, fused_update=False),
+                    "obstacle_fused": cfg.replace(obstacle_nodes=True), "plain_fused": cfg}
+        if compiled:
+            variants.update(obstacle_compiled=cfg.replace(obstacle_nodes=True, compile_update=True),
+                            plain_compiled=cfg.replace(compile_update=True))
+        trainers = {k: Trainer(c, None, progress=False).learn() for k, c in variants.items()}
+        g = torch.Generator().manual_seed(0)
+        first_update_s = {}
+        for k, tr in trainers.items():  # the compiled ones compile here
+            t = time.perf_counter()
+            _current_update(tr, g, 1)
+            first_update_s[k] = time.perf_counter() - t
+            _current_update(tr, g, 10)
+        cpu: dict[str, list[float]] = {k: [] for k in trainers}
+        for _ in range(repeats):
+            for k, tr in trainers.items():
+                cpu[k].append(_timed(lambda: _current_update(tr, g, updates), updates)[1])
+        ref = "plain_compiled" if compiled else "plain_fused"
+        mem = trainers["obstacle_fused"].memory
+        real = mem.obstacle_mask[: len(mem)] > 0.5
+        out[method] = {**{f"cpu_ms_per_update_{k}": float(np.median(v)) for k, v in cpu.items()},
+                       **{f"cpu_{k}_over_{ref}": float(np.median([a / b for a, b in zip(v, cpu[ref])]))
+                          for k, v in cpu.items() if k != ref},
+                       "cpu_ms_per_update_per_repeat": cpu, "first_update_s": first_update_s,
+                       "memory_rows": len(mem), "human_slots": mem.slots, "edge_slots": mem.obstacle_slots,
+                       "real_edges_per_state_mean": float(real.sum(1).float().mean())}
+        print(method, json.dumps(out[method]), flush=True)
+    return out
+
+
 def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     """ms per MP-RGL update from a run's ``last.pt`` (weights, Adam state, replay memory) with and
     without flushing denormals to zero; the optimiser state is reloaded before every measurement
@@ -282,8 +333,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="also the current update under torch.compile (compile_update=True; compiles once per method)")
     p.add_argument("--value-frame", action="store_true",
                    help="also MP-RGL-Multistep with the robot-centric f_V (value_frame ablation): eager against fused")
+    p.add_argument("--obstacle-nodes", action="store_true",
+                   help="only the value networks with obstacle nodes of --methods (rgl-linear and the mp-rgl ones) "
+                        "on a world mix with obstacles, written to training_speed_obstacle_nodes.json")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
+    if a.obstacle_nodes:
+        return _main_obstacle_nodes(a, argv)
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     res = {"demos_episodes_per_s": bench_demos(), "methods": {}}
@@ -329,6 +385,22 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write(Path(a.out) / "training_speed.json", json.dumps(res, indent=2) + "\n")
     if "paper_schedule_projection_mp_rgl_multistep" in res:
         print(json.dumps(res["paper_schedule_projection_mp_rgl_multistep"], indent=2))
+    return 0
+
+
+def _main_obstacle_nodes(a: argparse.Namespace, argv: list[str] | None) -> int:
+    methods = [m for m in a.methods if m != "lm-sarl-linear"]  # LM-SARL has no obstacle nodes
+    load0 = os.getloadavg()
+    t0 = time.perf_counter()
+    res = bench_obstacle_nodes(methods, a.updates, a.repeats, a.compiled)
+    res["command"] = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    res["commit"] = git_rev(__file__)
+    res["machine"] = {"cpus": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
+                      "torch": torch.__version__, "torch_threads": 1, "loadavg_before": load0,
+                      "loadavg_after": os.getloadavg(),
+                      "note": "shared machine: other processes were running; compare ratios, not absolute numbers"}
+    res["wall_s"] = time.perf_counter() - t0
+    atomic_write(Path(a.out) / "training_speed_obstacle_nodes.json", json.dumps(res, indent=2) + "\n")
     return 0
 
 

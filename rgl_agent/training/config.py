@@ -98,9 +98,9 @@ class TrainConfig:
     obstacle_nodes: RGL-Linear and the MP-RGL methods: the value network's relational graph gets
     obstacle-edge nodes (:class:`rgl_agent.nets.MPRGLValueNetwork`; docs/agents.md, "Obstacle nodes"),
     edges within ``obstacle_range`` m of the robot (centre to the edge's nearest point) joining the
-    graph; False (the default) is the paper's network. The fused update does not cover obstacle
-    nodes: with them the updates run on autograd (``fused_update`` is ignored). In worlds with
-    obstacles the replay memory stores each transition's obstacle edges whatever this setting.
+    graph; False (the default) is the paper's network. The fused update covers obstacle nodes
+    (``fused_update`` and ``compile_update`` apply as without them). In worlds with obstacles the
+    replay memory stores each transition's obstacle edges whatever this setting.
     """
 
     method: str = "mp-rgl-multistep"

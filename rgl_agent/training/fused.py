@@ -48,10 +48,14 @@ from ..nets import (
     RobotCentricMotionNetwork,
     _node_mask,
     masked_softmax,
-    obstacle_nodes_of,
+    obstacle_nodes_in_range,
 )
 
-__all__ = ["FusedGraphs", "can_fuse"]
+__all__ = ["OBSTACLE_SLOT_STEP", "FusedGraphs", "can_fuse"]
+
+#: The value graph's obstacle nodes of a minibatch fill a multiple of this many slots
+#: (:meth:`FusedGraphs.obstacle_nodes`): few distinct shapes, so a compiled update compiles a few times only.
+OBSTACLE_SLOT_STEP = 8
 
 _relu_grad = torch.ops.aten.threshold_backward.default  # grad * (out > 0): one kernel, no bool temporaries
 
@@ -222,7 +226,7 @@ class FusedGraphs(nn.Module):
 
         robots [(B, R_g)], humans [(B, N, F_g)]: each graph's node inputs (:meth:`_inputs`);
         obstacle_nodes: the value graph's obstacle nodes, edge features (B, O, 8) and which are real
-        (B, O) bool (:meth:`_obstacle_nodes`), or None without obstacle nodes.
+        (B, O) bool (:meth:`obstacle_nodes`), or None without obstacle nodes.
         Shapes: G graphs (graph index 0 is f_V's, 1 f_P's), B samples, N humans, D = x_dim.
         r_acts / h_acts: [input, output of each stacked Linear+ReLU] of f_r (G, B, .) / f_h
         (G, B N, .), the input a list of G tensors where the graphs' inputs differ in shape; o_acts
@@ -329,17 +333,30 @@ class FusedGraphs(nn.Module):
         """f_o's [w1, b1, w2, b2] viewed with a leading graph dim of 1 (the value graph's alone)."""
         return [q[None] for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)]
 
-    def _obstacle_nodes(
+    def obstacle_nodes(
         self, robot: torch.Tensor, obstacles: torch.Tensor | None, obstacle_mask: torch.Tensor | None
     ) -> tuple[torch.Tensor, torch.Tensor] | None:
         """The value graph's obstacle nodes of states robot (B, 9) with edges obstacles (B, O, 4) and
-        obstacle_mask (B, O) (the network's own :func:`~rgl_agent.nets.obstacle_nodes_of`): features
-        (B, O, 8) and real (B, O) bool; None for a value network without obstacle nodes. Both None
-        (a world without obstacles): O = 0 nodes."""
+        obstacle_mask (B, O) (both None: a world without obstacles): features (B, O', 8) and real
+        (B, O') bool; None for a value network without obstacle nodes.
+
+        Each state's real edges within the sensing range come first
+        (:func:`~rgl_agent.nets.obstacle_nodes_in_range`), masked slots after them up to O' = the most
+        any state of the minibatch has, rounded up to a multiple of :data:`OBSTACLE_SLOT_STEP` (at
+        most O). Masked nodes get weight exactly 0, so this is the network's function to float
+        rounding (the order of the sums differs) at a fraction of the cost: in a world mix padded to
+        36 edge slots a minibatch's states have 5 edges in range on average and at most about 20."""
         if self.f_o is None:
             return None
-        feats, real = obstacle_nodes_of(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
-        return feats[:, 0], real[:, 0]
+        feats, real = obstacle_nodes_in_range(robot[:, None], obstacles, obstacle_mask, self.obstacle_range)
+        feats, real = feats[:, 0], real[:, 0]
+        count = feats.shape[1]
+        size = -(-count // OBSTACLE_SLOT_STEP) * OBSTACLE_SLOT_STEP
+        pad = min(size, count if obstacles is None else obstacles.shape[1]) - count
+        if pad > 0:  # masked slots: zero features, never real
+            feats = torch.cat([feats, feats.new_zeros(feats.shape[0], pad, feats.shape[-1])], dim=1)
+            real = torch.cat([real, real.new_zeros(real.shape[0], pad)], dim=1)
+        return feats, real
 
     def forward(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
@@ -349,7 +366,7 @@ class FusedGraphs(nn.Module):
         or None without a motion network); obstacles (B, O, 4), obstacle_mask (B, O) are read by a
         value graph with obstacle nodes only."""
         f = self._forward_parts(*self._inputs(robot, humans), mask,
-                                self._obstacle_nodes(robot, obstacles, obstacle_mask))
+                                self.obstacle_nodes(robot, obstacles, obstacle_mask))
         if f["m_acts"] is None:
             return f["v_acts"][-1][:, 0], None
         pred = f["m_acts"][-1].view(humans.shape)
@@ -361,15 +378,15 @@ class FusedGraphs(nn.Module):
     def loss_and_grad(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
         next_humans: torch.Tensor | None = None, motion_weight: float = 1.0,
-        obstacles: torch.Tensor | None = None, obstacle_mask: torch.Tensor | None = None,
+        obstacle_nodes: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The training losses and their gradients, without autograd.
 
         robot (B, 9), humans (B, N, 5), mask (B, N) in {0, 1}, target (B,) value targets,
         next_humans (B, N, 5) the true next world-frame human states (MP-RGL; expressed in the
         robot-centric frame of ``robot`` here for the robot-centric f_P, whose prediction is in that
-        frame); obstacles (B, O, 4) and obstacle_mask (B, O), the states' obstacle edges, for a value
-        graph with obstacle nodes (both None: no obstacles). Returns (value loss, motion
+        frame); obstacle_nodes: the value graph's obstacle nodes of the states (:meth:`obstacle_nodes`),
+        None without obstacle nodes. Returns (value loss, motion
         loss): ``mean((V - target)^2)`` and ``sum(w (pred - next)^2) / max(1, 5 sum(w))`` with w
         the mask (0 without a motion network), the same as the eager training step, and sets
         ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
@@ -378,8 +395,7 @@ class FusedGraphs(nn.Module):
         fr, fh, w_a, ws = self._split()
         g = self.num_graphs
         b, n = mask.shape
-        f = self._forward_parts(*self._inputs(robot, humans), mask,
-                                self._obstacle_nodes(robot, obstacles, obstacle_mask))
+        f = self._forward_parts(*self._inputs(robot, humans), mask, obstacle_nodes)
         relations, v_acts, m_acts = f["relations"], f["v_acts"], f["m_acts"]
         d = relations[0]["x"].shape[-1]
         err_v = v_acts[-1][:, 0] - target

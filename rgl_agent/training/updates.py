@@ -134,8 +134,9 @@ class Updater:
         None (read by a value network with obstacle nodes only)."""
         if self.fused is not None:  # MP-RGL, RGL-Linear, LM-SARL: the losses and their gradients by hand
             args = (robot, humans, mask, target, next_humans, self.motion_loss_weight)
-            if obstacles is not None:  # read by a value graph with obstacle nodes (FusedGraphs only)
-                args += obstacles
+            if getattr(self.fused, "f_o", None) is not None:  # a value graph with obstacle nodes
+                # gathered outside the compiled function: their count varies between minibatches
+                args += (self.fused.obstacle_nodes(robot, *(obstacles or (None, None))),)
             loss_v, loss_m = self._compiled_loss_and_grad(*args) if self._uses_compiled(robot) else \
                 self.fused.loss_and_grad(*args)
             self.optimizer.step()

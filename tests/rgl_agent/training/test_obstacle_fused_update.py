@@ -95,7 +95,7 @@ def test_hand_written_gradients_with_obstacle_nodes_equal_autograd_in_float64(pa
     # (mp-rgl-rc: autograd's motion loss is the world-frame one, equal to the robot-centric one the
     # hand-written update computes: a rigid change of frame keeps squared errors)
     want_l, want = _autograd(f, robot, humans, mask, target, nxt, edges, edge_mask)
-    got_l = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, edges, edge_mask)
+    got_l = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, f.obstacle_nodes(robot, edges, edge_mask))
     got = [q.grad for q in f.optimizer_params()]
     torch.testing.assert_close(got_l[0], want_l[0], rtol=1e-12, atol=1e-14)
     torch.testing.assert_close(got_l[1], want_l[1], rtol=1e-12, atol=1e-14)
@@ -113,7 +113,8 @@ def test_robot_centric_motion_loss_gradients_with_obstacle_nodes_equal_autograd_
     reference_value, reference_motion = copy.deepcopy(value), copy.deepcopy(motion)
     f = FusedGraphs(value, motion)
     robot, humans, mask, target, nxt, edges, edge_mask = _batch()
-    loss_v, loss_m = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, edges, edge_mask)
+    nodes = f.obstacle_nodes(robot, edges, edge_mask)
+    loss_v, loss_m = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, nodes)
     v = reference_value(robot[:, None], humans, mask, edges, edge_mask)[:, 0]
     pred, true_next = reference_motion.prediction_and_target(robot, humans, mask, nxt)
     w = mask[..., None]
@@ -154,7 +155,7 @@ def test_padded_or_far_edges_give_the_update_of_the_network_without_obstacle_nod
     f, plain = FusedGraphs(value, motion), FusedGraphs(plain_value, plain_motion)
     robot, humans, mask, target, nxt, edges, edge_mask = _batch()
     for e, em in ((edges, torch.zeros_like(edge_mask)), (edges + 50.0, edge_mask)):
-        got_l = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, e, em)
+        got_l = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, f.obstacle_nodes(robot, e, em))
         want_l = plain.loss_and_grad(robot, humans, mask, target, nxt, 0.5)
         assert torch.equal(got_l[0], want_l[0]) and torch.equal(got_l[1], want_l[1])
         fo = {id(q) for q in value.graph.f_o.parameters()}

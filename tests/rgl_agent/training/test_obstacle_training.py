@@ -1,6 +1,7 @@
 """Training with obstacle nodes (``TrainConfig.obstacle_nodes``): a tiny run in CrowdObstacles-v0 end to
-end (the replay memory keeps the obstacle edges, the updates run on autograd, the saved policy has
-obstacle nodes and acts as the trained one), the settings and their validation, the CLI option."""
+end (the replay memory keeps the obstacle edges, the updates run on the hand-written fused update, the
+saved policy has obstacle nodes and acts as the trained one), the settings and their validation, the CLI
+option. The fused update's gradients and steps against autograd: test_obstacle_fused_update.py."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def _tiny(**kw) -> TrainConfig:
 
 def test_tiny_obstacle_node_run_stores_edges_and_saves_a_policy_that_acts_the_same(tmp_path):
     trainer = Trainer(_tiny(), tmp_path / "run", progress=False)  # async collection: the worker builds f_o too
-    assert trainer.fused is None and trainer.value_net.obstacle_nodes
+    assert trainer.fused is not None and trainer.value_net.obstacle_nodes
     trainer.learn()
     m = trainer.memory
     n = len(m)
@@ -49,11 +50,11 @@ def test_tiny_obstacle_node_run_stores_edges_and_saves_a_policy_that_acts_the_sa
             break
 
 
-def test_obstacle_node_updates_run_on_autograd_and_read_the_stored_edges():
+def test_obstacle_node_updates_read_the_stored_edges_on_both_update_paths():
     env = CrowdNavEnv(**{k: v for k, v in OBSTACLE_WORLD.to_dict().items() if k != "robot_num"})
     policy = make_policy("mp-rgl-onestep", env.observation_space, env.action_space, seed=0, obstacle_nodes=True)
     plain = make_policy("mp-rgl-onestep", env.observation_space, env.action_space, seed=0)
-    assert not can_fuse(policy.value_net, policy.motion_net) and can_fuse(plain.value_net, plain.motion_net)
+    assert can_fuse(policy.value_net, policy.motion_net) and can_fuse(plain.value_net, plain.motion_net)
     memory = ReplayMemory(64, env.observation_space["humans"].shape[0], env.observation_space["obstacles"].shape[0])
     obs, _ = env.reset(seed=0)
     rows = {k: torch.as_tensor(np.stack([obs[k]] * 4)) for k in obs}
@@ -61,17 +62,19 @@ def test_obstacle_node_updates_run_on_autograd_and_read_the_stored_edges():
              "reward": torch.zeros(4), "done": torch.zeros(4), "mc_value": torch.ones(4)}
     idx = memory.push(batch)
     torch.testing.assert_close(memory.obstacles[idx], rows["obstacles"])
-    updater = Updater(policy, memory, _tiny())
-    assert updater.fused is None
     edges = memory.obstacles_of(idx)
-    with torch.no_grad():
-        v = updater.value(policy.value_net, memory.robot[idx], memory.humans[idx], memory.mask[idx], *edges)
-        v_none = updater.value(policy.value_net, memory.robot[idx], memory.humans[idx], memory.mask[idx])
-    assert not torch.equal(v, v_none)
-    f_o = policy.value_net.graph.f_o[0].weight
-    before = f_o.detach().clone()
-    updater.update(idx, memory.mc_value[idx])
-    assert not torch.equal(f_o.detach(), before)  # the obstacle embedding receives gradients
+    for fused in (True, False):  # the hand-written update and autograd on the eager networks
+        policy = make_policy("mp-rgl-onestep", env.observation_space, env.action_space, seed=0, obstacle_nodes=True)
+        updater = Updater(policy, memory, _tiny(fused_update=fused))
+        assert (updater.fused is not None) == fused
+        with torch.no_grad():
+            v = updater.value(policy.value_net, memory.robot[idx], memory.humans[idx], memory.mask[idx], *edges)
+            v_none = updater.value(policy.value_net, memory.robot[idx], memory.humans[idx], memory.mask[idx])
+        assert not torch.equal(v, v_none)
+        f_o = policy.value_net.graph.f_o[0].weight
+        before = f_o.detach().clone()
+        updater.update(idx, memory.mc_value[idx])
+        assert not torch.equal(f_o.detach(), before)  # the obstacle embedding receives gradients
     state = memory.state_dict()
     other = ReplayMemory(64, memory.slots, memory.obstacle_slots)
     other.load_state_dict(state)
