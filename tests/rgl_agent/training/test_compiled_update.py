@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from crowdnav_env import ENV_IDS, CrowdNavConfig
 from rgl_agent.training import TrainConfig, Trainer
 from rgl_agent.training.config import TrainConfigError
 
@@ -26,7 +27,20 @@ def test_compile_update_needs_the_hand_written_update():
 def test_compiled_update_steps_as_the_eager_one_and_other_batch_sizes_run_eagerly(method):
     """Five compiled updates give the eager losses and weights to float32 rounding; a minibatch
     of another size (IL's last) runs the eager function, so it compiles nothing new."""
-    cfg = _tiny(method)
+    _assert_compiled_steps_as_eager(_tiny(method))
+
+
+@pytest.mark.slow
+def test_compiled_update_with_obstacle_nodes_steps_as_the_eager_one():
+    """RGL-Linear with obstacle nodes in CrowdObstacles-v0 (the minibatch's obstacle nodes gathered
+    outside the compiled function): five compiled updates give the eager losses and weights."""
+    world = CrowdNavConfig.from_kwargs(**ENV_IDS["CrowdObstacles-v0"], time_limit=8.0)
+    _assert_compiled_steps_as_eager(_tiny("rgl-linear", env=world, obstacle_nodes=True))
+
+
+def _assert_compiled_steps_as_eager(cfg: TrainConfig) -> None:
+    """Five compiled updates of ``cfg``'s trainer give the eager hand-written update's losses and
+    weights to float32 rounding; a minibatch of another size runs eagerly."""
     a = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
     b = Trainer(cfg, None, progress=False).learn()
     idx = torch.randint(0, len(a.memory), (5, 20), generator=torch.Generator().manual_seed(0))
