@@ -16,6 +16,12 @@ same robot-centric features as RGL-Linear's value network and predicts in the ro
 frame: its motion loss compares with the true next human states expressed in that frame (as the
 eager step does), so no gradient flows through the map back to the world frame.
 
+A value network with obstacle nodes (``obstacle_nodes``) adds the states' obstacle edges to its graph
+as more nodes, after the humans, embedded by its f_o (:meth:`FusedGraphs.obstacle_nodes` gathers a
+minibatch's edges within range); f_P's graph has none, so with obstacle nodes the two graphs' relation
+matrices and GCN layers (of different node counts) run one after the other, f_r and f_h still stacked.
+Masked nodes get weight exactly 0 in the relation matrix and exactly 0 gradient.
+
 The policy's modules keep their own ``nn.Parameter`` objects. For two graphs their storage
 becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
 stacked parameters in place and the planner, ``state_dict``, ``save`` and ``load_state_dict``
