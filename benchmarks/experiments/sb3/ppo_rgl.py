@@ -42,6 +42,8 @@ MAIN = "bc+progress-80k"
 RECIPE = {"total_steps": 200_000, "bc_episodes": BC_EPISODES, "progress_reward": PROGRESS, "select_best": True,
           "lr_final": 3e-5, "checkpoint_every": 10_000}
 RECIPE_SEEDS = (0, 1, 2)
+#: training seeds of the shipped (batched) recipe: five, as the paper's methods
+SHIPPED_SEEDS = (0, 1, 2, 3, 4)
 #: the shipped recipe: RECIPE on 16 crowds stepped in one process (crowdnav_env.batched), 64 steps each per
 #: rollout (1,024 in all, as RECIPE's 2 x 512), twice the steps: the batched env trains ~4x faster
 BATCHED_RECIPE = {**RECIPE, "total_steps": 400_000, "n_envs": 16, "vec_env": "batched", "algo_kwargs": {"n_steps": 64}}
@@ -54,10 +56,10 @@ RUNS = {
     "bc-only-80k": ({"total_steps": LONG, "bc_episodes": BC_EPISODES}, "no progress shaping, main run's budget"),
     **{f"select-best-200k-seed{k}": ({**RECIPE, "seed": k}, f"200k recipe, seed {k}") for k in RECIPE_SEEDS},
     "select-best-200k-constant-lr": ({**RECIPE, "lr_final": None}, "200k recipe without the learning-rate decay"),
-    **{f"batched16-400k-seed{k}": ({**BATCHED_RECIPE, "seed": k}, f"shipped recipe, seed {k}") for k in RECIPE_SEEDS},
+    **{f"batched16-400k-seed{k}": ({**BATCHED_RECIPE, "seed": k}, f"shipped recipe, seed {k}") for k in SHIPPED_SEEDS},
 }
 SUBPROC_RECIPE_RUNS = [f"select-best-200k-seed{k}" for k in RECIPE_SEEDS]
-RECIPE_RUNS = [f"batched16-400k-seed{k}" for k in RECIPE_SEEDS]  # the shipped models
+RECIPE_RUNS = [f"batched16-400k-seed{k}" for k in SHIPPED_SEEDS]  # the shipped models
 
 
 def config_of(settings: dict) -> SB3TrainConfig:
