@@ -275,21 +275,26 @@ class FusedGraphs(nn.Module):
             xo = o_acts[-1].view(1, b, -1, d)
             relations = [self._relation_forward(torch.cat([x[:1], xo], dim=2),
                                                 torch.cat([real, obstacle_nodes[1][:, None, :]], dim=-1),
-                                                w_a[:1], [w[:1] for w in ws])]
+                                                w_a[:1], [w[:1] for w in ws], robot_row_only=True)]
             if g > 1:
                 relations.append(self._relation_forward(x[1:], real, w_a[1:], [w[1:] for w in ws]))
-        tops = [t for r in relations for t in r["hs"][-1].view(-1, b, r["m"], d)]  # per graph (B, M_g, D)
+        # per graph (B, M_g, D), or (B, 1, D) where only the robot row of the last layer was computed
+        tops = [t for r in relations for t in r["hs"][-1].view(-1, b, r["hs"][-1].shape[1], d)]
         motion = None if self.motion_head is None else self._head_forward(
             self.motion_head, tops[1][:, 1 : n + 1, :].reshape(b * n, d))
         return {"r_acts": r_acts, "h_acts": h_acts, "o_acts": o_acts, "relations": relations,
                 "v_acts": self._head_forward(self.value_head, tops[0][:, 0, :]), "m_acts": motion}
 
     @staticmethod
-    def _relation_forward(x: torch.Tensor, real: torch.Tensor, w_a: torch.Tensor, ws: list[torch.Tensor]) -> dict:
+    def _relation_forward(
+        x: torch.Tensor, real: torch.Tensor, w_a: torch.Tensor, ws: list[torch.Tensor], robot_row_only: bool = False
+    ) -> dict:
         """Relation matrix and GCN layers of G' graphs of M nodes: x (G', B, M, D) node embeddings,
         real (B, 1, M) bool which nodes are real, w_a (G', D, D), ws [W(l) (G', D, D)].
         Returns {"m": M, "x": X (G' B, M, D), "xw": X W_a, "a": A (G' B, M, M), "hs": [H(0), ..., H(L)],
-        "zs" / "ss": per layer H(l) W(l) and A H(l) W(l)}."""
+        "zs" / "ss": per layer H(l) W(l) and A H(l) W(l)}. With ``robot_row_only`` the last layer's
+        A H W and H(L) are the robot row's alone, (G' B, 1, D): for a graph whose other rows of H(L)
+        feed nothing (the value head reads the robot row only; f_P's graph needs every human row)."""
         g, b, m, d = x.shape
         x = x.reshape(g * b, m, d)
         # products with a weight matrix fold the batch into rows: one (G, B M, D) bmm each
@@ -297,21 +302,23 @@ class FusedGraphs(nn.Module):
         logits = torch.bmm(xw, x.transpose(1, 2))
         a = masked_softmax(logits.view(g, b, m, m), real).view(g * b, m, m)
         hs, zs, ss = [x], [], []
-        for w in ws:  # H(l+1) = relu(A (H(l) W(l))) + H(l)
+        for layer, w in enumerate(ws):  # H(l+1) = relu(A (H(l) W(l))) + H(l)
             z = torch.bmm(hs[-1].view(g, b * m, d), w).view(g * b, m, d)
-            s_ = torch.bmm(a, z)
+            rows = 1 if robot_row_only and layer == len(ws) - 1 else m  # the robot row is row 0
+            s_ = torch.bmm(a[:, :rows], z)
             zs.append(z)
             ss.append(s_)
-            hs.append(torch.relu(s_) + hs[-1])
+            hs.append(torch.relu(s_) + hs[-1][:, :rows])
         return {"m": m, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss}
 
     @staticmethod
     def _relation_backward(
         r: dict, g_h: torch.Tensor, w_a: torch.Tensor, ws: list[torch.Tensor]
     ) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
-        """The backward of :meth:`_relation_forward` ``r`` from g_h = dLoss/dH(L) (G' B, M, D):
-        returns (dLoss/dX (G' B, M, D), dLoss/dW_a (G', D, D), [dLoss/dW(l) (G', D, D)]).
-        Padded nodes (a = 0 in their columns) get exactly 0."""
+        """The backward of :meth:`_relation_forward` ``r`` from g_h = dLoss/dH(L) (G' B, M, D), or
+        (G' B, 1, D) where the last layer is the robot row's alone: returns (dLoss/dX (G' B, M, D),
+        dLoss/dW_a (G', D, D), [dLoss/dW(l) (G', D, D)]). Padded nodes (a = 0 in their columns) get
+        exactly 0."""
         x, xw, a, hs, zs, ss = r["x"], r["xw"], r["a"], r["hs"], r["zs"], r["ss"]
         gb, m, d = x.shape
         g = w_a.shape[0]
@@ -320,10 +327,16 @@ class FusedGraphs(nn.Module):
         g_ws = []
         for layer in range(len(ws) - 1, -1, -1):
             g_s = _relu_grad(g_h, ss[layer], 0.0)
-            g_a.baddbmm_(g_s, zs[layer].transpose(1, 2))
-            g_z = torch.bmm(a.transpose(1, 2), g_s).view(g, b * m, d)
+            rows = g_s.shape[1]  # m, or 1: the robot row's last layer (its other rows of A get no gradient)
+            g_a[:, :rows].baddbmm_(g_s, zs[layer].transpose(1, 2))
+            g_z = torch.bmm(a[:, :rows].transpose(1, 2), g_s).view(g, b * m, d)
             g_ws.append(torch.bmm(hs[layer].view(g, b * m, d).transpose(1, 2), g_z))
-            g_h = g_h + torch.bmm(g_z, ws[layer].transpose(1, 2)).view(g * b, m, d)  # residual + through W
+            g_through = torch.bmm(g_z, ws[layer].transpose(1, 2)).view(g * b, m, d)
+            if rows == m:
+                g_h = g_h + g_through  # residual + through W
+            else:  # the residual reaches the robot row only
+                g_through[:, :rows] += g_h
+                g_h = g_through
         g_ws.reverse()
         g_logits = a * (g_a - (g_a * a).sum(dim=-1, keepdim=True))  # softmax; padded columns have a = 0
         g_xw = torch.bmm(g_logits, x)
@@ -407,7 +420,8 @@ class FusedGraphs(nn.Module):
         err_v = v_acts[-1][:, 0] - target
         loss_v = (err_v * err_v).mean()
         # ---- backward: dLoss/dH(L) of every group of graphs, (G', B, M, D)
-        g_tops = [torch.zeros(r["x"].shape[0] // b, b, r["m"], d, dtype=v_acts[-1].dtype) for r in relations]
+        g_tops = [torch.zeros(r["x"].shape[0] // b, b, r["hs"][-1].shape[1], d, dtype=v_acts[-1].dtype)
+                  for r in relations]
         g_tops[0][0, :, 0] = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
         if m_acts is None:
             loss_m = torch.zeros((), dtype=loss_v.dtype)
@@ -424,9 +438,9 @@ class FusedGraphs(nn.Module):
             g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
             g_tops[-1][-1, :, 1 : n + 1] = g_hm.view(b, n, d)  # f_P's graph: the last of the last group
         if len(relations) == 1:
-            back = [self._relation_backward(relations[0], g_tops[0].view(-1, relations[0]["m"], d), w_a, ws)]
+            back = [self._relation_backward(relations[0], g_tops[0].view(-1, g_tops[0].shape[2], d), w_a, ws)]
         else:  # the value graph with obstacle nodes, then f_P's graph
-            back = [self._relation_backward(relations[0], g_tops[0].view(-1, relations[0]["m"], d),
+            back = [self._relation_backward(relations[0], g_tops[0].view(-1, g_tops[0].shape[2], d),
                                             w_a[:1], [w[:1] for w in ws]),
                     self._relation_backward(relations[1], g_tops[1].view(-1, relations[1]["m"], d),
                                             w_a[1:], [w[1:] for w in ws])]
