@@ -20,7 +20,10 @@ A value network with obstacle nodes (``obstacle_nodes``) adds the states' obstac
 as more nodes, after the humans, embedded by its f_o (:meth:`FusedGraphs.obstacle_nodes` gathers a
 minibatch's edges within range); f_P's graph has none, so with obstacle nodes the two graphs' relation
 matrices and GCN layers (of different node counts) run one after the other, f_r and f_h still stacked.
-Masked nodes get weight exactly 0 in the relation matrix and exactly 0 gradient.
+Masked nodes get weight exactly 0 in the relation matrix and exactly 0 gradient. The value graph with
+obstacle nodes computes its last GCN layer for the robot row only (the value head reads nothing else),
+forward and backward; without obstacle nodes every row is computed, as before (the trainer's golden
+files are bit for bit that path).
 
 The policy's modules keep their own ``nn.Parameter`` objects. For two graphs their storage
 becomes a view of the stacked parameter (``param.data = stacked[i]``): the optimiser steps the
