@@ -66,6 +66,12 @@ __all__ = ["OBSTACLE_SLOT_STEP", "FusedGraphs", "can_fuse"]
 #: (:meth:`FusedGraphs.obstacle_nodes`): few distinct shapes, so a compiled update compiles a few times only.
 OBSTACLE_SLOT_STEP = 8
 
+
+def _cat_graphs(parts: list[torch.Tensor]) -> torch.Tensor:
+    """The groups' per-graph tensors joined along the graph dim (one group: itself, no copy)."""
+    return parts[0] if len(parts) == 1 else torch.cat(parts)
+
+
 _relu_grad = torch.ops.aten.threshold_backward.default  # grad * (out > 0): one kernel, no bool temporaries
 
 
@@ -294,7 +300,7 @@ class FusedGraphs(nn.Module):
     ) -> dict:
         """Relation matrix and GCN layers of G' graphs of M nodes: x (G', B, M, D) node embeddings,
         real (B, 1, M) bool which nodes are real, w_a (G', D, D), ws [W(l) (G', D, D)].
-        Returns {"m": M, "x": X (G' B, M, D), "xw": X W_a, "a": A (G' B, M, M), "hs": [H(0), ..., H(L)],
+        Returns {"x": X (G' B, M, D), "xw": X W_a, "a": A (G' B, M, M), "hs": [H(0), ..., H(L)],
         "zs" / "ss": per layer H(l) W(l) and A H(l) W(l)}. With ``robot_row_only`` the last layer's
         A H W and H(L) are the robot row's alone, (G' B, 1, D): for a graph whose other rows of H(L)
         feed nothing (the value head reads the robot row only; f_P's graph needs every human row)."""
@@ -312,7 +318,7 @@ class FusedGraphs(nn.Module):
             zs.append(z)
             ss.append(s_)
             hs.append(torch.relu(s_) + hs[-1][:, :rows])
-        return {"m": m, "x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss}
+        return {"x": x, "xw": xw, "a": a, "hs": hs, "zs": zs, "ss": ss}
 
     @staticmethod
     def _relation_backward(
@@ -351,9 +357,13 @@ class FusedGraphs(nn.Module):
         )
         return g_x, g_wa, g_ws
 
+    def _f_o_own_params(self) -> list[nn.Parameter]:
+        """f_o's own parameters [w1, b1, w2, b2]."""
+        return [q for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)]
+
     def _f_o_params(self) -> list[torch.Tensor]:
         """f_o's [w1, b1, w2, b2] viewed with a leading graph dim of 1 (the value graph's alone)."""
-        return [q[None] for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)]
+        return [q[None] for q in self._f_o_own_params()]
 
     def obstacle_nodes(
         self, robot: torch.Tensor, obstacles: torch.Tensor | None, obstacle_mask: torch.Tensor | None
@@ -440,17 +450,16 @@ class FusedGraphs(nn.Module):
             loss_m = (err_mw * err_m).sum() / den
             g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
             g_tops[-1][-1, :, 1 : n + 1] = g_hm.view(b, n, d)  # f_P's graph: the last of the last group
-        if len(relations) == 1:
-            back = [self._relation_backward(relations[0], g_tops[0].view(-1, g_tops[0].shape[2], d), w_a, ws)]
-        else:  # the value graph with obstacle nodes, then f_P's graph
-            back = [self._relation_backward(relations[0], g_tops[0].view(-1, g_tops[0].shape[2], d),
-                                            w_a[:1], [w[:1] for w in ws]),
-                    self._relation_backward(relations[1], g_tops[1].view(-1, relations[1]["m"], d),
-                                            w_a[1:], [w[1:] for w in ws])]
+        back, first = [], 0
+        for r, g_top in zip(relations, g_tops):  # each group's graphs: a contiguous slice of the stack
+            graphs = slice(first, first + g_top.shape[0])
+            first = graphs.stop
+            back.append(self._relation_backward(r, g_top.view(-1, g_top.shape[2], d), w_a[graphs],
+                                                [w[graphs] for w in ws]))
         g_xs = [gx.view(-1, b, gx.shape[1], d) for gx, _, _ in back]
-        g_x = g_xs[0] if len(back) == 1 else torch.cat([g_xs[0][:, :, : n + 1], g_xs[1]])
-        g_wa = back[0][1] if len(back) == 1 else torch.cat([back[0][1], back[1][1]])
-        g_ws = back[0][2] if len(back) == 1 else [torch.cat(p) for p in zip(back[0][2], back[1][2])]
+        g_x = _cat_graphs([gx[:, :, : n + 1] for gx in g_xs])  # the robot and human nodes of every graph
+        g_wa = _cat_graphs([group_wa for _, group_wa, _ in back])
+        g_ws = [_cat_graphs(list(layer)) for layer in zip(*(group_ws for _, _, group_ws in back))]
         grads = self._mlp_backward(f["r_acts"], fr, g_x[:, :, 0, :]) + self._mlp_backward(
             f["h_acts"], fh, g_x[:, :, 1 : n + 1, :].reshape(g, b * n, d)
         )
@@ -458,7 +467,7 @@ class FusedGraphs(nn.Module):
         if f["o_acts"] is not None:
             g_o = g_xs[0][:, :, n + 1 :, :].reshape(1, -1, d)
             f_o_grads = self._mlp_backward(f["o_acts"], self._f_o_params(), g_o)
-            for param, grad in zip((q for lin in _linears(self.f_o) for q in (lin.weight, lin.bias)), f_o_grads):
+            for param, grad in zip(self._f_o_own_params(), f_o_grads):
                 param.grad = grad.view(param.shape)
         return loss_v, loss_m
 
