@@ -374,15 +374,7 @@ def main(argv: list[str] | None = None) -> int:
         proj["current_async_collection"] = {"il_s": proj["current"]["il_s"], "rl_s": rl,
                                             "total_min": (proj["current"]["il_s"] + rl) / 60}
         res["paper_schedule_projection_mp_rgl_multistep"] = proj
-    res["command"] = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    res["commit"] = git_rev(__file__)
-    res["machine"] = {"cpus": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
-                      "torch": torch.__version__,
-                      "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
-                      "note": "shared machine: other users' processes were running; "
-                              "compare ratios, not absolute numbers"}
-    res["wall_s"] = time.perf_counter() - t0
-    atomic_write(Path(a.out) / "training_speed.json", json.dumps(res, indent=2) + "\n")
+    _write_result(res, Path(a.out) / "training_speed.json", argv, load0, t0)
     if "paper_schedule_projection_mp_rgl_multistep" in res:
         print(json.dumps(res["paper_schedule_projection_mp_rgl_multistep"], indent=2))
     return 0
@@ -393,15 +385,22 @@ def _main_obstacle_nodes(a: argparse.Namespace, argv: list[str] | None) -> int:
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     res = bench_obstacle_nodes(methods, a.updates, a.repeats, a.compiled)
+    _write_result(res, Path(a.out) / "training_speed_obstacle_nodes.json", argv, load0, t0)
+    return 0
+
+
+def _write_result(res: dict, path: Path, argv: list[str] | None, load0: tuple[float, float, float], t0: float) -> None:
+    """Add the command, commit, machine and wall time (since perf_counter ``t0``) to ``res`` and write
+    it to ``path`` atomically."""
     res["command"] = "python benchmarks/bench_training.py " + " ".join(sys.argv[1:] if argv is None else argv)
     res["commit"] = git_rev(__file__)
     res["machine"] = {"cpus": os.cpu_count(), "cpu_model": cpu_model(), "platform": platform.platform(),
-                      "torch": torch.__version__, "torch_threads": 1, "loadavg_before": load0,
-                      "loadavg_after": os.getloadavg(),
-                      "note": "shared machine: other processes were running; compare ratios, not absolute numbers"}
+                      "torch": torch.__version__,
+                      "torch_threads": 1, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
+                      "note": "shared machine: other users' processes were running; "
+                              "compare ratios, not absolute numbers"}
     res["wall_s"] = time.perf_counter() - t0
-    atomic_write(Path(a.out) / "training_speed_obstacle_nodes.json", json.dumps(res, indent=2) + "\n")
-    return 0
+    atomic_write(path, json.dumps(res, indent=2) + "\n")
 
 
 if __name__ == "__main__":
