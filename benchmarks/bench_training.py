@@ -316,7 +316,7 @@ def bench_demos(n: int = 40) -> float:
     envs = make_envs(cfg.env, 4, action_type="continuous")
     orca = ORCAPolicy(envs[0].observation_space, envs[0].action_space, config=cfg.env, safety_margin=0.15)
     t = time.perf_counter()
-    run_episodes(envs, list(range(60_000, 60_000 + n)), orca_chooser(orca, 1.0))
+    run_episodes(envs, list(range(60_000, 60_000 + n)), orca_chooser(orca))
     return n / (time.perf_counter() - t)
 
 

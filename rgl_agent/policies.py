@@ -370,7 +370,9 @@ class ORCAPolicy(CrowdNavPolicy):
         sim.do_step()
         return np.array(sim.get_agent_velocity(0).to_tuple(), dtype=np.float64)
 
-    def _velocity_to_action(self, vel: np.ndarray, theta: float) -> np.ndarray | int:
+    def velocity_to_action(self, vel: np.ndarray, theta: float) -> np.ndarray | int:
+        """An ORCA velocity (2,) m/s of a robot heading ``theta`` (rad) as an action of this policy's
+        action space: the nearest of the 81 discrete actions, or the normalised continuous command."""
         if self.discrete:
             if self.config.kinematics == "holonomic":
                 table_vel = self.action_table
@@ -393,7 +395,7 @@ class ORCAPolicy(CrowdNavPolicy):
             obstacle_args = list(zip(edges, edge_mask))
         else:
             obstacle_args = [(None, None)] * len(robot)
-        out = [self._velocity_to_action(self.orca_velocity(r, h, m, *o), float(r[8]))
+        out = [self.velocity_to_action(self.orca_velocity(r, h, m, *o), float(r[8]))
                for r, h, m, o in zip(robot, humans, mask, obstacle_args)]
         return torch.as_tensor(np.array(out), dtype=torch.long if self.discrete else torch.float32)
 

@@ -163,8 +163,13 @@ def greedy_chooser(policy) -> Chooser:
     return choose
 
 
-def orca_chooser(policy, v_pref: float) -> Chooser:
-    """ORCA as a continuous controller: its velocity / v_pref as the normalised command."""
+def orca_chooser(policy) -> Chooser:
+    """ORCA as a continuous controller: each ORCA velocity as the env's normalised command
+    (:meth:`ORCAPolicy.velocity_to_action` for a Box action space: velocity / v_pref for a holonomic
+    robot; speed and heading change for a unicycle one), clipped to [-1, 1]."""
+    if policy.discrete:
+        raise ValueError("orca_chooser needs an ORCAPolicy built on a continuous (Box) action space, "
+                         "got one on a Discrete space")
 
     def choose(slots, batch):
         acts = []
@@ -174,7 +179,7 @@ def orca_chooser(policy, v_pref: float) -> Chooser:
         edge_mask = batch["obstacle_mask"] if "obstacles" in batch else [None] * n
         for r, h, m, e, em in zip(batch["robot"].astype(np.float64), batch["humans"].astype(np.float64), batch["mask"],
                                   edges, edge_mask):
-            v = policy.orca_velocity(r, h, m, e, em) / v_pref
+            v = policy.velocity_to_action(policy.orca_velocity(r, h, m, e, em), float(r[8]))
             acts.append(np.clip(v, -1.0, 1.0).astype(np.float32))
         return acts
 

@@ -56,7 +56,7 @@ class Imitation:
         orca = ORCAPolicy(envs[0].observation_space, envs[0].action_space, config=cfg.env,
                           safety_margin=cfg.il_safety_margin)
         seeds = [episode_seed(cfg.seed, PHASE_IL, i) for i in range(cfg.il_episodes)]
-        choose = orca_chooser(orca, cfg.env.robot_v_pref)
+        choose = orca_chooser(orca)
         progress = self.bar(cfg.il_episodes, "IL demos")
         kept = 0
         for start in range(0, len(seeds), len(envs)):
