@@ -191,7 +191,8 @@ class Corridor(ScenarioGenerator):
             return start, goal
 
         draw = UniformCandidates(from_uniforms, 5)
-        return _obstacle_rules(SpawnRules(draw, False, (0.0, -end), (0.0, end), "human_num"), polygons, segments)
+        size = f"Corridor(length={self.length}, width={self.width})"
+        return _obstacle_rules(SpawnRules(draw, False, (0.0, -end), (0.0, end), size), polygons, segments)
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,9 @@ class SpawnRules:
     starts against starts and goals against goals (square crossing's). robot_start, robot_goal:
     robot 0's fixed start and goal (m). edges (M, 4) and polygons (CCW vertex arrays): static
     obstacles that every start and goal keeps ``radius + discomfort_dist`` away from.
-    size_setting: the config setting to name in a placement error. mirrored: every drawn goal is
+    size_setting: what a placement error tells the user to enlarge: a config setting's name
+    (``"circle_radius"``, named with its value) or the generator's own size (e.g.
+    ``"Corridor(length=12.0, width=3.0)"``). mirrored: every drawn goal is
     its start reflected through the origin (goal = -start, exactly) and so are robot 0's, so the
     placed starts and goals form a set symmetric about the origin; with ``pairwise_all`` a
     candidate's goal is then exactly as far from that set as its start (|-s - p| = |s - (-p)|, the
@@ -140,11 +142,14 @@ def _place(
     k = config.robot_num
     what = f"robot {index}" if index < k else f"human {index - k}"
     size = rules.size_setting
+    if hasattr(config, size):  # a config setting: name its value
+        counts, enlarge = f"{size}={getattr(config, size)}", f"raise {size}"
+    else:  # the scenario generator's own size (e.g. a corridor's length and width)
+        counts, enlarge = size, f"enlarge {size}"
     raise _PlacementError(
         f"could not place {what} in the {config.scenario} scenario after {config.spawn_max_attempts} "
-        f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, "
-        f"{size}={getattr(config, size)}): lower human_num or robot_num, raise {size}, "
-        f"or raise spawn_max_attempts",
+        f"attempts (human_num={config.human_num}, robot_num={config.robot_num}, {counts}): "
+        f"lower human_num or robot_num, {enlarge}, or raise spawn_max_attempts",
         index,
     )
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 
+import gymnasium as gym
 import pytest
 from fuzz_support import FUZZ
 from hypothesis import event, given
@@ -169,3 +170,10 @@ def test_crowds_too_large_to_place_in_bounded_time_are_refused():
     t0 = time.process_time()
     CrowdNavEnv(human_num=2000, circle_radius=1e3).reset(seed=0)
     assert time.process_time() - t0 < 20.0
+
+
+def test_a_corridor_too_dense_to_place_names_the_corridor_size_not_a_setting():
+    with pytest.raises(ConfigError, match=r"could not place human \d+ in the corridor scenario .*"
+                                          r"enlarge Corridor\(length=12\.0, width=3\.0\)") as err:
+        gym.make("CrowdCorridor-v0", human_num=20)
+    assert "raise human_num" not in str(err.value)
