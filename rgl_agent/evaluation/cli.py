@@ -39,14 +39,15 @@ from crowdnav_env.config import CrowdNavConfig
 
 from ..cli_common import ArgumentParser, CLIError, existing_file, int_at_least, run, writable_dir
 from ..pretrained import VARIANTS
-from .evaluate import BACKENDS, CASES, case_seeds, check_specs, evaluate_specs
+from .chunk_store import ChunkStore
+from .evaluate import BACKENDS, CASES, EvalJob, Evaluation, case_seeds, check_jobs, plan_chunks, run_plan
 from .provenance import git_rev, machine_line
 from .resolve import PolicySpec
-from .suite import SUITES, run_suite, write_suite
+from .suite import SUITES, suite_jobs, suite_result, write_suite
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
 __all__ = ["main", "build_parser", "default_specs", "default_rows", "pretrained_seeds", "shipped_methods", "LEARNED",
-           "ALL_METHODS", "DEFAULT_OUT"]
+           "ALL_METHODS", "DEFAULT_OUT", "CHUNK_DIR"]
 
 LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc", "ppo-rgl")
 ALL_METHODS = ("orca",) + LEARNED
@@ -65,6 +66,8 @@ def shipped_methods(variant: str = "specialist") -> list[str]:
 
 ORCA_ENV = {"action_type": "continuous"}  # ORCA is a velocity controller
 DEFAULT_OUT = Path("crowdnav-results") / "table1"
+#: The folder under ``--out`` that keeps every finished chunk (``rgl_agent.evaluation.chunk_store``).
+CHUNK_DIR = "chunks"
 
 
 def pretrained_seeds(method: str, variant: str = "specialist") -> list[int]:
@@ -195,6 +198,11 @@ def build_parser() -> ArgumentParser:
                     help="with --backend ray: the cluster to join (default: a local one)")
     ap.add_argument("--out", type=Path, default=None,
                     help=f"output folder (default ./{DEFAULT_OUT}, or ./crowdnav-results/<suite> with --suite)")
+    ap.add_argument("--resume", action="store_true",
+                    help=f"reuse the finished chunks under OUT/{CHUNK_DIR} whose key (policy and its checkpoint's "
+                         "sha256, env settings, seeds, cases, package version) matches, and run only the rest; "
+                         "without it every chunk runs again (a note says when earlier chunks are there) and "
+                         "replaces its file")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 
@@ -219,20 +227,9 @@ def _body(argv: Sequence[str] | None) -> int:
     out = writable_dir(args.out)
     specs = default_specs(default_rows(args.methods, args.variants, suite=False), _parse_checkpoints(args.checkpoint),
                           args.train_seeds, args.orca_margins)
-    check_specs(specs, env_kwargs)
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(specs) * len(seeds), unit="ep", desc="crowdnav-bench")
     t0 = time.perf_counter()
-    try:
-        evaluations = evaluate_specs(specs, env_kwargs, seeds, workers=args.workers, backend=args.backend,
-                                     progress=bar.update if bar else None, ray_address=args.ray_address,
-                                     cases=args.cases)
-    finally:
-        if bar:
-            bar.close()
+    evaluations, chunk_counts = _evaluate_resumably([EvalJob(spec, env_kwargs, tuple(seeds)) for spec in specs],
+                                                    args, out, "crowdnav-bench")
     records = [r for e in evaluations for r in e.records]
     summary = aggregate(records, config)
     meta = {
@@ -247,6 +244,7 @@ def _body(argv: Sequence[str] | None) -> int:
         "episodes": len(seeds),
         "workers": args.workers or os.cpu_count(),
         "backend": args.backend,
+        "chunks": chunk_counts,
         "wall_s": time.perf_counter() - t0,
         "machine": machine_line(),
         "git": git_rev(Path(__file__)),
@@ -264,6 +262,36 @@ def _body(argv: Sequence[str] | None) -> int:
     atomic_write(out / "table.md", table)  # last: its presence means the run completed
     print(table)
     return 0
+
+
+def _evaluate_resumably(jobs: list[EvalJob], args, out: Path, desc: str) -> tuple[list[Evaluation], dict[str, int]]:
+    """The jobs' evaluations through one pool, every finished chunk kept under ``out/chunks`` and,
+    with ``--resume``, the matching ones reused; one progress bar over every episode (the reused
+    ones counted from the start). Returns the evaluations and ``{"total", "reused"}`` chunk counts."""
+    check_jobs(jobs)  # a bad method or a missing checkpoint fails before any work
+    store = ChunkStore(out / CHUNK_DIR, resume=args.resume)
+    earlier = store.files()
+    if earlier and not args.resume:
+        print(f"crowdnav-bench: {store.folder} holds {len(earlier)} chunk file(s) of an earlier run; running every "
+              "chunk again (--resume reuses the matching ones)", file=sys.stderr)
+    plan = plan_chunks(jobs, args.cases, store)
+    for name, why in store.rejected:
+        print(f"crowdnav-bench: chunk file {name} is not trusted ({why}): running that chunk again", file=sys.stderr)
+    if args.resume:
+        print(f"crowdnav-bench: resuming: {len(plan.stored)} of {len(plan.tasks)} chunks ({plan.reused_episodes} of "
+              f"{plan.episodes} episodes) reused from {store.folder}", file=sys.stderr)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=plan.episodes, initial=plan.reused_episodes, unit="ep", desc=desc)
+    try:
+        evaluations = run_plan(plan, workers=args.workers, backend=args.backend,
+                               progress=bar.update if bar else None, ray_address=args.ray_address)
+    finally:
+        if bar:
+            bar.close()
+    return evaluations, {"total": len(plan.tasks), "reused": len(plan.stored)}
 
 
 def _suite_body(args, argv: Sequence[str] | None) -> int:
@@ -284,25 +312,14 @@ def _suite_body(args, argv: Sequence[str] | None) -> int:
     out = writable_dir(args.out if args.out is not None else Path("crowdnav-results") / args.suite)
     specs = default_specs(default_rows(args.methods, args.variants, suite=True), _parse_checkpoints(args.checkpoint),
                           args.train_seeds, args.orca_margins)
-    for world in worlds:
-        check_specs(specs, world.env_kwargs())
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(specs) * len(seeds) * len(worlds), unit="ep", desc=f"crowdnav-bench {args.suite}")
     t0 = time.perf_counter()
-    try:
-        result = run_suite(specs, worlds, seeds, workers=args.workers, backend=args.backend,
-                           progress=bar.update if bar else None)
-    finally:
-        if bar:
-            bar.close()
+    evaluations, chunk_counts = _evaluate_resumably(suite_jobs(specs, worlds, seeds), args, out,
+                                                    f"crowdnav-bench {args.suite}")
+    result = suite_result(worlds, evaluations)
     meta = {"command": "crowdnav-bench " + " ".join(sys.argv[1:] if argv is None else argv), "suite": args.suite,
             "split": args.split, "episodes": len(seeds), "workers": args.workers or os.cpu_count(),
-            "backend": args.backend, "wall_s": time.perf_counter() - t0, "machine": machine_line(),
-            "git": git_rev(Path(__file__)),
-            "date": time.strftime("%Y-%m-%d")}
+            "backend": args.backend, "chunks": chunk_counts, "wall_s": time.perf_counter() - t0,
+            "machine": machine_line(), "git": git_rev(Path(__file__)), "date": time.strftime("%Y-%m-%d")}
     print(write_suite(out, result, worlds, meta))
     return 0
 

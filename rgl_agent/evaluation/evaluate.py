@@ -27,10 +27,11 @@ from crowdnav_env.legacy import LEGACY_SPLITS, legacy_case
 from crowdnav_env.metrics import summarize
 
 from ..rollout import greedy_chooser, run_episodes
+from .chunk_store import ChunkStore, chunk_key
 from .resolve import PolicySpec
 
-__all__ = ["Evaluation", "evaluate", "evaluate_specs", "check_specs", "env_settings_for", "case_seeds", "CHUNK",
-           "BACKENDS", "CASES"]
+__all__ = ["Evaluation", "EvalJob", "ChunkPlan", "evaluate", "evaluate_specs", "evaluate_jobs", "plan_chunks",
+           "run_plan", "check_specs", "check_jobs", "env_settings_for", "case_seeds", "CHUNK", "BACKENDS", "CASES"]
 
 CHUNK = 25  # episodes stepped in lock step by one batched policy call
 BACKENDS = ("local", "ray")
@@ -121,27 +122,31 @@ def chunks(seeds: Sequence[int], size: int = CHUNK) -> list[list[int]]:
     return [seeds[i: i + size] for i in range(0, len(seeds), size)]
 
 
-def _run_tasks(tasks: list[tuple[PolicySpec, dict[str, Any], list[int], str]], workers: int, backend: str,
-               progress: Callable[[int], None] | None, ray_address: str | None) -> list[list[dict[str, Any]]]:
-    results: list[list[dict[str, Any]] | None] = [None] * len(tasks)
+#: One unit of work: (spec, env settings, seeds, cases), the arguments of :func:`run_chunk`.
+Task = tuple[PolicySpec, dict[str, Any], list[int], str]
+
+
+def _run_tasks(tasks: list[Task], workers: int, backend: str, on_result: Callable[[int, list[dict[str, Any]]], None],
+               ray_address: str | None) -> None:
+    """``run_chunk(*task)`` for every task in one pool (or one Ray run); ``on_result(k, records)``
+    as task k finishes, in finishing order. An exception (of a task or of ``on_result``) cancels
+    the tasks not started yet, so a stopped run does not keep working for nothing."""
     if backend == "ray":
         from ..sweep.ray_backend import run_chunks_on_ray
 
-        return run_chunks_on_ray(run_chunk, tasks, progress=progress, address=ray_address)
+        run_chunks_on_ray(run_chunk, tasks, on_result=on_result, address=ray_address)
+        return
     if workers == 1:
         for k, task in enumerate(tasks):
-            results[k] = run_chunk(*task)
-            if progress:
-                progress(len(task[2]))
-        return results  # type: ignore[return-value]
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver")) as pool:
+            on_result(k, run_chunk(*task))
+        return
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("forkserver"))
+    try:
         futures = {pool.submit(run_chunk, *task): k for k, task in enumerate(tasks)}
         for fut in cf.as_completed(futures):
-            k = futures[fut]
-            results[k] = fut.result()
-            if progress:
-                progress(len(tasks[k][2]))
-    return results  # type: ignore[return-value]
+            on_result(futures[fut], fut.result())
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def check_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig) -> None:
@@ -152,38 +157,156 @@ def check_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavCo
         spec.build(CrowdNavEnv(**{**env_kwargs, **spec.env_overrides}))
 
 
-def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig, seeds: Sequence[int],
-                   workers: int | None = None, progress: Callable[[int], None] | None = None,
-                   backend: str = "local", ray_address: str | None = None, cases: str = "seeds") -> list[Evaluation]:
-    """One :class:`Evaluation` per spec, each over every seed. ``env``: env settings (the specs'
-    ``env_overrides`` go on top); ``workers``: processes (default: all cores; 1 runs in this
-    process); ``backend``: ``"local"`` or ``"ray"`` (chunks as Ray tasks; ``ray_address`` joins a
-    cluster); ``progress(n)`` is called as n more episodes finish; ``cases``: see :data:`CASES`.
-    Every spec is built once here first, so a bad method or a missing checkpoint fails before any
-    work."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+@dataclass(frozen=True)
+class EvalJob:
+    """One policy in one env over seeds. env_kwargs: env settings (the spec's ``env_overrides``
+    go on top); seeds: episode seeds, in the order of the records."""
+
+    spec: PolicySpec
+    env_kwargs: Mapping[str, Any]
+    seeds: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        if not self.seeds:
+            raise ValueError("evaluate needs at least one seed")
+        object.__setattr__(self, "env_kwargs", env_settings_for(self.env_kwargs))
+
+
+@dataclass
+class ChunkPlan:
+    """Every chunk of every job, and which of them a chunk store already holds.
+
+    tasks: the chunks, job by job, each job's in seed order; job_of: the job of each task;
+    keys: each task's :func:`~rgl_agent.evaluation.chunk_store.chunk_key` (None without a store);
+    stored: task index -> records reused from the store."""
+
+    jobs: list[EvalJob]
+    tasks: list[Task]
+    job_of: list[int]
+    keys: list[dict[str, Any] | None]
+    stored: dict[int, list[dict[str, Any]]]
+    store: ChunkStore | None = None
+
+    @property
+    def episodes(self) -> int:
+        return sum(len(t[2]) for t in self.tasks)
+
+    @property
+    def reused_episodes(self) -> int:
+        return sum(len(self.tasks[k][2]) for k in self.stored)
+
+    @property
+    def missing(self) -> list[int]:
+        """Indices of the tasks to run."""
+        return [k for k in range(len(self.tasks)) if k not in self.stored]
+
+
+def plan_chunks(jobs: Sequence[EvalJob], cases: str = "seeds", store: ChunkStore | None = None) -> ChunkPlan:
+    """Split every job into chunks of ``CHUNK`` seeds; with a resuming ``store``, take the records
+    of every chunk it holds (see :mod:`rgl_agent.evaluation.chunk_store`)."""
     if cases not in CASES:
         raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
+    jobs = list(jobs)
+    tasks: list[Task] = []
+    job_of: list[int] = []
+    for j, job in enumerate(jobs):
+        for chunk in chunks(job.seeds):
+            tasks.append((job.spec, dict(job.env_kwargs), chunk, cases))
+            job_of.append(j)
+    keys = [None if store is None else chunk_key(spec, env_kwargs, seeds, cases)
+            for spec, env_kwargs, seeds, cases in tasks]
+    stored = {}
+    if store is not None:
+        for k, key in enumerate(keys):
+            records = store.load(key)
+            if records is not None:
+                stored[k] = records
+    return ChunkPlan(jobs, tasks, job_of, keys, stored, store)
+
+
+def run_plan(plan: ChunkPlan, workers: int | None = None, backend: str = "local",
+             progress: Callable[[int], None] | None = None, ray_address: str | None = None) -> list[Evaluation]:
+    """Run the plan's missing chunks, all in one pool of ``workers`` processes (default: all
+    cores) or one Ray run, writing each to the plan's store as it finishes; one
+    :class:`Evaluation` per job, in job order. ``progress(n)``: n more episodes ran (the reused
+    ones are :attr:`ChunkPlan.reused_episodes`)."""
+    workers = _check_run_settings(workers, backend)
+    results: dict[int, list[dict[str, Any]]] = dict(plan.stored)
+    missing = plan.missing
+
+    def finished(i: int, records: list[dict[str, Any]]) -> None:
+        k = missing[i]
+        results[k] = records
+        if plan.store is not None:
+            plan.store.save(plan.keys[k], records)  # type: ignore[arg-type]
+        if progress:
+            progress(len(records))
+
+    _run_tasks([plan.tasks[k] for k in missing], workers, backend, finished, ray_address)
+    per_job: list[list[dict[str, Any]]] = [[] for _ in plan.jobs]
+    for k, j in enumerate(plan.job_of):  # tasks are job by job in seed order: records keep that order
+        per_job[j].extend(results[k])
+    out = []
+    for job, records in zip(plan.jobs, per_job):
+        config = CrowdNavConfig.from_kwargs(**{**job.env_kwargs, **job.spec.env_overrides})
+        out.append(Evaluation(records, summarize(records, config)))
+    return out
+
+
+def _check_run_settings(workers: int | None, backend: str) -> int:
+    """The worker count (default: every core), after checking it and ``backend``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if workers is None:
         workers = os.cpu_count() or 1
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    seeds = [int(s) for s in seeds]
+    return workers
+
+
+def check_jobs(jobs: Sequence[EvalJob]) -> None:
+    """:func:`check_specs` for every job's spec in its env (each distinct pair once)."""
+    seen = set()
+    for job in jobs:
+        # a spec holds mappings (unhashable): the same spec object in the same settings is one pair
+        pair = (id(job.spec), repr(sorted(job.env_kwargs.items())))
+        if pair not in seen:
+            seen.add(pair)
+            check_specs([job.spec], job.env_kwargs)
+
+
+def evaluate_jobs(jobs: Sequence[EvalJob], workers: int | None = None, progress: Callable[[int], None] | None = None,
+                  backend: str = "local", ray_address: str | None = None, cases: str = "seeds",
+                  store: ChunkStore | None = None) -> list[Evaluation]:
+    """One :class:`Evaluation` per job, every chunk of every job in one pool of ``workers``
+    processes (default: all cores; 1 runs in this process) or one Ray run (``backend="ray"``,
+    ``ray_address`` joins a cluster), so workers stay busy across jobs. ``store``: a
+    :class:`~rgl_agent.evaluation.chunk_store.ChunkStore` that receives every finished chunk and,
+    when resuming, supplies the chunks it holds. ``progress(n)``: n more episodes ran. Every spec
+    is built once per env first, so a bad method or a missing checkpoint fails before any work."""
+    workers = _check_run_settings(workers, backend)
+    jobs = list(jobs)
+    check_jobs(jobs)
+    return run_plan(plan_chunks(jobs, cases, store), workers, backend, progress, ray_address)
+
+
+def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNavConfig, seeds: Sequence[int],
+                   workers: int | None = None, progress: Callable[[int], None] | None = None,
+                   backend: str = "local", ray_address: str | None = None, cases: str = "seeds",
+                   store: ChunkStore | None = None) -> list[Evaluation]:
+    """One :class:`Evaluation` per spec, each over every seed in the env ``env`` (settings; the
+    specs' ``env_overrides`` go on top): :func:`evaluate_jobs` of one job per spec. ``cases``:
+    see :data:`CASES`."""
+    if cases not in CASES:
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
+    _check_run_settings(workers, backend)
+    seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("evaluate needs at least one seed")
     env_kwargs = env_settings_for(env)
-    specs = list(specs)
-    check_specs(specs, env_kwargs)
-    seed_chunks = chunks(seeds)
-    tasks = [(spec, env_kwargs, chunk, cases) for spec in specs for chunk in seed_chunks]
-    results = _run_tasks(tasks, workers, backend, progress, ray_address)
-    out = []
-    for i, spec in enumerate(specs):
-        records = [r for chunk in results[i * len(seed_chunks): (i + 1) * len(seed_chunks)] for r in chunk]
-        config = CrowdNavConfig.from_kwargs(**{**env_kwargs, **spec.env_overrides})
-        out.append(Evaluation(records, summarize(records, config)))
-    return out
+    jobs = [EvalJob(spec, env_kwargs, seeds) for spec in specs]
+    return evaluate_jobs(jobs, workers, progress, backend, ray_address, cases, store)
 
 
 def evaluate(policy, seeds: Sequence[int], env: Mapping[str, Any] | CrowdNavConfig | None = None, *,

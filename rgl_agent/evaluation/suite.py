@@ -7,6 +7,11 @@ evaluates every policy spec in every world with the one evaluation function and 
 (row, world), the mean and std over training seeds of the table's metrics; :func:`write_suite`
 writes them as ``suite.md`` (method x world, one table per metric), ``suite.json``, ``episodes.json``
 and ``suite.png`` (heat maps). The paper's numbers appear only in the paper's own world.
+
+Every (world, spec, seed chunk) of the suite goes through one pool of workers (or one Ray run), so
+the workers stay busy across worlds instead of waiting for each world's slowest chunk, and a chunk
+store (:mod:`rgl_agent.evaluation.chunk_store`) keeps every finished chunk so that a killed suite
+resumes with the chunks still missing.
 """
 
 from __future__ import annotations
@@ -23,12 +28,14 @@ import numpy as np
 from crowdnav_env import ENV_IDS, CrowdNavConfig
 from crowdnav_env.atomic import atomic_write
 
-from .evaluate import evaluate_specs
+from .chunk_store import ChunkStore
+from .evaluate import EvalJob, Evaluation, evaluate_jobs
 from .paper import TABLE1
 from .resolve import PolicySpec
 from .table import aggregate, row_label
 
-__all__ = ["World", "GENERALISATION", "SUITES", "SUITE_METRICS", "run_suite", "write_suite", "suite_markdown"]
+__all__ = ["World", "GENERALISATION", "SUITES", "SUITE_METRICS", "run_suite", "suite_jobs", "suite_result",
+           "write_suite", "suite_markdown"]
 
 
 @dataclass(frozen=True)
@@ -67,20 +74,38 @@ SUITE_METRICS = (("success", 2, "viridis"), ("collision", 2, "viridis_r"), ("ext
                  ("avg_return", 3, "viridis"))
 
 
-def run_suite(specs: Sequence[PolicySpec], worlds: Sequence[World], seeds: Sequence[int], workers: int | None = None,
-              backend: str = "local", progress: Callable[[int], None] | None = None) -> dict[str, Any]:
-    """Every spec in every world on ``seeds``. Returns ``{"worlds": [...], "rows": {row: {world:
-    {"mean", "std", "train_seeds", "per_seed"}}}, "records": [...]}`` (records carry their world)."""
+def suite_jobs(specs: Sequence[PolicySpec], worlds: Sequence[World], seeds: Sequence[int]) -> list[EvalJob]:
+    """Every spec in every world on ``seeds``: world by world, the specs in order within each."""
+    return [EvalJob(spec, world.env_kwargs(), tuple(seeds)) for world in worlds for spec in specs]
+
+
+def suite_result(worlds: Sequence[World], evaluations: Sequence[Evaluation]) -> dict[str, Any]:
+    """The suite's result from the evaluations of :func:`suite_jobs` (in its order): ``{"worlds":
+    [...], "rows": {row: {world: {"mean", "std", "train_seeds", "per_seed"}}}, "records": [...]}``
+    (records carry their world)."""
+    if not worlds or len(evaluations) % len(worlds):
+        raise ValueError(f"{len(evaluations)} evaluations do not split over {len(worlds)} worlds")
+    per_world = len(evaluations) // len(worlds)
     rows: dict[str, dict[str, Any]] = {}
     records: list[dict[str, Any]] = []
-    for world in worlds:
-        env_kwargs = world.env_kwargs()
-        evaluations = evaluate_specs(specs, env_kwargs, seeds, workers=workers, backend=backend, progress=progress)
-        world_records = [{**r, "world": world.name} for e in evaluations for r in e.records]
+    for w, world in enumerate(worlds):
+        world_records = [{**r, "world": world.name} for e in evaluations[w * per_world: (w + 1) * per_world]
+                         for r in e.records]
         records.extend(world_records)
-        for row, summary in aggregate(world_records, CrowdNavConfig.from_kwargs(**env_kwargs)).items():
+        for row, summary in aggregate(world_records, CrowdNavConfig.from_kwargs(**world.env_kwargs())).items():
             rows.setdefault(row, {})[world.name] = summary
     return {"worlds": [w.name for w in worlds], "rows": rows, "records": records}
+
+
+def run_suite(specs: Sequence[PolicySpec], worlds: Sequence[World], seeds: Sequence[int], workers: int | None = None,
+              backend: str = "local", progress: Callable[[int], None] | None = None, ray_address: str | None = None,
+              store: ChunkStore | None = None) -> dict[str, Any]:
+    """Every spec in every world on ``seeds``, every chunk of the suite in one pool (or one Ray
+    run, see :func:`~rgl_agent.evaluation.evaluate.evaluate_jobs`; ``store`` keeps finished
+    chunks and, when resuming, supplies them). Returns :func:`suite_result`."""
+    evaluations = evaluate_jobs(suite_jobs(specs, worlds, seeds), workers=workers, progress=progress,
+                                backend=backend, ray_address=ray_address, store=store)
+    return suite_result(worlds, evaluations)
 
 
 def _cell(s: dict[str, Any] | None, metric: str, digits: int) -> str:

@@ -22,7 +22,7 @@ from typing import Any, Mapping
 
 __all__ = ["load_pretrained", "available", "available_variants", "PRETRAINED_NAMES", "SB3_NAMES", "VARIANTS",
            "DEFAULT_VARIANT", "VARIANT_ENV", "pretrained_dir", "metadata", "checkpoint_stem", "parse_checkpoint_name",
-           "check_variant"]
+           "check_variant", "checkpoint_path"]
 
 #: Every name :func:`load_pretrained` knows (``mp-rgl-rc``: the robot-centric MP-RGL-Multistep).
 PRETRAINED_NAMES = ("orca", "lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc",
@@ -107,6 +107,13 @@ def _resolve(name: str, seed: int | None, variant: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"no pretrained checkpoint for {what} with seed {seed}; shipped seeds: {seeds}")
     return path
+
+
+def checkpoint_path(name: str, seed: int | None = None, variant: str = DEFAULT_VARIANT) -> Path:
+    """The shipped file :func:`load_pretrained` loads for a learned ``name`` (``seed`` None: the
+    lowest shipped of ``variant``); unknown name -> ValueError, not shipped -> FileNotFoundError."""
+    check_variant(variant)
+    return _resolve(name, seed, variant)
 
 
 def _check_orca_variant(variant: str) -> None:

@@ -112,23 +112,23 @@ def run_trials(trials: list[Trial], folders: dict[str, Path], *, train_fn: Train
 
 
 def run_chunks_on_ray(run_chunk: Callable[..., list[dict[str, Any]]], tasks: list[tuple], *,
-                      progress: Callable[[int], None] | None = None, address: str | None = None,
-                      cpus_per_task: float = 1.0) -> list[list[dict[str, Any]]]:
-    """``run_chunk(*task)`` for every task as a Ray task, results in task order: the evaluation
-    backend of :func:`rgl_agent.evaluation.evaluate_specs` (same chunks, same chunk function as
-    the local pool, so the same records). Joins ``address`` or starts a local Ray instance if none
-    is running. ``progress(n)``: n more episodes finished (a task's third item is its seeds)."""
+                      on_result: Callable[[int, list[dict[str, Any]]], None], address: str | None = None,
+                      cpus_per_task: float = 1.0) -> None:
+    """``run_chunk(*task)`` for every task as a Ray task; ``on_result(k, records)`` as task k
+    finishes: the evaluation backend of :func:`rgl_agent.evaluation.evaluate_jobs` (same chunks,
+    same chunk function as the local pool, so the same records). Joins ``address`` or starts a
+    local Ray instance if none is running. An exception (of a task or of ``on_result``) cancels
+    the tasks still pending."""
     ray = require_ray()
     init_ray(address)
     remote = ray.remote(run_chunk).options(num_cpus=cpus_per_task)
     refs = [remote.remote(*t) for t in tasks]
     index = {ref: k for k, ref in enumerate(refs)}
-    results: list[list[dict[str, Any]] | None] = [None] * len(refs)
     left = list(refs)
-    while left:
-        done, left = ray.wait(left, num_returns=1)
-        k = index[done[0]]
-        results[k] = ray.get(done[0])
-        if progress:
-            progress(len(tasks[k][2]))
-    return results  # type: ignore[return-value]
+    try:
+        while left:
+            done, left = ray.wait(left, num_returns=1)
+            on_result(index[done[0]], ray.get(done[0]))
+    finally:
+        for ref in left:
+            ray.cancel(ref)

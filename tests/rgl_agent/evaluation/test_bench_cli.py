@@ -21,8 +21,9 @@ def test_the_table_writes_every_output(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["rows"]) == {"orca", "orca (margin 0.2)"}
     assert (tmp_path / "table.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["episodes.csv", "episodes.json", "summary.json", "table.md",
-                                                          "table.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chunks", "episodes.csv", "episodes.json", "summary.json",
+                                                          "table.md", "table.png"]
+    assert len(list((tmp_path / "chunks").iterdir())) == 2  # one chunk of 6 seeds per margin, kept for --resume
 
 
 def test_the_paper_column_appears_only_in_the_paper_setting(tmp_path):

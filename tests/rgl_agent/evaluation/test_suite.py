@@ -18,7 +18,8 @@ TINY = ["--suite", "generalisation", "--methods", "orca", "--orca-margins", "0",
 
 def test_a_tiny_suite_writes_every_output_with_one_cell_per_method_and_world(tmp_path):
     assert bench([*TINY, "--out", str(tmp_path)]) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["episodes.json", "suite.json", "suite.md", "suite.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chunks", "episodes.json", "suite.json", "suite.md",
+                                                          "suite.png"]
     doc = json.loads((tmp_path / "suite.json").read_text())
     assert [w["name"] for w in doc["worlds"]] == [w.name for w in GENERALISATION]
     assert set(doc["rows"]) == {"orca"} and len(doc["rows"]["orca"]) == len(GENERALISATION)
