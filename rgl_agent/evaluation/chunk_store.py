@@ -17,7 +17,6 @@ another commit belong in another folder.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
@@ -37,21 +36,13 @@ __all__ = ["ChunkStore", "chunk_key", "key_digest", "policy_identity", "file_sha
 CHUNK_FORMAT = 1
 
 
-@functools.lru_cache(maxsize=256)
-def _sha256_of(path: str, size: int, mtime_ns: int) -> str:
-    # size and mtime are part of the cache key only: a rewritten file is hashed again
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file's bytes (cached per path, size and modification time: a suite keys the
-    same checkpoint once per world and chunk)."""
-    st = os.stat(path)
-    return _sha256_of(os.fspath(Path(path).resolve()), st.st_size, st.st_mtime_ns)
 
 
 def policy_identity(spec: PolicySpec) -> dict[str, Any]:
@@ -77,13 +68,17 @@ def _unkeyable(value: Any) -> Any:
                      "as an object (e.g. a scenario generator) cannot be stored for resuming")
 
 
-def chunk_key(spec: PolicySpec, env_kwargs: Mapping[str, Any], seeds: Sequence[int], cases: str) -> dict[str, Any]:
-    """The key of one chunk (see the module docstring), as JSON-normalised data (lists, not tuples)."""
+def chunk_key(spec: PolicySpec, env_kwargs: Mapping[str, Any], seeds: Sequence[int], cases: str,
+              policy: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The key of one chunk (see the module docstring), as JSON-normalised data (lists, not
+    tuples). ``policy``: the spec's :func:`policy_identity` when the caller has it already (it
+    reads the whole checkpoint file: a plan computes it once per spec, not once per chunk)."""
     import crowdnav_env
     import rgl_agent
 
     config = CrowdNavConfig.from_kwargs(**{**dict(env_kwargs), **dict(spec.env_overrides)})
-    key = {"format": CHUNK_FORMAT, "policy": policy_identity(spec), "env": config.to_dict(),
+    policy = policy_identity(spec) if policy is None else dict(policy)
+    key = {"format": CHUNK_FORMAT, "policy": policy, "env": config.to_dict(),
            "seeds": [int(s) for s in seeds], "cases": cases,
            "versions": {"crowdnav_env": crowdnav_env.__version__, "rgl_agent": rgl_agent.__version__}}
     return json.loads(json.dumps(key, sort_keys=True, default=_unkeyable))

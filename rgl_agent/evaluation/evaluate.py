@@ -27,7 +27,7 @@ from crowdnav_env.legacy import LEGACY_SPLITS, legacy_case
 from crowdnav_env.metrics import summarize
 
 from ..rollout import greedy_chooser, run_episodes
-from .chunk_store import ChunkStore, chunk_key
+from .chunk_store import ChunkStore, chunk_key, policy_identity
 from .resolve import PolicySpec
 
 __all__ = ["Evaluation", "EvalJob", "ChunkPlan", "evaluate", "evaluate_specs", "evaluate_jobs", "plan_chunks",
@@ -214,12 +214,16 @@ def plan_chunks(jobs: Sequence[EvalJob], cases: str = "seeds", store: ChunkStore
         for chunk in chunks(job.seeds):
             tasks.append((job.spec, dict(job.env_kwargs), chunk, cases))
             job_of.append(j)
-    keys = [None if store is None else chunk_key(spec, env_kwargs, seeds, cases)
-            for spec, env_kwargs, seeds, cases in tasks]
+    keys: list[dict[str, Any] | None] = [None] * len(tasks)
     stored = {}
     if store is not None:
+        identities: dict[int, dict[str, Any]] = {}  # by spec object: each checkpoint file is hashed once
+        for k, (spec, env_kwargs, seeds, _) in enumerate(tasks):
+            if id(spec) not in identities:
+                identities[id(spec)] = policy_identity(spec)
+            keys[k] = chunk_key(spec, env_kwargs, seeds, cases, identities[id(spec)])
         for k, key in enumerate(keys):
-            records = store.load(key)
+            records = store.load(key)  # type: ignore[arg-type]
             if records is not None:
                 stored[k] = records
     return ChunkPlan(jobs, tasks, job_of, keys, stored, store)
