@@ -9,8 +9,10 @@ The runner lives in the agent package (not in a package of its own) because trai
 with the same function, and the agents already depend on the env.
 """
 
-from .evaluate import BACKENDS, CASES, CHUNK, Evaluation, case_seeds, env_settings_for, evaluate, evaluate_specs
+from .chunk_store import ChunkStore
+from .evaluate import (BACKENDS, CASES, CHUNK, EvalJob, Evaluation, case_seeds, env_settings_for, evaluate,
+                       evaluate_jobs, evaluate_specs)
 from .resolve import PolicySpec, resolve_policy
 
-__all__ = ["Evaluation", "evaluate", "evaluate_specs", "env_settings_for", "case_seeds", "PolicySpec", "resolve_policy",
-           "CHUNK", "BACKENDS", "CASES"]
+__all__ = ["Evaluation", "evaluate", "evaluate_specs", "evaluate_jobs", "EvalJob", "ChunkStore", "env_settings_for",
+           "case_seeds", "PolicySpec", "resolve_policy", "CHUNK", "BACKENDS", "CASES"]

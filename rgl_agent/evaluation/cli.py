@@ -21,6 +21,21 @@ Outputs, each written atomically under ``--out`` (default ``./crowdnav-results/t
 seed), ``episodes.csv`` and ``episodes.json`` (one record per episode), ``table.png`` (bar chart).
 With ``--suite`` (default ``./crowdnav-results/<suite>``): ``suite.md`` (method x world, per metric),
 ``suite.json``, ``episodes.json``, ``suite.png`` (heat maps).
+
+Every (world, policy, chunk of 25 seeds) of a run goes through one pool of workers (or one Ray run),
+and every finished chunk is written to ``OUT/chunks/`` at once, keyed by everything that determines
+its episodes (row, method, variant, training seed, policy settings, the sha256 of the checkpoint
+file, the full env settings, the seeds, the case set, the package version). A run that was killed
+resumes with ``--resume``: the chunks whose key matches are reused, only the others run, and the
+outputs equal those of an uninterrupted run:
+
+    crowdnav-bench --suite generalisation --resume      # again after a kill: runs what is missing
+
+Without ``--resume`` every chunk runs again and replaces its file (a note on stderr says when
+``OUT/chunks`` holds chunks of an earlier run): nothing of an earlier run is mixed in unasked. A
+damaged chunk file (truncated, or not matching its key) is never trusted: its chunk runs again.
+The key cannot see a code change that alters episodes without a version bump: results of another
+commit belong in another ``--out``.
 """
 
 from __future__ import annotations

@@ -3,13 +3,16 @@
 :func:`evaluate` runs greedy episodes of one policy and returns an :class:`Evaluation`: one record
 per episode (``crowdnav_env.metrics.EpisodeRecord`` as a dict, in seed order) and their aggregate
 (``crowdnav_env.metrics.summarize``). :func:`evaluate_specs` does the same for several policies
-sharing one pool of workers. The benchmark table, training validation, the render CLI and the
-result scripts all call these.
+sharing one pool of workers, and :func:`evaluate_jobs` for (policy, env, seeds) jobs that each have
+their own env (a suite's worlds), every chunk of every job in one pool. The benchmark table, the
+suite, training validation, the render CLI and the result scripts all call these.
 
 Episodes run in lock-step chunks of ``CHUNK`` seeds (one batched ``predict`` per step for the whole
 chunk, :func:`rgl_agent.rollout.run_episodes`); chunks are spread over worker processes (or Ray
 tasks). The chunking does not depend on the number of workers or the backend, so every worker count
-and backend gives exactly the records of a single process.
+and backend gives exactly the records of a single process. With a
+:class:`~rgl_agent.evaluation.chunk_store.ChunkStore`, every finished chunk is written to disk as it
+finishes and a resuming store supplies the chunks it holds, so a killed run resumes.
 """
 
 from __future__ import annotations

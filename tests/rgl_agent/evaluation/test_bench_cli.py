@@ -1,4 +1,5 @@
-"""crowdnav-bench: what it writes, where, and that concurrent runs on one --out both succeed."""
+"""crowdnav-bench: what it writes, where, that concurrent runs on one --out both succeed, and what a
+rerun does with the chunks of an earlier one (with and without --resume)."""
 
 from __future__ import annotations
 
@@ -48,3 +49,25 @@ def test_two_concurrent_runs_on_one_out_both_succeed_with_whole_files(tmp_path):
     records = json.loads((out / "episodes.json").read_text())
     assert len(records) == 6 and json.loads((out / "summary.json").read_text())["rows"]["orca"]["train_seeds"] == 1
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")], "temporary files left behind"
+
+
+def test_a_rerun_without_resume_notes_the_earlier_chunks_and_runs_every_chunk_again(tmp_path, capsys):
+    argv = [*ORCA_6, "--orca-margins", "0", "--out", str(tmp_path)]
+    assert bench(argv) == 0
+    assert "chunk file(s) of an earlier run" not in capsys.readouterr().err
+    assert bench(argv) == 0
+    assert (f"{tmp_path / 'chunks'} holds 1 chunk file(s) of an earlier run; running every chunk again (--resume "
+            "reuses the matching ones)") in capsys.readouterr().err
+    assert json.loads((tmp_path / "summary.json").read_text())["meta"]["chunks"] == {"total": 1, "reused": 0}
+
+
+def test_a_rerun_with_resume_reuses_every_chunk_and_writes_the_same_rows(tmp_path, capsys):
+    argv = [*ORCA_6, "--out", str(tmp_path)]
+    assert bench(argv) == 0
+    first = json.loads((tmp_path / "summary.json").read_text())
+    capsys.readouterr()
+    assert bench([*argv, "--resume"]) == 0
+    assert "resuming: 2 of 2 chunks (12 of 12 episodes) reused" in capsys.readouterr().err
+    again = json.loads((tmp_path / "summary.json").read_text())
+    assert json.dumps(again["rows"], sort_keys=True) == json.dumps(first["rows"], sort_keys=True)
+    assert again["meta"]["chunks"] == {"total": 2, "reused": 2}
