@@ -11,16 +11,16 @@ with the same function, and the agents already depend on the env.
 
 from .chunk_store import ChunkStore
 from .evaluate import (
-           BACKENDS,
-           CASES,
-           CHUNK,
-           EvalJob,
-           Evaluation,
-           case_seeds,
-           env_settings_for,
-           evaluate,
-           evaluate_jobs,
-           evaluate_specs,
+    BACKENDS,
+    CASES,
+    CHUNK,
+    EvalJob,
+    Evaluation,
+    case_seeds,
+    env_settings_for,
+    evaluate,
+    evaluate_jobs,
+    evaluate_specs,
 )
 from .resolve import PolicySpec, resolve_policy
 
