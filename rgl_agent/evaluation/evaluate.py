@@ -134,6 +134,8 @@ def _run_tasks(tasks: list[Task], workers: int, backend: str, on_result: Callabl
     """``run_chunk(*task)`` for every task in one pool (or one Ray run); ``on_result(k, records)``
     as task k finishes, in finishing order. An exception (of a task or of ``on_result``) cancels
     the tasks not started yet, so a stopped run does not keep working for nothing."""
+    if not tasks:  # everything came from a chunk store: start no pool and no Ray
+        return
     if backend == "ray":
         from ..sweep.ray_backend import run_chunks_on_ray
 
