@@ -282,6 +282,23 @@ def test_ray_evaluation_equals_local_evaluation_record_for_record(sweep_2x2):
 
 
 
+def test_ray_runs_a_whole_suite_in_one_run_with_the_local_records_and_fills_the_chunk_store(ray_local, tmp_path):
+    import crowdnav_env
+    from rgl_agent.evaluation import ChunkStore, PolicySpec
+    from rgl_agent.evaluation.suite import World, run_suite
+
+    specs = [PolicySpec("orca", env_overrides={"action_type": "continuous"})]
+    worlds = (World("circle, 2 humans", "CrowdCircle-v0", {"human_num": 2}), World("corridor", "CrowdCorridor-v0"))
+    seeds = crowdnav_env.benchmark_seeds("val")[:3]
+    done = []
+    on_ray = run_suite(specs, worlds, seeds, backend="ray", progress=done.append, store=ChunkStore(tmp_path))
+    local = run_suite(specs, worlds, seeds, workers=1)
+    assert done == [3, 3] and len(ChunkStore(tmp_path).files()) == 2
+    strip = [{k: v for k, v in r.items() if k != "decision_ms_batched"} for r in on_ray["records"]]
+    assert strip == [{k: v for k, v in r.items() if k != "decision_ms_batched"} for r in local["records"]]
+    assert json.dumps(on_ray["rows"], sort_keys=True) == json.dumps(local["rows"], sort_keys=True)
+
+
 def test_a_sweep_killed_mid_way_resumes_to_the_table_of_the_uninterrupted_one(sweep_2x2, tmp_path):
     """The 2 x 2 sweep run by the command in its own process group, SIGKILLed (driver, Ray and
     trials) as soon as its first trial is done, then run again: the finished trial is skipped, the
