@@ -225,12 +225,15 @@ def _body(argv: Sequence[str] | None) -> int:
     p_ab.add_argument("--episodes", type=int_at_least(1), default=20)
     p_ab.add_argument("--methods", nargs="+", default=["orca", "rgl-linear", "mp-rgl-rc"])
     p_ab.add_argument("--workers", type=int_at_least(1), default=os.cpu_count() or 1)
+    p_ab.add_argument("--baseline-commit", default=None, help="the baseline's commit (for a checkout without .git)")
     p_ab.add_argument("--work", type=Path, default=None, help="where the runs write (default: a new temporary folder)")
     p_ab.add_argument("--load-log", type=Path, default=None,
                       help="lines '<epoch s> <contents of /proc/loadavg>' sampled while the runs go")
     p_collect = sub.add_parser("collect", help="the A/B result from finished run folders (A B A B ... order)")
     p_collect.add_argument("runs", type=Path, nargs="+", metavar="RUN_FOLDER")
     p_collect.add_argument("--load-log", type=Path, default=None)
+    p_collect.add_argument("--baseline-commit", default=None,
+                           help="the baseline's commit (for a checkout without .git)")
     p_rates = sub.add_parser("rates", help="episodes per CPU second per method and world; full-suite core-hours")
     p_rates.add_argument("--methods", nargs="+", default=None, help="default: every shipped method")
     p_rates.add_argument("--full-episodes", type=int_at_least(1), default=500)
@@ -249,7 +252,7 @@ def _body(argv: Sequence[str] | None) -> int:
         bench_args = ["--suite", "generalisation", "--episodes", str(args.episodes), "--methods", *args.methods,
                       "--workers", str(args.workers), "--no-progress"]
         meta.update(bench_args=bench_args, baseline=str(args.baseline.resolve()),
-                    baseline_git=git_rev(args.baseline))
+                    baseline_git=args.baseline_commit or git_rev(args.baseline))
         work = writable_dir(args.work, "--work") if args.work else Path(tempfile.mkdtemp(prefix="suite-pool-"))
         ab(args.baseline.resolve(), args.rounds, bench_args, work, args.load_log, write_ab)
     elif args.mode == "collect":
@@ -258,7 +261,8 @@ def _body(argv: Sequence[str] | None) -> int:
         records = [run_record("per_world_pools" if k % 2 == 0 else "one_pool", folder, args.load_log)
                    for k, folder in enumerate(args.runs)]
         first = json.loads((args.runs[0] / "suite.json").read_text())["meta"]
-        meta.update(bench_args=first["command"].split()[1:], baseline=str(args.runs[0]), baseline_git=first["git"],
+        meta.update(bench_args=first["command"].split()[1:], baseline=str(args.runs[0]),
+                    baseline_git=args.baseline_commit or first["git"],
                     git=json.loads((args.runs[1] / "suite.json").read_text())["meta"]["git"])
         write_ab(summarise_runs(records))
     else:
