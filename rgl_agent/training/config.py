@@ -66,6 +66,12 @@ class TrainConfig:
     minibatch runs eagerly): fused elementwise kernels, fewer ops; equal to the eager update to
     float32 rounding, not bit for bit. It compiles once per process (tens of seconds; a compile
     failure warns and the run goes on eagerly). False (the default): eager.
+    bucket_update: the hand-written update of MP-RGL and RGL-Linear (``fused_update``) splits a
+    minibatch whose states use fewer human or obstacle-node slots than its padding (a mix of
+    ``worlds``) into a few shape buckets, each computed at its own size
+    (:mod:`rgl_agent.training.buckets`): the same losses and gradients as the padded minibatch up to
+    the order of the float sums. A minibatch of one shape (a single world) runs the padded update
+    unchanged, bit for bit. True (the default); False: every minibatch padded (the update before).
     mask_terminal: the planner drops the bootstrap after a predicted collision or success
     (consistent with the done-masked TD target).
     store_last_transition: False reproduces a bug of RGL's code for ablations: the last transition
@@ -136,6 +142,7 @@ class TrainConfig:
     motion_loss_weight: float = 1.0
     fused_update: bool = True
     compile_update: bool = False
+    bucket_update: bool = True
     graph_init: str = "xavier"
     value_frame: str | None = None
     motion_frame: str | None = None
@@ -176,6 +183,8 @@ class TrainConfig:
             raise TrainConfigError(f"fused_update must be True or False, got {self.fused_update!r}")
         if not isinstance(self.compile_update, bool):
             raise TrainConfigError(f"compile_update must be True or False, got {self.compile_update!r}")
+        if not isinstance(self.bucket_update, bool):
+            raise TrainConfigError(f"bucket_update must be True or False, got {self.bucket_update!r}")
         if self.compile_update and not self.fused_update:
             raise TrainConfigError("compile_update=True compiles the hand-written update: it needs fused_update=True, "
                                    "got fused_update=False")

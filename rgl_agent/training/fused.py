@@ -411,6 +411,7 @@ class FusedGraphs(nn.Module):
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, target: torch.Tensor,
         next_humans: torch.Tensor | None = None, motion_weight: float = 1.0,
         obstacle_nodes: tuple[torch.Tensor, torch.Tensor] | None = None,
+        value_norm: torch.Tensor | None = None, motion_norm: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The training losses and their gradients, without autograd.
 
@@ -423,6 +424,11 @@ class FusedGraphs(nn.Module):
         the mask (0 without a motion network), the same as the eager training step, and sets
         ``.grad`` of every parameter in :meth:`optimizer_params` to the gradient of
         ``value loss + motion_weight * motion loss``.
+
+        value_norm / motion_norm (0-d tensors): the denominators of the two losses in place of B and
+        ``max(1, 5 sum(w))``: a part of a minibatch (:mod:`.buckets`) given the whole minibatch's returns
+        its share of the whole minibatch's losses and gradients (the shares sum to them). Tensors, not
+        numbers, so that a compiled update does not specialise on them.
         """
         fr, fh, w_a, ws = self._split()
         g = self.num_graphs
@@ -431,11 +437,14 @@ class FusedGraphs(nn.Module):
         relations, v_acts, m_acts = f["relations"], f["v_acts"], f["m_acts"]
         d = relations[0]["x"].shape[-1]
         err_v = v_acts[-1][:, 0] - target
-        loss_v = (err_v * err_v).mean()
+        if value_norm is None:
+            loss_v, g_v = (err_v * err_v).mean(), (2.0 / b) * err_v[:, None]
+        else:
+            loss_v, g_v = (err_v * err_v).sum() / value_norm, (2.0 / value_norm) * err_v[:, None]
         # ---- backward: dLoss/dH(L) of every group of graphs, (G', B, M, D)
         g_tops = [torch.zeros(r["x"].shape[0] // b, b, r["hs"][-1].shape[1], d, dtype=v_acts[-1].dtype)
                   for r in relations]
-        g_tops[0][0, :, 0] = self._head_backward(self.value_head, v_acts, (2.0 / b) * err_v[:, None])
+        g_tops[0][0, :, 0] = self._head_backward(self.value_head, v_acts, g_v)
         if m_acts is None:
             loss_m = torch.zeros((), dtype=loss_v.dtype)
         else:
@@ -446,7 +455,7 @@ class FusedGraphs(nn.Module):
             w_m = mask[..., None].to(pred.dtype)
             err_m = pred - next_humans
             err_mw = err_m * w_m
-            den = (w_m.sum() * hd).clamp(min=1.0)
+            den = (w_m.sum() * hd).clamp(min=1.0) if motion_norm is None else motion_norm
             loss_m = (err_mw * err_m).sum() / den
             g_hm = self._head_backward(self.motion_head, m_acts, (err_mw * (2.0 * motion_weight / den)).view(b * n, hd))
             g_tops[-1][-1, :, 1 : n + 1] = g_hm.view(b, n, d)  # f_P's graph: the last of the last group

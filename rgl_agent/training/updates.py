@@ -7,7 +7,9 @@ come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
 :class:`~rgl_agent.training.sarl_grad.SARLGradients` (LM-SARL), without an autograd graph;
 otherwise from autograd on the eager networks. A value network with obstacle nodes reads the
 minibatch's obstacle edges from the memory on either path (:class:`~rgl_agent.training.fused.FusedGraphs`
-adds them to the value graph; ``compile_update`` covers them too). The target network V_target is a
+adds them to the value graph; ``compile_update`` covers them too). With ``bucket_update`` a minibatch of
+states padded beyond what they use (a mix of worlds) is computed in shape buckets (:mod:`.buckets`):
+:meth:`Updater.step` adds the buckets' shares of the losses and gradients. The target network V_target is a
 frozen copy of f_V; the replay memory caches V_target(s') per transition (see
 :meth:`Updater.sync_target`).
 """
@@ -23,8 +25,9 @@ import torch
 
 from ..nets import MPRGLValueNetwork
 from ..policies import PlanningPolicy
+from .buckets import BucketPlan, bucketed_loss_and_grad, plan_buckets, slots_in_use
 from .config import TrainConfig
-from .fused import FusedGraphs, can_fuse
+from .fused import OBSTACLE_SLOT_STEP, FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
 from .sarl_grad import SARLGradients, can_hand_differentiate
 from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
@@ -83,8 +86,16 @@ class Updater:
         self._compiled_batch = config.batch_size
         if config.compile_update and self.fused is not None:
             self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
+        #: shape buckets (``bucket_update``): MP-RGL's and RGL-Linear's hand-written update only
+        self._bucketed = config.bucket_update and isinstance(self.fused, FusedGraphs)
+        #: the compiled update of the buckets: their batch sizes change from minibatch to minibatch, so
+        #: the batch dim is symbolic (one compile per (humans, edges) shape, :meth:`_bucket_call`)
+        self._compiled_buckets: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
+        if config.compile_update and self._bucketed:
+            self._compiled_buckets = torch.compile(self.fused.loss_and_grad, dynamic=False)
         if self.fused is not None:
             params = self.fused.optimizer_params()
+            self._fused_params = params
         else:
             params = list(self.value_net.parameters())
             if self.motion_net is not None:
@@ -137,8 +148,13 @@ class Updater:
             if getattr(self.fused, "f_o", None) is not None:  # a value graph with obstacle nodes
                 # gathered outside the compiled function: their count varies between minibatches
                 args += (self.fused.obstacle_nodes(robot, *(obstacles or (None, None))),)
-            loss_v, loss_m = self._compiled_loss_and_grad(*args) if self._uses_compiled(robot) else \
-                self.fused.loss_and_grad(*args)
+            plan = self._bucket_plan(mask, args[6] if len(args) > 6 else None) if self._bucketed else None
+            if plan is not None:
+                loss_v, loss_m = bucketed_loss_and_grad(self._bucket_call, self._fused_params, plan, *args)
+            elif self._uses_compiled(robot):
+                loss_v, loss_m = self._compiled_loss_and_grad(*args)
+            else:
+                loss_v, loss_m = self.fused.loss_and_grad(*args)
             self.optimizer.step()
             return loss_v, loss_m
         v = self.value(self.value_net, robot, humans, mask, *(obstacles or (None, None)))
@@ -156,6 +172,31 @@ class Updater:
         loss.backward()
         self.optimizer.step()
         return loss_v.detach(), loss_m.detach()
+
+    def _bucket_plan(self, mask: torch.Tensor, obstacle_nodes: tuple[torch.Tensor, torch.Tensor] | None
+                     ) -> BucketPlan | None:
+        """The shape buckets of a minibatch with human mask (B, N) and the value graph's obstacle nodes
+        (:meth:`~.fused.FusedGraphs.obstacle_nodes`, or None), or None where one bucket would be the
+        whole padded minibatch (every minibatch of a single world): then the padded update runs as is."""
+        edges = 0 if obstacle_nodes is None else obstacle_nodes[1].shape[1]
+        edges_used = (torch.zeros(mask.shape[0], dtype=torch.long) if obstacle_nodes is None
+                      else slots_in_use(obstacle_nodes[1]))
+        plan = plan_buckets(slots_in_use(mask), edges_used, mask.shape[1], edges, OBSTACLE_SLOT_STEP)
+        whole = len(plan.buckets) == 1 and (plan.buckets[0].humans, plan.buckets[0].edges) == (mask.shape[1], edges)
+        return None if whole else plan
+
+    def _bucket_call(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
+        """One bucket's :meth:`~.fused.FusedGraphs.loss_and_grad`, compiled under ``compile_update``."""
+        if self._compiled_buckets is None:
+            return self.fused.loss_and_grad(*args)
+        try:
+            with torch.no_grad():
+                return self._compiled_buckets(*args)
+        except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
+            warnings.warn(f"compile_update: torch.compile of the bucketed update failed ({type(e).__name__}: {e}); "
+                          "the updates run eagerly", RuntimeWarning, stacklevel=2)
+            self._compiled_buckets = None
+            return self.fused.loss_and_grad(*args)
 
     def _uses_compiled(self, robot: torch.Tensor) -> bool:
         # one compiled shape: other batch sizes (the last IL minibatch) would each compile again
