@@ -128,7 +128,6 @@ def _tiny_mix(method: str, **kw) -> TrainConfig:
                        val_episodes=0, num_envs=2, worlds=worlds, obstacle_nodes=True, **kw)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("method", ["rgl-linear", "mp-rgl-rc"])
 def test_seeded_training_on_a_mix_bucketed_gives_the_padded_losses_and_weights(method):
     a = Trainer(_tiny_mix(method), None, progress=False).learn()
@@ -142,7 +141,9 @@ def test_seeded_training_on_a_mix_bucketed_gives_the_padded_losses_and_weights(m
     torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(torch.stack(ma), torch.stack(mb), rtol=1e-5, atol=1e-7)
     for (k, x), y in zip(a.policy.state_dict().items(), b.policy.state_dict().values()):
-        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-6, msg=k)
+        # Adam divides by sqrt(v): a gradient entry near 0 moves its weight by ~lr whatever its rounding,
+        # so weights are compared as in test_compiled_update (the losses above are the tight check)
+        torch.testing.assert_close(x, y, rtol=1e-4, atol=1e-5, msg=k)
     # the optimiser state keeps its layout (a run from before resumes with it)
     sa, sb = a.optimizer.state_dict(), b.optimizer.state_dict()
     assert sa["param_groups"] == sb["param_groups"] and sa["state"].keys() == sb["state"].keys()
