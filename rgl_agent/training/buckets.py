@@ -36,26 +36,32 @@ MIN_HUMAN_SLOTS = 1
 
 @dataclass(frozen=True)
 class BucketCost:
-    """Cost model of one hand-written update call on b samples of M = 1 + humans + edges value-graph
-    nodes, in microseconds: ``call + b (per_node M + per_node_pair M^2)``. Fitted to the eager
-    update of mp-rgl-rc with obstacle nodes (CPU, one thread); only the ratios matter (they decide
-    when joining two shapes into one bucket beats one more call)."""
+    """Cost model of one hand-written update call on ``samples`` samples of ``humans`` human and
+    ``edges`` obstacle-node slots, in microseconds: ``call`` (+ ``call_obstacles`` with obstacle
+    nodes: f_o and the value graph's own relation block) + samples (per_sample + per_human humans +
+    per_edge edges). Fitted (least squares by eye) to the eager update of mp-rgl-rc with obstacle nodes,
+    CPU, one thread, b in {10, 50, 100}, humans in {1, 5, 10, 15}, edges in {0, 16, 32}: the time is
+    nearly linear in the slots at these sizes (a human slot costs twice an edge slot: it is a node of
+    f_P's graph too). Only the ratios matter: they decide when joining two shapes into one bucket beats
+    one more call."""
 
-    call: float = 1500.0
-    per_node: float = 2.0
-    per_node_pair: float = 0.08
+    call: float = 1550.0
+    call_obstacles: float = 550.0
+    per_sample: float = 8.5
+    per_human: float = 3.8
+    per_edge: float = 1.6
 
     def __post_init__(self) -> None:
-        for name in ("call", "per_node", "per_node_pair"):
+        for name in ("call", "call_obstacles", "per_sample", "per_human", "per_edge"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v >= 0):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
                 raise ValueError(f"BucketCost.{name} must be a number >= 0, got {v!r}")
 
     def of(self, samples: int, humans: int, edges: int) -> float:
         """The modelled cost (us) of one call on ``samples`` samples of ``humans`` human and
         ``edges`` obstacle-node slots."""
-        m = 1 + humans + edges
-        return self.call + samples * (self.per_node * m + self.per_node_pair * m * m)
+        fixed = self.call + (self.call_obstacles if edges > 0 else 0.0)
+        return fixed + samples * (self.per_sample + self.per_human * humans + self.per_edge * edges)
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,12 @@ from .memory import ReplayMemory, td_targets
 from .sarl_grad import SARLGradients, can_hand_differentiate
 from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
 
-__all__ = ["Updater", "flush_denormals"]
+__all__ = ["MAX_COMPILED_BUCKET_SHAPES", "Updater", "flush_denormals"]
+
+#: Under ``compile_update`` the buckets of this many (humans, edges) shapes are compiled (the first
+#: ones met), the rest run eagerly: with the padded update's own shapes this stays under
+#: torch._dynamo's recompile limit (8 per function), past which it would fall back silently.
+MAX_COMPILED_BUCKET_SHAPES = 6
 
 Losses = tuple[list[torch.Tensor], list[torch.Tensor]]
 
@@ -88,11 +93,9 @@ class Updater:
             self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
         #: shape buckets (``bucket_update``): MP-RGL's and RGL-Linear's hand-written update only
         self._bucketed = config.bucket_update and isinstance(self.fused, FusedGraphs)
-        #: the compiled update of the buckets: their batch sizes change from minibatch to minibatch, so
-        #: the batch dim is symbolic (one compile per (humans, edges) shape, :meth:`_bucket_call`)
-        self._compiled_buckets: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
-        if config.compile_update and self._bucketed:
-            self._compiled_buckets = torch.compile(self.fused.loss_and_grad, dynamic=False)
+        #: the (humans, edges) shapes of buckets compiled so far (:meth:`_bucket_call`), at most
+        #: :data:`MAX_COMPILED_BUCKET_SHAPES`
+        self._compiled_shapes: set[tuple[int, int]] = set()
         if self.fused is not None:
             params = self.fused.optimizer_params()
             self._fused_params = params
@@ -185,18 +188,25 @@ class Updater:
         whole = len(plan.buckets) == 1 and (plan.buckets[0].humans, plan.buckets[0].edges) == (mask.shape[1], edges)
         return None if whole else plan
 
-    def _bucket_call(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
-        """One bucket's :meth:`~.fused.FusedGraphs.loss_and_grad`, compiled under ``compile_update``."""
-        if self._compiled_buckets is None:
+    def _bucket_call(self, robot, humans, mask, target, next_humans, motion_weight, obstacle_nodes,
+                     value_norm, motion_norm) -> tuple[torch.Tensor, torch.Tensor]:
+        """One bucket's :meth:`~.fused.FusedGraphs.loss_and_grad` (its arguments), compiled under
+        ``compile_update``: the bucket's batch dim is marked dynamic (bucket sizes change from
+        minibatch to minibatch; one compile per (humans, edges) shape, whatever the size), its slot
+        counts are static. A bucket of one sample (torch specialises size 1) and the shapes beyond the
+        first :data:`MAX_COMPILED_BUCKET_SHAPES` run eagerly (the same function): the compiles stay
+        bounded and under torch._dynamo's recompile limit, past which it would fall back silently."""
+        args = (robot, humans, mask, target, next_humans, motion_weight, obstacle_nodes, value_norm, motion_norm)
+        assert self.fused is not None
+        shape = (humans.shape[1], 0 if obstacle_nodes is None else obstacle_nodes[0].shape[1])
+        if (self._compiled is None or robot.shape[0] < 2
+                or (shape not in self._compiled_shapes and len(self._compiled_shapes) >= MAX_COMPILED_BUCKET_SHAPES)):
             return self.fused.loss_and_grad(*args)
-        try:
-            with torch.no_grad():
-                return self._compiled_buckets(*args)
-        except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
-            warnings.warn(f"compile_update: torch.compile of the bucketed update failed ({type(e).__name__}: {e}); "
-                          "the updates run eagerly", RuntimeWarning, stacklevel=2)
-            self._compiled_buckets = None
-            return self.fused.loss_and_grad(*args)
+        self._compiled_shapes.add(shape)
+        for t in (robot, humans, mask, target, next_humans, *(obstacle_nodes or ())):
+            if t is not None:
+                torch._dynamo.maybe_mark_dynamic(t, 0)
+        return self._compiled_loss_and_grad(*args)
 
     def _uses_compiled(self, robot: torch.Tensor) -> bool:
         # one compiled shape: other batch sizes (the last IL minibatch) would each compile again

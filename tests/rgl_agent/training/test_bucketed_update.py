@@ -21,7 +21,7 @@ HUMANS = [0, 0, 0, 5, 5, 5, 5, 5, 5, 5, 10, 10, 10, 10, 15]
 #: real edges of each state (the 5-human states of a world with obstacles), all within range
 EDGES = [0, 0, 0, 0, 0, 3, 3, 9, 9, 20, 0, 0, 0, 0, 0]
 #: one call per distinct shape: every shape its own bucket (the default cost joins some)
-EVERY_SHAPE = BucketCost(call=0.0, per_node=1.0, per_node_pair=1.0)
+EVERY_SHAPE = BucketCost(call=0.0, call_obstacles=0.0)
 
 
 def _nets(pair: str, obstacle_nodes: bool, dtype: torch.dtype):
@@ -84,12 +84,27 @@ def test_bucketed_losses_and_gradients_equal_the_padded_minibatch(pair, obstacle
         torch.testing.assert_close(got, want, rtol=0.0, atol=rtol * max(scale, 1e-30))
 
 
-def test_the_default_cost_joins_shapes_into_fewer_buckets_with_the_same_result():
-    plan, padded_losses, padded, bucketed_losses, bucketed = _padded_and_bucketed(
-        "mp-rgl-rc", True, torch.float64, BucketCost())
-    assert 1 < len(plan.buckets) < 7
-    for got, want in zip(bucketed_losses + tuple(bucketed), padded_losses + tuple(padded)):
-        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-14)
+def _plan_cost(plan, cost: BucketCost) -> float:
+    return sum(cost.of(bk.stop - bk.start, bk.humans, bk.edges) for bk in plan.buckets)
+
+
+def test_the_default_cost_joins_a_generalist_minibatch_into_a_few_buckets_cheaper_than_padding():
+    """100 states as the generalist's mix gives them (4 % empty world, 57 % 5 humans of which half have
+    1 to 26 edges in range, 25 % 10 humans, 14 % 15 humans): fewer buckets than shapes, more than one,
+    and the chosen split costs no more than the padded minibatch or one bucket per shape."""
+    g = torch.Generator().manual_seed(2)
+    humans = torch.tensor([0] * 4 + [5] * 57 + [10] * 25 + [15] * 14)
+    edges = torch.zeros(100, dtype=torch.long)
+    edges[4:32] = torch.randint(1, 27, (28,), generator=g)
+    cost = BucketCost()
+    plan = plan_buckets(humans, edges, 15, 32, 8, cost)
+    every = plan_buckets(humans, edges, 15, 32, 8, EVERY_SHAPE)
+    assert 1 < len(plan.buckets) < len(every.buckets)
+    assert _plan_cost(plan, cost) <= min(_plan_cost(every, cost), cost.of(100, 15, 32))
+    assert sorted(plan.order.tolist()) == list(range(100))
+    for bk in plan.buckets:  # every row of a bucket fits its slots
+        rows = plan.order[bk.start : bk.stop]
+        assert int(humans[rows].max()) <= bk.humans and int(edges[rows].max()) <= bk.edges
 
 
 def test_slots_in_use_is_one_past_the_last_real_slot():
@@ -113,6 +128,8 @@ def test_plan_buckets_orders_rows_by_bucket_and_rounds_slots_up():
 def test_a_bad_bucket_cost_names_the_value():
     with pytest.raises(ValueError, match="BucketCost.call must be a number >= 0, got -1"):
         BucketCost(call=-1)
+    with pytest.raises(ValueError, match="BucketCost.per_edge must be a number >= 0, got nan"):
+        BucketCost(per_edge=float("nan"))
 
 
 def test_bucket_update_must_be_a_bool():
