@@ -1,7 +1,7 @@
 """Speed of the training loop: ms per update (batch 100) and episodes per second per phase.
 
     python benchmarks/bench_training.py [--updates 200] [--repeats 3] [--methods ...] [--value-frame]
-        [--obstacle-nodes] [--out DIR]
+        [--obstacle-nodes] [--mix [--mix-episodes 120]] [--out DIR]
 
 Writes ``training_speed.json`` into ``--out`` (default: ``benchmarks/results`` beside this script).
 
@@ -22,7 +22,9 @@ the measured current / previous ratio (collection runs beside the updates: the s
 ``--compiled`` adds ``compiled`` (the current update under ``torch.compile``, ``compile_update``)
 with the time its first update took (the compile) and its own projection. ``--obstacle-nodes``
 measures only the value networks with obstacle nodes on a world mix with obstacles
-(:func:`bench_obstacle_nodes`) and writes ``training_speed_obstacle_nodes.json``.
+(:func:`bench_obstacle_nodes`) and writes ``training_speed_obstacle_nodes.json``. ``--mix`` measures only
+the padded against the shape-bucketed update on the generalist's mix (:func:`bench_mix`) and writes
+``training_speed_mix.json``.
 """
 
 from __future__ import annotations
@@ -276,6 +278,90 @@ def bench_obstacle_nodes(methods: list[str], updates: int, repeats: int, compile
     return out
 
 
+#: The generalist's mix of worlds (``benchmarks/experiments/generalist/worlds.json``): 0 to 15 humans and
+#: three worlds with obstacles, obstacle nodes on (:func:`bench_mix`).
+GENERALIST_WORLDS = Path(__file__).resolve().parent / "experiments" / "generalist" / "worlds.json"
+
+
+def _minibatch_shapes(tr: Trainer, idx: torch.Tensor) -> dict:
+    """Real and padded value-graph nodes per state of the minibatches idx (U, B), and the buckets per minibatch."""
+    from rgl_agent.training.buckets import slots_in_use
+
+    up, m = tr.updater, tr.memory
+    real_nodes, padded_nodes, buckets = [], [], []
+    for i in idx:
+        nodes = up.fused.obstacle_nodes(m.robot[i], *m.obstacles_of(i))
+        real_nodes.append(1 + slots_in_use(m.mask[i]) + slots_in_use(nodes[1]))
+        padded_nodes.append(1 + m.slots + nodes[1].shape[1])
+        plan = up._bucket_plan(m.mask[i], nodes)
+        buckets.append(1 if plan is None else len(plan.buckets))
+    real = torch.cat(real_nodes).float()
+    return {"real_nodes_per_state_mean": float(real.mean()), "real_nodes_per_state_max": float(real.max()),
+            "padded_nodes_per_state_mean": float(np.mean(padded_nodes)),
+            "buckets_per_minibatch_mean": float(np.mean(buckets)), "buckets_per_minibatch_max": int(max(buckets))}
+
+
+def bench_mix(methods: list[str], updates: int, repeats: int, compiled: bool, episodes: int) -> dict:
+    """CPU ms per update (batch 100) on the generalist's mix (:data:`GENERALIST_WORLDS`, obstacle nodes on),
+    the memory filled by ``episodes`` ORCA demonstration episodes of the mix (humans padded to 15 slots,
+    edges to the mix's most): ``padded`` (every minibatch padded, ``bucket_update=False``) against
+    ``bucketed`` (shape buckets, :mod:`rgl_agent.training.buckets`), eager and with ``compiled`` also under
+    ``compile_update``; interleaved in one process, every path on the same minibatches. Ratios are medians
+    of per-repeat ratios bucketed / padded. Compiled: the compiles (torch._dynamo's unique graphs) counted
+    over the warm-up and the timed updates."""
+    from torch._dynamo.utils import counters
+
+    worlds = json.loads(GENERALIST_WORLDS.read_text())
+    out: dict = {"worlds": worlds, "memory_episodes": episodes}
+    for method in methods:
+        cfg = TrainConfig(method=method, il_episodes=episodes, il_epochs=0, rl_episodes=0, val_episodes=0,
+                          num_envs=8, worlds=worlds, obstacle_nodes=True)
+        first = Trainer(cfg.replace(bucket_update=False), None, progress=False).learn()
+        variants = {"padded_eager": cfg.replace(bucket_update=False), "bucketed_eager": cfg}
+        if compiled:
+            variants.update(padded_compiled=cfg.replace(bucket_update=False, compile_update=True),
+                            bucketed_compiled=cfg.replace(compile_update=True))
+        trainers = {"padded_eager": first}
+        for k, c in variants.items():
+            if k not in trainers:
+                tr = Trainer(c.replace(il_episodes=0), None, progress=False)
+                tr.memory.load_state_dict(first.memory.state_dict())
+                tr.policy.load_state_dict(first.policy.state_dict())
+                trainers[k] = tr
+        m = first.memory
+
+        def run(tr: Trainer, idx: torch.Tensor) -> None:
+            tr._train_on(idx, lambda i: td_targets(m.reward[i], m.next_value[i], m.done[i], tr.gamma))
+
+        warm = torch.randint(0, len(m), (updates, 100), generator=torch.Generator().manual_seed(1))
+        graphs0 = counters["stats"]["unique_graphs"]
+        warm_s = {}
+        for k, tr in trainers.items():  # the compiled ones compile here (each bucket shape once)
+            t = time.perf_counter()
+            run(tr, warm)
+            warm_s[k] = time.perf_counter() - t
+        graphs_warm = counters["stats"]["unique_graphs"] - graphs0
+        cpu: dict[str, list[float]] = {k: [] for k in trainers}
+        for r in range(repeats):
+            idx = torch.randint(0, len(m), (updates, 100), generator=torch.Generator().manual_seed(100 + r))
+            for k, tr in trainers.items():
+                cpu[k].append(_timed(lambda: run(tr, idx), updates)[1])
+        res = {**{f"cpu_ms_per_update_{k}": float(np.median(v)) for k, v in cpu.items()},
+               "cpu_ms_per_update_per_repeat": cpu, "warmup_s": warm_s,
+               **_minibatch_shapes(first, warm[: min(updates, 200)]),
+               "memory_rows": len(m), "human_slots": m.slots, "edge_slots": m.obstacle_slots}
+        for mode in ("eager", "compiled") if compiled else ("eager",):
+            b, pd = cpu[f"bucketed_{mode}"], cpu[f"padded_{mode}"]
+            res[f"cpu_bucketed_over_padded_{mode}"] = float(np.median([x / y for x, y in zip(b, pd)]))
+        if compiled:
+            res["compiled_graphs_warmup"] = graphs_warm
+            res["compiled_graphs_timed"] = counters["stats"]["unique_graphs"] - graphs0 - graphs_warm
+            res["compiled_bucket_shapes"] = sorted(trainers["bucketed_compiled"].updater._compiled_shapes)
+        out[method] = res
+        print(method, json.dumps(res), flush=True)
+    return out
+
+
 def bench_denormals(checkpoint: Path, updates: int, repeats: int) -> dict:
     """ms per MP-RGL update from a run's ``last.pt`` (weights, Adam state, replay memory) with and
     without flushing denormals to zero; the optimiser state is reloaded before every measurement
@@ -336,10 +422,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--obstacle-nodes", action="store_true",
                    help="only the value networks with obstacle nodes of --methods (rgl-linear and the mp-rgl ones) "
                         "on a world mix with obstacles, written to training_speed_obstacle_nodes.json")
+    p.add_argument("--mix", action="store_true",
+                   help="only the padded against the shape-bucketed update of --methods (rgl-linear and the mp-rgl "
+                        "ones) on the generalist's mix of worlds, written to training_speed_mix.json")
+    p.add_argument("--mix-episodes", type=int, default=120,
+                   help="--mix: ORCA demonstration episodes of the mix in the memory (default: %(default)s)")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     if a.obstacle_nodes:
         return _main_obstacle_nodes(a, argv)
+    if a.mix:
+        methods = [m for m in a.methods if m != "lm-sarl-linear"]  # LM-SARL has no obstacle nodes or buckets
+        load0, t0 = os.getloadavg(), time.perf_counter()
+        res = bench_mix(methods, a.updates, a.repeats, a.compiled, a.mix_episodes)
+        _write_result(res, Path(a.out) / "training_speed_mix.json", argv, load0, t0)
+        return 0
     load0 = os.getloadavg()
     t0 = time.perf_counter()
     res = {"demos_episodes_per_s": bench_demos(), "methods": {}}
