@@ -172,3 +172,37 @@ def test_a_minibatch_of_one_shape_runs_the_padded_update():
                              val_episodes=0, num_envs=2), None, progress=False)
     assert tr.updater._bucketed
     assert tr.updater._bucket_plan(torch.ones(7, 5), None) is None
+
+
+def _shapes_of(tr: Trainer, idx: torch.Tensor) -> set[tuple[int, int]]:
+    """The (humans, edges) shapes of the buckets of minibatches idx (U, B) that a compiled update compiles."""
+    m, up, out = tr.memory, tr.updater, set()
+    for i in idx:
+        plan = up._bucket_plan(m.mask[i], up.fused.obstacle_nodes(m.robot[i], *m.obstacles_of(i)))
+        out |= {(bk.humans, bk.edges) for bk in plan.buckets if bk.stop - bk.start > 1}
+    return out
+
+
+@pytest.mark.slow
+def test_compiled_bucketed_update_steps_as_the_eager_one_and_new_bucket_sizes_compile_nothing():
+    """compile_update with buckets on a tiny mix: the eager bucketed losses to float32 rounding; after
+    a first pass, minibatches whose buckets have other sizes but known shapes add no compiled graph
+    (the batch dim is dynamic), and the compiled shapes stay within MAX_COMPILED_BUCKET_SHAPES."""
+    from torch._dynamo.utils import counters
+
+    from rgl_agent.training.updates import MAX_COMPILED_BUCKET_SHAPES
+
+    cfg = _tiny_mix("rgl-linear")
+    a = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
+    b = Trainer(cfg, None, progress=False).learn()
+    first = torch.randint(0, len(a.memory), (6, 40), generator=torch.Generator().manual_seed(0))
+    la, _ = a._train_on(first, lambda i: a.memory.mc_value[i])
+    lb, _ = b._train_on(first, lambda i: b.memory.mc_value[i])
+    torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
+    assert a.updater._compiled is not None and 0 < len(a.updater._compiled_shapes) <= MAX_COMPILED_BUCKET_SHAPES
+    later = torch.randint(0, len(a.memory), (12, 40), generator=torch.Generator().manual_seed(1))
+    known = [i for i in later if _shapes_of(a, i[None]) <= a.updater._compiled_shapes]
+    assert len(known) >= 4  # minibatches of new bucket sizes, known shapes
+    graphs = counters["stats"]["unique_graphs"]
+    a._train_on(torch.stack(known), lambda i: a.memory.mc_value[i])
+    assert counters["stats"]["unique_graphs"] == graphs
