@@ -25,7 +25,7 @@ import torch
 
 from ..nets import MPRGLValueNetwork
 from ..policies import PlanningPolicy
-from .buckets import BucketPlan, bucketed_loss_and_grad, plan_buckets, slots_in_use
+from .buckets import BucketCost, BucketPlan, bucketed_loss_and_grad, plan_buckets, slots_in_use
 from .config import TrainConfig
 from .fused import OBSTACLE_SLOT_STEP, FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
@@ -93,6 +93,8 @@ class Updater:
             self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
         #: shape buckets (``bucket_update``): MP-RGL's and RGL-Linear's hand-written update only
         self._bucketed = config.bucket_update and isinstance(self.fused, FusedGraphs)
+        #: the cost model that chooses a minibatch's buckets (:func:`~.buckets.plan_buckets`)
+        self.bucket_cost = BucketCost()
         #: the (humans, edges) shapes of buckets compiled so far (:meth:`_bucket_call`), at most
         #: :data:`MAX_COMPILED_BUCKET_SHAPES`
         self._compiled_shapes: set[tuple[int, int]] = set()
@@ -184,7 +186,7 @@ class Updater:
         edges = 0 if obstacle_nodes is None else obstacle_nodes[1].shape[1]
         edges_used = (torch.zeros(mask.shape[0], dtype=torch.long) if obstacle_nodes is None
                       else slots_in_use(obstacle_nodes[1]))
-        plan = plan_buckets(slots_in_use(mask), edges_used, mask.shape[1], edges, OBSTACLE_SLOT_STEP)
+        plan = plan_buckets(slots_in_use(mask), edges_used, mask.shape[1], edges, OBSTACLE_SLOT_STEP, self.bucket_cost)
         whole = len(plan.buckets) == 1 and (plan.buckets[0].humans, plan.buckets[0].edges) == (mask.shape[1], edges)
         return None if whole else plan
 

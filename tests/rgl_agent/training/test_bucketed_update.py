@@ -149,6 +149,7 @@ def _tiny_mix(method: str, **kw) -> TrainConfig:
 def test_seeded_training_on_a_mix_bucketed_gives_the_padded_losses_and_weights(method):
     a = Trainer(_tiny_mix(method), None, progress=False).learn()
     b = Trainer(_tiny_mix(method, bucket_update=False), None, progress=False).learn()
+    a.updater.bucket_cost = EVERY_SHAPE  # many buckets (the default cost keeps one for these 40 states)
     idx = torch.randint(0, len(a.memory), (8, 40), generator=torch.Generator().manual_seed(0))
     plan = a.updater._bucket_plan(a.memory.mask[idx[0]], a.updater.fused.obstacle_nodes(
         a.memory.robot[idx[0]], *a.memory.obstacles_of(idx[0])))
@@ -195,6 +196,7 @@ def test_compiled_bucketed_update_steps_as_the_eager_one_and_new_bucket_sizes_co
     cfg = _tiny_mix("rgl-linear")
     a = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
     b = Trainer(cfg, None, progress=False).learn()
+    a.updater.bucket_cost = b.updater.bucket_cost = EVERY_SHAPE
     first = torch.randint(0, len(a.memory), (6, 40), generator=torch.Generator().manual_seed(0))
     la, _ = a._train_on(first, lambda i: a.memory.mc_value[i])
     lb, _ = b._train_on(first, lambda i: b.memory.mc_value[i])
