@@ -1,6 +1,7 @@
 """Shape buckets (:mod:`rgl_agent.training.buckets`): a mixed minibatch computed bucket by bucket gives
 the padded update's losses and gradients (float64 to 1e-10, float32 to 1e-5 relative), a minibatch of
-one shape runs the padded update unchanged, and a seeded run on a tiny mix of worlds trains as padded."""
+one shape runs the padded update unchanged, a seeded run on a tiny mix of worlds trains as padded, and
+compiled (slow) the buckets' batch dim is dynamic: new bucket sizes of known shapes compile nothing."""
 
 from __future__ import annotations
 
