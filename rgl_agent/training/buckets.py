@@ -39,7 +39,7 @@ class BucketCost:
     """Cost model of one hand-written update call on ``samples`` samples of ``humans`` human and
     ``edges`` obstacle-node slots, in microseconds: ``call`` (+ ``call_obstacles`` with obstacle
     nodes: f_o and the value graph's own relation block) + samples (per_sample + per_human humans +
-    per_edge edges). Fitted (least squares by eye) to the eager update of mp-rgl-rc with obstacle nodes,
+    per_edge edges). Fitted by hand to the eager update of mp-rgl-rc with obstacle nodes,
     CPU, one thread, b in {10, 50, 100}, humans in {1, 5, 10, 15}, edges in {0, 16, 32}: the time is
     nearly linear in the slots at these sizes (a human slot costs twice an edge slot: it is a node of
     f_P's graph too). Only the ratios matter: they decide when joining two shapes into one bucket beats
