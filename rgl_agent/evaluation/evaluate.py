@@ -295,6 +295,8 @@ def evaluate_jobs(jobs: Sequence[EvalJob], workers: int | None = None, progress:
     when resuming, supplies the chunks it holds. ``progress(n)``: n more episodes ran. Every spec
     is built once per env first, so a bad method or a missing checkpoint fails before any work."""
     workers = _check_run_settings(workers, backend)
+    if cases not in CASES:  # before check_jobs builds every spec
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
     jobs = list(jobs)
     check_jobs(jobs)
     return run_plan(plan_chunks(jobs, cases, store), workers, backend, progress, ray_address)
@@ -307,9 +309,6 @@ def evaluate_specs(specs: Sequence[PolicySpec], env: Mapping[str, Any] | CrowdNa
     """One :class:`Evaluation` per spec, each over every seed in the env ``env`` (settings; the
     specs' ``env_overrides`` go on top): :func:`evaluate_jobs` of one job per spec. ``cases``:
     see :data:`CASES`."""
-    if cases not in CASES:
-        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
-    _check_run_settings(workers, backend)
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("evaluate needs at least one seed")
