@@ -2,7 +2,8 @@
 # usage: benchmarks/experiments/generalist/finish.sh VARIANT METHOD SEED [NOTE]
 # After a generalist run in $RUNS/METHOD-VARIANT-seedSEED (train.sh) has finished, into $RESULTS (default:
 # this folder): its best-validation checkpoint on the generalisation suite (crowdnav-bench --suite
-# generalisation, the 500 test seeds of every world, or the first $EPISODES) as
+# generalisation, the 500 test seeds of every world, or the first $EPISODES; run into $SUITE, default
+# runs/suite/METHOD-VARIANT-seedSEED, with --resume: a killed finish.sh goes on where it stopped) as
 # test/METHOD-VARIANT-seedSEED/suite.{md,json,png}, the learning curves as curves/METHOD-VARIANT-seedSEED.png
 # and the run's logs in logs/METHOD-VARIANT-seedSEED/; then ships the checkpoint with its record (the suite
 # result and NOTE kept in it) into $DEST (default rgl_agent/pretrained) as METHOD-VARIANT-seedSEED.*, which
@@ -16,9 +17,9 @@ cd "$here/../../.."
 v=$1; m=$2; k=$3; name=$m-$v-seed$k
 python "$here/variant_env.py" "$v" > /dev/null  # refuses a variant that is not a generalist
 run=${RUNS:-runs/generalist}/$name; results=${RESULTS:-$here}; dest=${DEST:-rgl_agent/pretrained}
-suite=$(mktemp -d); trap 'rm -rf "$suite"' EXIT
+suite=${SUITE:-runs/suite/$name}
 crowdnav-bench --suite generalisation --methods "$m" --variants "$v" --checkpoint "$m:$v=$run/best.safetensors" \
-  ${EPISODES:+--episodes "$EPISODES"} --no-progress --out "$suite" > /dev/null
+  ${EPISODES:+--episodes "$EPISODES"} --resume --no-progress --out "$suite" > /dev/null
 mkdir -p "$results/test/$name" "$results/curves"
 for f in suite.md suite.json suite.png; do  # not episodes.json (one record per episode, megabytes)
   [ -f "$suite/$f" ] || continue  # suite.png needs matplotlib
