@@ -6,6 +6,8 @@ per episode (``crowdnav_env.metrics.EpisodeRecord`` as a dict, in seed order) an
 sharing one pool of workers, and :func:`evaluate_jobs` for (policy, env, seeds) jobs that each have
 their own env (a suite's worlds), every chunk of every job in one pool. The benchmark table, the
 suite, training validation, the render CLI and the result scripts all call these.
+:func:`trajectories` runs a job's episodes the same way in this process and hands out every
+observation and step info (for analyses of how episodes fail).
 
 Episodes run in lock-step chunks of ``CHUNK`` seeds (one batched ``predict`` per step for the whole
 chunk, :func:`rgl_agent.rollout.run_episodes`); chunks are spread over worker processes (or Ray
@@ -29,12 +31,13 @@ from crowdnav_env.gym_env import CrowdNavEnv
 from crowdnav_env.legacy import LEGACY_SPLITS, legacy_case
 from crowdnav_env.metrics import summarize
 
-from ..rollout import greedy_chooser, run_episodes
+from ..rollout import Episode, StepObserver, greedy_chooser, run_episodes
 from .chunk_store import ChunkStore, chunk_key, policy_identity
 from .resolve import PolicySpec
 
 __all__ = ["Evaluation", "EvalJob", "ChunkPlan", "evaluate", "evaluate_specs", "evaluate_jobs", "plan_chunks",
-           "run_plan", "check_specs", "check_jobs", "env_settings_for", "case_seeds", "CHUNK", "BACKENDS", "CASES"]
+           "run_plan", "Trajectory", "trajectories",
+           "check_specs", "check_jobs", "env_settings_for", "case_seeds", "CHUNK", "BACKENDS", "CASES"]
 
 CHUNK = 25  # episodes stepped in lock step by one batched policy call
 BACKENDS = ("local", "ray")
@@ -89,8 +92,10 @@ def env_settings_for(env: Mapping[str, Any] | CrowdNavConfig) -> dict[str, Any]:
     return kwargs
 
 
-def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], row: str,
-                    train_seed: int | None, cases: str = "seeds") -> list[dict[str, Any]]:
+def _chunk_episodes(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], row: str, train_seed: int | None,
+                    cases: str = "seeds", keep_obs: bool = False,
+                    observe: StepObserver | None = None) -> tuple[list[Episode], float]:
+    """One chunk's greedy episodes in lock step, and the mean batched decision time in ms."""
     decision = [0.0, 0]
     choose = greedy_chooser(policy)
 
@@ -101,10 +106,23 @@ def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], r
         decision[1] += len(slots)
         return actions
 
-    episodes = run_episodes(envs, seeds, timed, keep_obs=False, record_extra={"method": row, "train_seed": train_seed},
+    episodes = run_episodes(envs, seeds, timed, keep_obs=keep_obs, observe=observe,
+                            record_extra={"method": row, "train_seed": train_seed},
                             reset_options=_reset_options(cases, envs[0].unwrapped.config))
-    ms = 1e3 * decision[0] / max(decision[1], 1)
+    return episodes, 1e3 * decision[0] / max(decision[1], 1)
+
+
+def _run_chunk_with(policy, envs: Sequence[CrowdNavEnv], seeds: Sequence[int], row: str,
+                    train_seed: int | None, cases: str = "seeds") -> list[dict[str, Any]]:
+    episodes, ms = _chunk_episodes(policy, envs, seeds, row, train_seed, cases)
     return [{**ep.record.to_dict(), "decision_ms_batched": ms} for ep in episodes]
+
+
+def _chunk_setup(spec: PolicySpec, env_kwargs: Mapping[str, Any], n: int) -> tuple[list[CrowdNavEnv], Any]:
+    """``n`` envs of ``env_kwargs`` with the spec's ``env_overrides`` on top, and the spec's policy for them."""
+    kwargs = {**env_kwargs, **spec.env_overrides}
+    envs = [CrowdNavEnv(**kwargs) for _ in range(n)]
+    return envs, spec.build(envs[0])
 
 
 def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int],
@@ -114,9 +132,7 @@ def run_chunk(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int],
     import torch
 
     torch.set_num_threads(1)
-    kwargs = {**env_kwargs, **spec.env_overrides}
-    envs = [CrowdNavEnv(**kwargs) for _ in seeds]
-    policy = spec.build(envs[0])
+    envs, policy = _chunk_setup(spec, env_kwargs, len(seeds))
     return _run_chunk_with(policy, envs, seeds, spec.row, spec.train_seed, cases)
 
 
@@ -353,3 +369,40 @@ def evaluate(policy, seeds: Sequence[int], env: Mapping[str, Any] | CrowdNavConf
         if progress:
             progress(len(chunk))
     return Evaluation(records, summarize(records, envs[0].config))
+
+
+@dataclass
+class Trajectory:
+    """One episode of :func:`trajectories`. episode: the rollout's episode, with its T + 1
+    observations (``obs``, world frame: ``obs[t]["robot"][:2]`` is the robot's position in m before
+    step t, ``[5:7]`` its goal), T actions and rewards, and its ``record`` (the metrics
+    :func:`evaluate` reports, without the decision time); infos: the T step ``info`` dicts
+    (``event``; ``min_dist`` and, in worlds with obstacles, ``min_dist_agents`` and
+    ``min_dist_obstacles``, in m)."""
+
+    episode: Episode
+    infos: list[dict[str, Any]]
+
+
+def trajectories(spec: PolicySpec, env_kwargs: Mapping[str, Any], seeds: Sequence[int],
+                 cases: str = "seeds") -> list[Trajectory]:
+    """The episodes :func:`evaluate_jobs` runs for ``EvalJob(spec, env_kwargs, seeds)``, with every
+    observation and step info kept, in this process (the caller sets the torch threads): the same
+    env settings (the spec's ``env_overrides`` on top), the same chunks of ``CHUNK`` seeds in lock
+    step and the same greedy actions, so the same seeds give the same episodes as an evaluation of
+    those seeds. In seed order."""
+    if cases not in CASES:
+        raise ValueError(f"cases must be one of {list(CASES)}, got {cases!r}")
+    job = EvalJob(spec, env_kwargs, tuple(seeds))  # the seeds and settings as an evaluation takes them
+    out: list[Trajectory] = []
+    for chunk in chunks(job.seeds):
+        envs, policy = _chunk_setup(spec, job.env_kwargs, len(chunk))
+        infos: list[list[dict[str, Any]]] = [[] for _ in chunk]
+
+        def keep_info(slot: int, env, action, info: dict[str, Any], infos=infos) -> None:
+            infos[slot].append(dict(info))
+
+        episodes, _ = _chunk_episodes(policy, envs, chunk, spec.row, spec.train_seed, cases, keep_obs=True,
+                                      observe=keep_info)
+        out.extend(Trajectory(ep, ep_infos) for ep, ep_infos in zip(episodes, infos))
+    return out

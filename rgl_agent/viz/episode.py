@@ -40,6 +40,17 @@ class Episode:
     rewards: list[float] = field(default_factory=list)
     infos: list[dict] = field(default_factory=list)
 
+    @classmethod
+    def from_rollout(cls, rolled, infos: list[dict], explanations: list[Explanation | None] | None = None) -> Episode:
+        """From an episode of :func:`rgl_agent.rollout.run_episodes` run with ``keep_obs`` and its T
+        step infos (explanations: None for none)."""
+        times = [0.0] + [float(info["time"]) for info in infos]
+        observations = [{k: np.array(v, copy=True) for k, v in o.items()} for o in rolled.obs]
+        return cls(seed=rolled.seed, scenes=[Scene.from_observation(o, t) for o, t in zip(rolled.obs, times)],
+                   explanations=list(explanations) if explanations is not None else [None] * len(infos),
+                   observations=observations, actions=list(rolled.actions), rewards=list(rolled.rewards),
+                   infos=[dict(info) for info in infos])
+
     @property
     def event(self) -> str:
         return self.infos[-1]["event"] if self.infos else "none"
@@ -70,25 +81,21 @@ def run_episode(env, policy, seed: int | None = None, explain: bool = True, max_
     :class:`Explanation`."""
     from ..rollout import run_episodes
 
-    ep = Episode(seed=seed)
+    explanations: list[Explanation | None] = []
+    infos: list[dict] = []
     can_explain = explain and callable(getattr(policy, "explain", None))
 
     def choose(slots, batch):
         actions, _ = policy.predict(batch, deterministic=deterministic)
         single = {k: v[0] for k, v in batch.items()}
-        ep.explanations.append(Explanation.from_explain(policy.explain(single)) if can_explain else None)
+        explanations.append(Explanation.from_explain(policy.explain(single)) if can_explain else None)
         return [int(a) if np.ndim(a) == 0 else a for a in actions]
 
     def observe(slot, env_, action, info):
-        ep.actions.append(action)
-        ep.infos.append(dict(info))
+        infos.append(dict(info))
 
     (rolled,) = run_episodes([env], [seed], choose, keep_obs=True, observe=observe, max_steps=max_steps)
-    ep.rewards = list(rolled.rewards)
-    ep.observations = [{k: np.array(v, copy=True) for k, v in o.items()} for o in rolled.obs]
-    times = [0.0] + [float(info["time"]) for info in ep.infos]
-    ep.scenes = [Scene.from_observation(o, t) for o, t in zip(rolled.obs, times)]
-    return ep
+    return Episode.from_rollout(rolled, infos, explanations)
 
 
 def plot_trajectory(episode: Episode, config: CrowdNavConfig, every: int = 4, size: int = 600,
