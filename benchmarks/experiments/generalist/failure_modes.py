@@ -304,9 +304,9 @@ def analyse(spec: PolicySpec, worlds: Sequence[World], seeds: Sequence[int], plo
             result["plots"] += [f"plots/{n}" for n in plot_failures(out / "plots", world, spec, failed, plots)]
         if progress:
             s = result["worlds"][world.name]
-            print(f"failure_modes: {spec_name(spec)} / {world.name}: success {s['success']:.2f}, "
-                  + ", ".join(f"{c} {n}" for c, n in s["counts"].items() if n) + f" ({time.perf_counter() - t0:.0f} s)",
-                  file=sys.stderr, flush=True)
+            failures = "".join(f", {c} {n}" for c, n in s["counts"].items() if n)
+            print(f"failure_modes: {spec_name(spec)} / {world.name}: success {s['success']:.2f}{failures} "
+                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
     return result
 
 

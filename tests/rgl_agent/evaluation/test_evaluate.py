@@ -208,3 +208,29 @@ def test_legacy_cases_run_the_original_codes_own_initial_states():
                 break
         assert (record["seed"], record["steps"], record["event"]) == (kw["seed"], steps, info["event"] if
                                                                      info["event"] != "none" else "timeout")
+
+
+def test_trajectories_are_the_evaluated_episodes_with_every_observation_and_info():
+    from rgl_agent.evaluation.evaluate import CHUNK, trajectories
+
+    seeds = benchmark_seeds("test")[: CHUNK + 2]  # two chunks, as an evaluation splits them
+    spec = PolicySpec("rgl-linear", train_seed=0)
+    runs = trajectories(spec, {"human_num": 5}, seeds)
+    evaluation = evaluate(spec, seeds, {"human_num": 5}, workers=1)
+    assert [t.episode.record.to_dict() for t in runs] == strip_timing(evaluation.records)
+    for t in runs:
+        steps = t.episode.steps
+        assert len(t.episode.obs) == steps + 1 and len(t.infos) == steps == len(t.episode.actions)
+        assert t.infos[-1]["event"] == t.episode.record.event
+        path = np.hypot(*np.diff(np.stack([o["robot"][:2] for o in t.episode.obs]), axis=0).T).sum()
+        assert path == pytest.approx(t.episode.record.path_length, abs=1e-4)  # float32 observations
+
+
+def test_trajectories_refuse_unknown_cases_and_no_seeds():
+    from rgl_agent.evaluation.evaluate import trajectories
+
+    spec = PolicySpec("script", factory=straight_line)
+    with pytest.raises(ValueError, match="cases must be one of"):
+        trajectories(spec, {"human_num": 0}, [1000], cases="nope")
+    with pytest.raises(ValueError, match="at least one seed"):
+        trajectories(spec, {"human_num": 0}, [])
