@@ -70,13 +70,14 @@ def test_a_robot_that_goes_six_metres_sideways_and_keeps_moving_is_a_detour():
     back_and_forth = [START, START + (6.0, 0.0)] * 6
     cls, m = _timeout_class(_walk(back_and_forth, speed=1.0))
     assert cls == fm.DETOUR
-    assert m.max_offset == pytest.approx(6.0) and m.stopped_fraction == 0.0
+    assert m.max_offset == pytest.approx(6.0) and m.max_retreat == 0.0 and m.stopped_fraction == 0.0
 
 
-def test_a_robot_that_backs_away_behind_its_start_is_a_detour_by_its_offset():
+def test_a_robot_that_backs_away_six_metres_behind_its_start_is_a_retreat_not_a_detour():
     # the robot-centric generalist's circle-15 timeouts: from y = -4 back to y = -10, then round
     cls, m = _timeout_class(_walk([START, (0.0, -10.0), (3.0, -9.0), (3.0, -2.0)], speed=1.0))
-    assert cls == fm.DETOUR and m.max_offset == pytest.approx(6.0)
+    assert cls == fm.RETREAT
+    assert m.max_retreat == pytest.approx(6.0) and m.max_offset == pytest.approx(6.0)
 
 
 def test_a_robot_pacing_along_the_line_is_a_detour_by_its_path_ratio():

@@ -18,6 +18,7 @@ the step infos):
 
 - final distance to the goal (m, robot centre to goal at the end);
 - max offset (m): the largest distance of the robot's centre from the start-goal segment;
+- max retreat (m): how far the robot got behind its start, along the start-goal direction (0 if never);
 - path ratio: the recorder's path length (``EpisodeRecord.path_length``) over the straight start-goal
   distance;
 - stopped fraction: the share of steps the robot moved slower than ``STOPPED_SPEED``;
@@ -30,7 +31,8 @@ and every non-success gets one class, the first that applies:
 - ``collision (human)`` / ``collision (obstacle)``: the final event is a collision, with a static
   obstacle or wall when the env's obstacle clearance of that step is negative, else with a human;
 - timeouts: ``blocked near goal`` (ends within ``NEAR_GOAL_M`` of the goal), ``frozen`` (stopped for more
-  than ``FROZEN_FRACTION`` of the steps), ``detour`` (max offset above ``DETOUR_OFFSET_M`` or path ratio
+  than ``FROZEN_FRACTION`` of the steps), ``retreat`` (max retreat above ``RETREAT_M``: the robot ran back
+  from the crowd instead of around it), ``detour`` (max offset above ``DETOUR_OFFSET_M`` or path ratio
   above ``DETOUR_PATH_RATIO``), ``other timeout``.
 
 Outputs, per policy spec, in ``--out/<spec name>/`` (default
@@ -91,6 +93,9 @@ DETOUR_OFFSET_M = 3.0
 #: Path length over the straight start-goal distance. Twice the straight line is a path that could
 #: have crossed the world twice: circling or back-and-forth, even when it stays near the segment.
 DETOUR_PATH_RATIO = 2.0
+#: m. As far behind the start as a detour is off the line: backing out of the crowd, not the step or two
+#: back that yielding to a crossing human takes (under 1 m at 1 m/s).
+RETREAT_M = 3.0
 #: m. Within a second of the goal at v_pref = 1 m/s (the goal counts as reached within the robot's
 #: 0.3 m radius): the robot got there and was kept from the last metre.
 NEAR_GOAL_M = 1.0
@@ -99,25 +104,27 @@ COLLISION_HUMAN = "collision (human)"
 COLLISION_OBSTACLE = "collision (obstacle)"
 BLOCKED_NEAR_GOAL = "blocked near goal"
 FROZEN = "frozen"
+RETREAT = "retreat"
 DETOUR = "detour"
 OTHER_TIMEOUT = "other timeout"
 #: Every class of a non-success, in the order the tables show them.
-FAILURE_CLASSES = (COLLISION_HUMAN, COLLISION_OBSTACLE, BLOCKED_NEAR_GOAL, FROZEN, DETOUR, OTHER_TIMEOUT)
-TIMEOUT_CLASSES = (BLOCKED_NEAR_GOAL, FROZEN, DETOUR, OTHER_TIMEOUT)
+FAILURE_CLASSES = (COLLISION_HUMAN, COLLISION_OBSTACLE, BLOCKED_NEAR_GOAL, FROZEN, RETREAT, DETOUR, OTHER_TIMEOUT)
+TIMEOUT_CLASSES = (BLOCKED_NEAR_GOAL, FROZEN, RETREAT, DETOUR, OTHER_TIMEOUT)
 #: The measures averaged over a world's timeouts: (field, column label, digits).
 TIMEOUT_MEASURES = (("final_goal_distance", "final dist. to goal (m)", 2), ("max_offset", "max offset (m)", 2),
-                    ("path_ratio", "path / straight", 2), ("stopped_fraction", "stopped fraction", 2),
-                    ("min_human_distance", "min dist. to humans (m)", 2))
+                    ("max_retreat", "max retreat (m)", 2), ("path_ratio", "path / straight", 2),
+                    ("stopped_fraction", "stopped fraction", 2), ("min_human_distance", "min dist. to humans (m)", 2))
 
 
 @dataclass(frozen=True)
 class Measures:
-    """What one trajectory shows. final_goal_distance, max_offset, min_human_distance in m (the last
-    None in a world without humans); path_ratio and stopped_fraction are ratios (see the module
+    """What one trajectory shows. final_goal_distance, max_offset, max_retreat, min_human_distance in
+    m (the last None in a world without humans); path_ratio and stopped_fraction are ratios (see the module
     docstring)."""
 
     final_goal_distance: float
     max_offset: float
+    max_retreat: float
     path_ratio: float
     stopped_fraction: float
     min_human_distance: float | None
@@ -141,11 +148,13 @@ def measure(positions: np.ndarray, goal: np.ndarray, path_length: float, infos: 
     if straight <= 0.0:
         raise ValueError(f"start and goal coincide at {start.tolist()}: no straight line to compare with")
     segment = np.concatenate([start, goal])[None, :]
+    progress = (positions - start) @ ((goal - start) / straight)  # m along the start-goal direction
     speeds = np.hypot(*np.diff(positions, axis=0).T) / time_step
     # the discomfort term's distance: agents only (in worlds with obstacles min_dist also covers walls)
     human = min(float(info.get("min_dist_agents", info["min_dist"])) for info in infos)
     return Measures(final_goal_distance=float(np.hypot(*(positions[-1] - goal))),
                     max_offset=float(point_segment_distance(positions, segment).max()),
+                    max_retreat=float(max(0.0, -progress.min())),
                     path_ratio=float(path_length) / straight,
                     stopped_fraction=float(np.mean(speeds < STOPPED_SPEED)),
                     min_human_distance=human if math.isfinite(human) else None)
@@ -165,6 +174,8 @@ def classify(event: str, final_info: dict[str, Any], measures: Measures) -> str:
         return BLOCKED_NEAR_GOAL
     if measures.stopped_fraction > FROZEN_FRACTION:
         return FROZEN
+    if measures.max_retreat > RETREAT_M:
+        return RETREAT
     if measures.max_offset > DETOUR_OFFSET_M or measures.path_ratio > DETOUR_PATH_RATIO:
         return DETOUR
     return OTHER_TIMEOUT
@@ -243,12 +254,13 @@ def markdown(name: str, result: dict[str, Any], meta: dict[str, Any]) -> str:
               "The first that applies: a collision is with an obstacle or wall when the env's obstacle clearance of "
               "the last step is negative, else with a human; a timeout is *blocked near goal* when it ends within "
               f"{t['NEAR_GOAL_M']:g} m of the goal, *frozen* when more than {t['FROZEN_FRACTION']:g} of its steps "
-              f"were slower than {t['STOPPED_SPEED']:g} m/s, *detour* when the robot got more than "
-              f"{t['DETOUR_OFFSET_M']:g} m from the start-goal segment or its path is longer than "
+              f"were slower than {t['STOPPED_SPEED']:g} m/s, *retreat* when the robot got more than "
+              f"{t['RETREAT_M']:g} m behind its start (along the start-goal direction), *detour* when it got more "
+              f"than {t['DETOUR_OFFSET_M']:g} m from the start-goal segment or its path is longer than "
               f"{t['DETOUR_PATH_RATIO']:g} x the straight line, else *other timeout*. Max offset: the largest "
-              "distance from the start-goal segment; min dist. to humans: boundary distance, as the env measures "
-              "it for the discomfort term (- in a world without humans). Every episode's class and measures are in "
-              "failure_modes.json.", ""]
+              "distance from the start-goal segment; max retreat: the furthest behind the start; min dist. to "
+              "humans: boundary distance, as the env measures it for the discomfort term (- in a world without "
+              "humans). Every episode's class and measures are in failure_modes.json.", ""]
     return "\n".join(lines)
 
 
@@ -364,7 +376,7 @@ def _body(argv: Sequence[str] | None) -> int:
     torch.set_num_threads(1)  # as every evaluation chunk runs
     command = "python benchmarks/experiments/generalist/failure_modes.py " + shlex.join(
         sys.argv[1:] if argv is None else argv)
-    thresholds = {"STOPPED_SPEED": STOPPED_SPEED, "FROZEN_FRACTION": FROZEN_FRACTION,
+    thresholds = {"STOPPED_SPEED": STOPPED_SPEED, "FROZEN_FRACTION": FROZEN_FRACTION, "RETREAT_M": RETREAT_M,
                   "DETOUR_OFFSET_M": DETOUR_OFFSET_M, "DETOUR_PATH_RATIO": DETOUR_PATH_RATIO,
                   "NEAR_GOAL_M": NEAR_GOAL_M}
     for spec, name in zip(specs, names):
