@@ -291,11 +291,12 @@ def plot_failures(folder: Path, world: World, spec: PolicySpec, failed: list[tup
     return names
 
 
-def analyse(spec: PolicySpec, worlds: Sequence[World], seeds: Sequence[int], plots: int, out: Path,
+def analyse(spec: PolicySpec, worlds: Sequence[World], seeds: Sequence[int], plots: int, out: Path | None,
             progress: bool = True) -> dict[str, Any]:
     """Every world's episodes of ``spec``: ``{"worlds": {name: summary}, "episodes": {name: rows},
-    "plots": [file names]}``; with ``plots`` > 0 and matplotlib, the PNGs go to ``out/plots``."""
-    can_plot = plots > 0
+    "plots": [file names]}``; with ``plots`` > 0, an ``out`` folder and matplotlib, the PNGs go to
+    ``out/plots``."""
+    can_plot = plots > 0 and out is not None
     if can_plot:
         try:
             import matplotlib  # noqa: F401
