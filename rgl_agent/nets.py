@@ -11,7 +11,8 @@ Every value network takes world-frame states (``crowdnav_env`` observation layou
 
 and returns values (M, K) plus, from :meth:`explain`, what a visualisation shows (the relation
 matrix A, SARL attention weights). Padded humans are excluded from every softmax, mean and sum,
-so they change nothing; zero real humans is valid.
+so they change nothing; zero real humans is valid, and so is zero human slots (N = 0): its values
+are those of the same state with one masked slot.
 
 With ``obstacle_nodes`` (RGL-Linear's and MP-RGL's value networks) the static obstacle edges of
 worlds with obstacles are nodes of the value graph too: ``obstacles`` (M, O, 4) x1, y1, x2, y2
@@ -90,8 +91,9 @@ def masked_softmax(logits: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
     entries get exactly 0. A row without any real entry is all 0 (never NaN).
 
     Written out (max, exp, sum) because ``torch.softmax`` on CPU is several times slower for the
-    short rows (N + 1 <= 16) of a small crowd."""
-    if logits.shape[-1] > 16:
+    short rows (N + 1 <= 16) of a small crowd. Rows of length 0 (SARL's attention over zero human
+    slots) go to ``torch.softmax`` too: the written-out row max has no element to reduce over."""
+    if logits.shape[-1] > 16 or logits.shape[-1] == 0:
         w = torch.softmax(logits.masked_fill(~real, torch.finfo(logits.dtype).min), dim=-1)
         return w * real.to(w.dtype)
     z = logits.masked_fill(~real, torch.finfo(logits.dtype).min)
@@ -109,9 +111,10 @@ def _masked_exp(shifted: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
 
 
 def _node_mask(mask: torch.Tensor) -> torch.Tensor:
-    """(..., N) human mask -> (..., N + 1) bool node mask, the robot node (index 0) always real."""
+    """(..., N) human mask -> (..., N + 1) bool node mask, the robot node (index 0) always real
+    (also for N = 0, where the mask has no slot to take the robot column's shape from)."""
     real = mask > 0.5
-    return torch.cat([torch.ones_like(real[..., :1]), real], dim=-1)
+    return torch.cat([real.new_ones((*real.shape[:-1], 1)), real], dim=-1)
 
 
 def _block_softmax(
@@ -312,7 +315,8 @@ def obstacle_nodes_of(
     if obstacles is None:
         return robot.new_zeros((m, k, 0, OBSTACLE_DIM)), torch.zeros((m, k, 0), dtype=torch.bool, device=robot.device)
     o = obstacles.shape[1]
-    edges = obstacles[:, None].expand(m, k, o, obstacles.shape[-1]).reshape(m * k, o, -1)
+    # every size named (no -1): a reshape cannot infer one from 0 elements (O = 0)
+    edges = obstacles[:, None].expand(m, k, o, obstacles.shape[-1]).reshape(m * k, o, obstacles.shape[-1])
     feats = obstacle_features(robot.reshape(m * k, -1), edges).view(m, k, o, OBSTACLE_DIM)
     real = (obstacle_mask > 0.5)[:, None, :] & (feats[..., OBSTACLE_DISTANCE] <= obstacle_range)
     return feats, real
@@ -494,7 +498,8 @@ class RGLLinearValueNetwork(_ObstacleOptions, nn.Module):
         m, k, _ = robot.shape
         n = humans.shape[1]
         r = robot.reshape(m * k, -1)
-        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, -1)
+        # every size named (no -1): a reshape cannot infer one from 0 elements (N = 0)
+        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, humans.shape[-1])
         self_f, human_f = robot_frame_features(r, hs, self.unicycle)
         return self_f.view(m, k, SELF_DIM), human_f.view(m, k, n, HUMAN_DIM)
 
@@ -559,7 +564,8 @@ class SARLValueNetwork(nn.Module):
         m, k, _ = robot.shape
         n = humans.shape[1]
         r = robot.reshape(m * k, -1)
-        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, -1)
+        # every size named (no -1): a reshape cannot infer one from 0 elements (N = 0)
+        hs = humans[:, None].expand(m, k, n, humans.shape[-1]).reshape(m * k, n, humans.shape[-1])
         self_f, human_f = robot_frame_features(r, hs, self.unicycle)
         self_f, human_f = self_f.view(m, k, SELF_DIM), human_f.view(m, k, n, HUMAN_DIM)
         parts = [self_f[:, :, None, :].expand(m, k, n, SELF_DIM), human_f]

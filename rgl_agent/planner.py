@@ -367,9 +367,9 @@ class Planner:
         """The successors of the top actions (M, w) as M * w nodes (each inherits its parent's
         obstacles)."""
         m, w = top.shape
-        n = e.next_humans.shape[1]
+        n, f = e.next_humans.shape[1:]  # f named, not -1: a reshape cannot infer it when N = 0
         robot = e.next_robot.gather(1, top[..., None].expand(m, w, e.next_robot.shape[-1])).reshape(m * w, -1)
-        humans = e.next_humans[:, None].expand(m, w, n, e.next_humans.shape[-1]).reshape(m * w, n, -1)
+        humans = e.next_humans[:, None].expand(m, w, n, f).reshape(m * w, n, f)
         sel_mask = mask[:, None].expand(m, w, n).reshape(m * w, n)
         if obstacles is not None:
             obstacles = tuple(t.repeat_interleave(w, dim=0) for t in obstacles)

@@ -151,7 +151,8 @@ class RelationalGraphExtractor(_CrowdExtractor):
         """The robot row of the last layer (B, x_dim) and the relation matrix A (B, K, K), K = 1 + N (+ M)."""
         e = self.entities(obs)
         parts = [self.f_r(e["self"])[:, None, :], self.f_h(e["humans"])]
-        real = [torch.ones_like(e["human_mask"][:, :1]), e["human_mask"]]
+        human_mask = e["human_mask"]
+        real = [human_mask.new_ones((human_mask.shape[0], 1)), human_mask]  # the robot node (shaped for N = 0 too)
         if self.f_o is not None:
             parts.append(self.f_o(e["obstacles"]))
             real.append(e["obstacle_mask"])

@@ -29,8 +29,9 @@ __all__ = ["HUMAN_SLOT_STEP", "MIN_HUMAN_SLOTS", "Bucket", "BucketCost", "Bucket
 #: A bucket's human slots are a multiple of this many (at most the memory's slots): the worlds of a
 #: mix have 0, 5, 10 or 15 humans, so each crowd size of the mix is one shape and no slot is wasted.
 HUMAN_SLOT_STEP = 5
-#: The fewest human slots of a bucket: states of an empty world keep one masked slot (the graphs'
-#: node masks and the motion head are written for N >= 1; one masked node changes no result).
+#: The fewest human slots of a bucket: states of an empty world keep one masked slot (one masked node
+#: changes no result; 0 slots would give the same values to rounding, but one more bucket shape to
+#: compile). A memory of 0 human slots gives buckets of 0 slots, which the fused update computes too.
 MIN_HUMAN_SLOTS = 1
 
 

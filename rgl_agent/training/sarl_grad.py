@@ -123,7 +123,8 @@ class SARLGradients:
         e1 = a1[-1]  # (B N, D1)
         d1 = e1.shape[-1]
         a2 = _mlp_forward(self.mlp2, e1)
-        e2 = a2[-1].view(b, n, -1)  # (B, N, D2)
+        # every view names its sizes (no -1): a view cannot infer one from 0 elements (N = 0)
+        e2 = a2[-1].view(b, n, a2[-1].shape[-1])  # (B, N, D2)
         real = mask > 0.5
         realf = real.to(e1.dtype)[..., None]  # (B, N, 1)
         count = realf.sum(dim=1, keepdim=True).clamp(min=1.0)  # (B, 1, 1)
@@ -132,7 +133,8 @@ class SARLGradients:
         att0 = self.attention[0][0]
         w_e, w_m = att0.weight[:, :d1], att0.weight[:, d1:]
         per_sample = torch.addmm(att0.bias, mean, w_m.t())  # (B, H)
-        h0 = (e1 @ w_e.t()).view(b, n, -1).add_(per_sample[:, None, :]).relu_().view(b * n, -1)
+        h = per_sample.shape[-1]
+        h0 = (e1 @ w_e.t()).view(b, n, h).add_(per_sample[:, None, :]).relu_().view(b * n, h)
         a3 = _mlp_forward(self.attention[1:], h0)
         scores = a3[-1].view(b, n)
         w = masked_softmax(scores, real)  # (B, N); 0 for padded humans
@@ -146,11 +148,11 @@ class SARLGradients:
         g_e2 = w[..., None] * g_pooled[:, None, :]  # (B, N, D2)
         g_scores = w * (g_w - (g_w * w).sum(dim=-1, keepdim=True))  # softmax; padded entries have w = 0
         g_h0 = _relu_grad(_mlp_backward(self.attention[1:], a3, g_scores.view(b * n, 1)), h0, 0.0)  # (B N, H)
-        g_h0_sample = g_h0.view(b, n, -1).sum(dim=1)  # (B, H): the per-sample term's gradient
+        g_h0_sample = g_h0.view(b, n, h).sum(dim=1)  # (B, H): the per-sample term's gradient
         att0.weight.grad = torch.cat([g_h0.t() @ e1, g_h0_sample.t() @ mean], dim=1)
         att0.bias.grad = g_h0_sample.sum(0)
         g_mean = (g_h0_sample @ w_m).view(b, 1, d1)  # (B, 1, D1)
         g_e1 = (g_h0 @ w_e).view(b, n, d1).addcmul_(g_mean / count, realf).view(b * n, d1)
-        g_e1 = g_e1 + _mlp_backward(self.mlp2, a2, g_e2.view(b * n, -1))
+        g_e1 = g_e1 + _mlp_backward(self.mlp2, a2, g_e2.view(b * n, g_e2.shape[-1]))
         _mlp_backward(self.mlp1, a1, g_e1, input_grad=False)
         return loss_v, torch.zeros((), dtype=loss_v.dtype)
