@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import pytest
 import torch
+from gymnasium import spaces
 
+from crowdnav_env import CrowdNavConfig
+from crowdnav_env.observation import observation_space
 from rgl_agent.nets import (
     MotionNetwork,
     MPRGLValueNetwork,
@@ -13,6 +16,12 @@ from rgl_agent.nets import (
     SARLValueNetwork,
     mlp,
 )
+from rgl_agent.policies import POLICY_CLASSES, PlanningPolicy
+
+#: (method, obstacle_nodes) of every learned method of the registry, with obstacle nodes where it can have them
+NETWORK_CASES = [(name, False) for name, cls in POLICY_CLASSES.items() if issubclass(cls, PlanningPolicy)] + [
+    (name, True) for name, cls in POLICY_CLASSES.items()
+    if issubclass(cls, PlanningPolicy) and cls.supports_obstacle_nodes]
 
 
 def _state(m=3, k=4, n=5, seed=0):
@@ -128,6 +137,54 @@ def test_zero_real_humans_is_finite_and_ignores_the_padding(name):
         assert torch.all(info["attention"] == 0)
     else:
         torch.testing.assert_close(info["relation"][:, :, 0], torch.ones(3, 3))
+
+
+def _policies_of_zero_and_one_slot(name: str, obstacle_nodes: bool, edge_slots: int):
+    """Two policies of ``name`` with the same weights (one seed), for observations of 0 and of 1 human slot."""
+    kw = {"obstacle_nodes": True} if obstacle_nodes else {}
+    pair = [POLICY_CLASSES[name](observation_space(CrowdNavConfig(), slots, edge_slots if obstacle_nodes else 0),
+                                 spaces.Discrete(81), seed=3, **kw) for slots in (0, 1)]
+    one, zero = pair[1].state_dict(), pair[0].state_dict()
+    assert one.keys() == zero.keys() and all(torch.equal(one[k], zero[k]) for k in one)
+    return pair
+
+
+@pytest.mark.parametrize("name, obstacle_nodes", NETWORK_CASES)
+def test_zero_human_slots_give_the_values_relations_and_gradients_of_one_masked_slot(name, obstacle_nodes):
+    """humans (M, 0, 5): the value network's values (M, K), its explanation (the relation matrix without the
+    masked node's row and column; SARL's attention (M, 0)), f_P's prediction (M, 0, 5) and every parameter's
+    gradient equal those of the same states with one masked slot of arbitrary content. A masked slot adds exact
+    zeros, but to products of another size, which BLAS may sum in another order: equal to float32 rounding
+    (bit for bit on this machine)."""
+    zero, one = _policies_of_zero_and_one_slot(name, obstacle_nodes, edge_slots=4)
+    robot, humans, _ = _state(n=1)
+    masked = torch.zeros(3, 1)
+    edges = robot[:, :1, :2].repeat(1, 4, 2) + torch.rand(3, 4, 4, generator=torch.Generator().manual_seed(2)) - 0.5
+    edge_mask = torch.tensor([[1.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    extra = (edges, edge_mask) if obstacle_nodes else ()
+    v1 = one.value_net(robot, humans, masked, *extra)
+    v0 = zero.value_net(robot, humans[:, :0], masked[:, :0], *extra)
+    assert v0.shape == (3, 4)
+    torch.testing.assert_close(v0, v1, rtol=1e-6, atol=1e-6)
+    v0.sum().backward()
+    v1.sum().backward()
+    for (key, p0), p1 in zip(zero.value_net.named_parameters(), one.value_net.parameters()):
+        torch.testing.assert_close(p0.grad, p1.grad, rtol=1e-5, atol=1e-7, msg=key)
+    with torch.no_grad():
+        e1 = one.value_net.explain(robot[:, 0], humans, masked, *extra)
+        e0 = zero.value_net.explain(robot[:, 0], humans[:, :0], masked[:, :0], *extra)
+    torch.testing.assert_close(e0["value"], e1["value"], rtol=1e-6, atol=1e-6)
+    if "relation" in e1:
+        kept = [0, *range(2, e1["relation"].shape[-1])]  # every node but the masked human (node 1)
+        torch.testing.assert_close(e0["relation"], e1["relation"][:, kept][:, :, kept], rtol=1e-6, atol=1e-6)
+    else:
+        assert e0["attention"].shape == (3, 0)
+    if one.motion_net is not None:
+        with torch.no_grad():
+            next0, a0 = zero.motion_net(robot[:, 0], humans[:, :0], masked[:, :0])
+            _, a1 = one.motion_net(robot[:, 0], humans, masked)
+        assert next0.shape == (3, 0, 5)
+        torch.testing.assert_close(a0, a1[:, :1, :1], rtol=0, atol=0)  # the robot's weight on itself: 1
 
 
 def test_sarl_attention_is_a_distribution_over_real_humans():

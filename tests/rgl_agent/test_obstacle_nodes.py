@@ -13,7 +13,7 @@ import crowdnav_env  # noqa: F401  (registers the ids)
 import rgl_agent
 from crowdnav_env.obstacle_geometry import point_segment_distance, segment_offsets
 from rgl_agent.features import OBSTACLE_DIM, obstacle_features
-from rgl_agent.nets import DEFAULT_OBSTACLE_RANGE, MPRGLValueNetwork, RGLLinearValueNetwork
+from rgl_agent.nets import DEFAULT_OBSTACLE_RANGE, MPRGLValueNetwork, RGLLinearValueNetwork, obstacle_nodes_of
 from rgl_agent.policies import load_policy, make_policy
 
 NETS = [MPRGLValueNetwork, RGLLinearValueNetwork]
@@ -49,6 +49,18 @@ def test_far_or_padded_obstacles_give_exactly_the_values_of_none(cls):
         near = net(robot, humans, mask, edges, edge_mask)
     assert torch.equal(far, none) and torch.equal(padded, none)
     assert (near - none).abs().max() > 1e-4  # the edges in range do change the values
+
+
+@pytest.mark.parametrize("cls", NETS)
+def test_zero_edge_slots_give_exactly_the_values_of_none(cls):
+    """obstacles (M, 0, 4), obstacle_mask (M, 0) (a batch whose edge slots are all dropped as padding, as
+    the planner does): no obstacle nodes, the values of no obstacles bit for bit."""
+    net = _net(cls)
+    robot, humans, mask, _, _ = _states()
+    feats, real = obstacle_nodes_of(robot, torch.zeros(M, 0, 4), torch.zeros(M, 0), DEFAULT_OBSTACLE_RANGE)
+    assert feats.shape == (M, K, 0, OBSTACLE_DIM) and real.shape == (M, K, 0)
+    with torch.no_grad():
+        assert torch.equal(net(robot, humans, mask, torch.zeros(M, 0, 4), torch.zeros(M, 0)), net(robot, humans, mask))
 
 
 @pytest.mark.parametrize("cls", NETS)

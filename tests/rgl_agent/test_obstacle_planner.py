@@ -181,6 +181,25 @@ def test_all_padding_obstacles_plan_bit_for_bit_as_a_world_without_obstacles(nam
         assert torch.equal(none.action_values, pad.action_values)
 
 
+@pytest.mark.parametrize("name", ["rgl-linear", "mp-rgl-multistep", "mp-rgl-rc"])
+def test_all_padding_obstacles_plan_with_obstacle_nodes_bit_for_bit_as_none(name, obstacle_states):
+    """Obstacle-node value graphs: a batch whose edge slots are all padding (the planner drops them all,
+    leaving zero edge slots) plans as without obstacles on the reference and the lean torch paths, and one
+    observation on the policy's own path (the NumPy search where it has one)."""
+    policy = _policy(name, gym.make("CrowdObstacles-v0").observation_space, obstacle_nodes=True)
+    states = {k: v[::4] for k, v in obstacle_states.items() if k not in ("obstacles", "obstacle_mask")}
+    padded = {**states, "obstacles": np.full((len(states["robot"]), 3, 4), 0.1, np.float32),
+              "obstacle_mask": np.zeros((len(states["robot"]), 3), np.float32)}
+    (a, _), (b, extra) = _tensors(states), _tensors(padded)
+    for reference in (False, True):
+        none = policy.planner.plan(*a, reference=reference)
+        pad = policy.planner.plan(*b, reference=reference, **extra)
+        assert torch.equal(none.action, pad.action) and torch.equal(none.action_values, pad.action_values)
+    for one, one_padded in zip(_singles(states, 3), _singles(padded, 3)):
+        none, pad = policy.plan(one), policy.plan(one_padded)
+        assert torch.equal(none.action, pad.action) and torch.equal(none.action_values, pad.action_values)
+
+
 def test_obstacles_without_their_mask_are_refused(obstacle_states):
     policy = _policy("rgl-linear", gym.make("CrowdObstacles-v0").observation_space)
     (robot, humans, mask), extra = _tensors(obstacle_states)

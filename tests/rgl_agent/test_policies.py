@@ -17,9 +17,14 @@ import crowdnav_env  # noqa: F401  (registers the ids)
 import rgl_agent
 from crowdnav_env import CrowdNavConfig
 from rgl_agent import POLICY_NAMES, PolicyFileError, load_policy, make_policy
-from rgl_agent.policies import MPRGLOnestepPolicy, ORCAPolicy, RGLLinearPolicy
+from rgl_agent.policies import POLICY_CLASSES, MPRGLOnestepPolicy, ORCAPolicy, RGLLinearPolicy
 
 LEARNED = [n for n in POLICY_NAMES if n != "orca"]
+#: (method, obstacle_nodes) of every method, with obstacle nodes where it can have them
+PLANNING_CASES = [(n, False) for n in POLICY_NAMES] + [(n, True) for n in LEARNED
+                                                        if POLICY_CLASSES[n].supports_obstacle_nodes]
+#: the methods whose single-observation plans run in the NumPy search (rgl_agent.numpy_search)
+NUMPY_SEARCH = ("rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep")
 
 
 @pytest.fixture(scope="module")
@@ -299,6 +304,42 @@ def test_zero_humans_and_padded_slots(env):
         big = make_policy(name, big_space, env.action_space, seed=0)
         assert big.predict(padded)[0] == small.predict(obs)[0]
         np.testing.assert_allclose(big.explain(padded)["action_values"], small.explain(obs)["action_values"], atol=1e-5)
+
+
+@pytest.mark.parametrize("name, obstacle_nodes", PLANNING_CASES)
+def test_zero_human_slots_plan_the_actions_of_one_masked_slot(env, name, obstacle_nodes):
+    """Observations with 0 human slots get the actions of the same observations with one masked slot on
+    every path: one observation through ``predict`` (the NumPy search for RGL-Linear and world-frame
+    MP-RGL), a batch through ``predict`` and the planner's lean torch path, and the reference path; the
+    one-step scores to float32 rounding (a masked slot adds exact zeros, to products of another size)."""
+    edge_slots = 3 if obstacle_nodes else 0
+    kw = {"obstacle_nodes": True} if obstacle_nodes else {}
+    zero, one = (make_policy(name, crowdnav_env.observation.observation_space(CrowdNavConfig(), slots, edge_slots),
+                             env.action_space, seed=0, **kw) for slots in (0, 1))
+    obs = _observations(env, 4)
+    with_slot = {"robot": np.stack([o["robot"] for o in obs]), "humans": np.stack([o["humans"][:1] for o in obs]),
+                 "mask": np.zeros((4, 1), np.float32)}
+    if obstacle_nodes:  # two edges within 1 m of each robot, one padding row
+        near = np.array([[0.5, 0.5, 1.0, 0.5], [-0.5, 0.8, -0.5, 1.5], [9.0, 9.0, 9.0, 9.0]], np.float32)
+        with_slot["obstacles"] = with_slot["robot"][:, None, [0, 1, 0, 1]] + near
+        with_slot["obstacle_mask"] = np.tile(np.array([1.0, 1.0, 0.0], np.float32), (4, 1))
+    without = {**with_slot, "humans": with_slot["humans"][:, :0], "mask": with_slot["mask"][:, :0]}
+    for i in range(4):
+        single0, single1 = ({k: v[i] for k, v in batch.items()} for batch in (without, with_slot))
+        assert zero.predict(single0)[0] == one.predict(single1)[0]
+        if name in NUMPY_SEARCH:  # the single observation went through the NumPy search
+            assert zero.planner.plan_one(*single0.values()) is not None
+    np.testing.assert_array_equal(zero.predict(without)[0], one.predict(with_slot)[0])
+    if name == "orca":
+        return
+    tensors = [{k: torch.as_tensor(v) for k, v in batch.items()} for batch in (without, with_slot)]
+    edges = [{k: t[k] for k in ("obstacles", "obstacle_mask") if k in t} for t in tensors]
+    for reference in (False, True):
+        plan0, plan1 = (policy.planner.plan(t["robot"], t["humans"], t["mask"], reference=reference, **e)
+                        for policy, t, e in zip((zero, one), tensors, edges))
+        assert torch.equal(plan0.action, plan1.action) and torch.equal(plan0.plan_actions, plan1.plan_actions)
+        torch.testing.assert_close(plan0.action_values, plan1.action_values, rtol=0, atol=1e-5)
+        assert plan0.predicted_humans.shape[-2] == 0
 
 
 def test_policies_do_not_touch_the_env(env):
