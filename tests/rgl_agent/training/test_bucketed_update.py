@@ -85,6 +85,32 @@ def test_bucketed_losses_and_gradients_equal_the_padded_minibatch(pair, obstacle
         torch.testing.assert_close(got, want, rtol=0.0, atol=rtol * max(scale, 1e-30))
 
 
+@pytest.mark.parametrize("pair", list(PAIRS))
+def test_a_minibatch_without_human_slots_gives_zero_slot_buckets_with_the_update_of_one_masked_slot(pair):
+    """A memory of 0 human slots (the only way a bucket gets 0: MIN_HUMAN_SLOTS keeps one masked slot
+    otherwise): its minibatch's buckets of 0 human slots (split by edge counts, one without obstacle nodes)
+    give the losses and gradients of the padded update of the same states with one masked slot (float64,
+    to 1e-10 relative: the same sums, in another order)."""
+    value, motion = _nets(pair, True, torch.float64)
+    f = FusedGraphs(value, motion)
+    robot, humans, _, target, nxt, edges, edge_mask = _minibatch(True, torch.float64)
+    humans, mask = humans[:, :1], torch.zeros(len(HUMANS), 1, dtype=torch.float64)  # one masked slot
+    nxt = None if motion is None else nxt[:, :1]
+    nodes = f.obstacle_nodes(robot, edges, edge_mask)
+    one_slot_losses = f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, nodes)
+    one_slot = [q.grad.clone() for q in f.optimizer_params()]
+    plan = plan_buckets(slots_in_use(mask[:, :0]), slots_in_use(nodes[1]), 0, nodes[1].shape[1], OBSTACLE_SLOT_STEP,
+                        EVERY_SHAPE)
+    assert [(bk.humans, bk.edges) for bk in plan.buckets] == [(0, 0), (0, 8), (0, 16), (0, 24)]
+    zero_slot_losses = bucketed_loss_and_grad(f.loss_and_grad, f.optimizer_params(), plan, robot, humans[:, :0],
+                                              mask[:, :0], target, None if nxt is None else nxt[:, :0], 0.5, nodes)
+    for got, want in zip(zero_slot_losses, one_slot_losses):
+        torch.testing.assert_close(got, want, rtol=1e-10, atol=0.0)
+    for got, want in zip([q.grad for q in f.optimizer_params()], one_slot):
+        assert got.shape == want.shape
+        torch.testing.assert_close(got, want, rtol=0.0, atol=1e-10 * max(float(want.abs().max()), 1e-30))
+
+
 def _plan_cost(plan, cost: BucketCost) -> float:
     return sum(cost.of(bk.stop - bk.start, bk.humans, bk.edges) for bk in plan.buckets)
 

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import pytest
 import torch
+from gymnasium import spaces
 
 from crowdnav_env import ENV_IDS, CrowdNavConfig
-from rgl_agent.training import TrainConfig, Trainer
+from crowdnav_env.observation import observation_space
+from rgl_agent.policies import make_policy
+from rgl_agent.training import ReplayMemory, TrainConfig, Trainer
 from rgl_agent.training.config import TrainConfigError
+from rgl_agent.training.updates import Updater
 
 
 def _tiny(method: str, **kw) -> TrainConfig:
@@ -77,3 +81,28 @@ def test_a_failing_compile_warns_and_the_updates_run_eagerly():
     assert torch.equal(torch.stack(la), torch.stack(lb))
     for (k, x), y in zip(a.policy.state_dict().items(), b.policy.state_dict().values()):
         assert torch.equal(x, y), k
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["mp-rgl-multistep", "lm-sarl-linear"])
+def test_compiled_update_on_zero_human_slots_steps_as_the_eager_one_on_one_masked_slot(method):
+    """A memory of 0 human slots compiles its update (zero-size human dims, no fallback) and three compiled
+    steps give the losses and weights of the eager update on the same states with one masked slot."""
+    b = 20
+    g = torch.Generator().manual_seed(3)
+    robot = torch.randn(b, 9, generator=g)
+    robot[:, 4], robot[:, 7] = 0.3, 1.0
+    humans, next_humans, target = torch.randn(b, 1, 5, generator=g), torch.randn(b, 1, 5, generator=g), torch.randn(b)
+    runs = []
+    for slots, compiled in ((0, True), (1, False)):
+        policy = make_policy(method, observation_space(CrowdNavConfig(), slots), spaces.Discrete(81), seed=0)
+        updater = Updater(policy, ReplayMemory(8, slots),
+                          TrainConfig(method=method, batch_size=b, compile_update=compiled))
+        losses = [torch.stack(updater.step(robot, humans[:, :slots], torch.zeros(b, slots), target,
+                                           next_humans[:, :slots])) for _ in range(3)]
+        assert (updater._compiled is not None) == compiled  # compiled, no fallback
+        runs.append((torch.stack(losses), policy.state_dict()))
+    (losses0, weights0), (losses1, weights1) = runs
+    torch.testing.assert_close(losses0, losses1, rtol=1e-5, atol=1e-7)
+    for k in weights0:
+        torch.testing.assert_close(weights0[k], weights1[k], rtol=1e-4, atol=1e-5, msg=k)
