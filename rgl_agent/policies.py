@@ -777,8 +777,8 @@ def load_policy(
     try:
         if observation_space is None:
             slots = layout["slots"]
-            if isinstance(slots, bool) or not isinstance(slots, int) or slots < 1:
-                raise ValueError(f"slots must be an integer >= 1, got {slots!r}")
+            if isinstance(slots, bool) or not isinstance(slots, int) or slots < 0:  # 0: no human slot at all
+                raise ValueError(f"slots must be an integer >= 0, got {slots!r}")
             obstacle_slots = layout.get("obstacle_slots", 0)
             if isinstance(obstacle_slots, bool) or not isinstance(obstacle_slots, int) or obstacle_slots < 0:
                 raise ValueError(f"obstacle_slots must be an integer >= 0, got {obstacle_slots!r}")

@@ -342,6 +342,18 @@ def test_zero_human_slots_plan_the_actions_of_one_masked_slot(env, name, obstacl
         assert plan0.predicted_humans.shape[-2] == 0
 
 
+@pytest.mark.parametrize("name", LEARNED)
+def test_a_policy_of_zero_human_slots_saves_and_loads_with_its_space(env, name, tmp_path):
+    space = crowdnav_env.observation.observation_space(CrowdNavConfig(), 0)
+    policy = make_policy(name, space, env.action_space, seed=0)
+    policy.save(tmp_path / "p.safetensors")
+    loaded = load_policy(tmp_path / "p.safetensors")
+    assert loaded.observation_space["humans"].shape == (0, 5)
+    obs = {"robot": _observations(env, 1)[0]["robot"], "humans": np.zeros((0, 5), np.float32),
+           "mask": np.zeros(0, np.float32)}
+    assert loaded.predict(obs)[0] == policy.predict(obs)[0]
+
+
 def test_policies_do_not_touch_the_env(env):
     policy = RGLLinearPolicy(env.observation_space, env.action_space, seed=0)
     assert not any(isinstance(v, gym.Env) for v in vars(policy).values())
