@@ -121,6 +121,27 @@ def test_relational_graph_with_no_human_reduces_to_the_robot_node_alone():
 
 
 @pytest.mark.parametrize("extractor", EXTRACTORS, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("obstacles", [0, 3])
+def test_zero_human_slots_give_the_features_of_one_masked_slot(extractor, obstacles):
+    """humans (B, 0, 5): the features of the same observations with one masked slot, to float32 rounding
+    (the masked node adds exact zeros, to products of another size)."""
+    g = torch.Generator().manual_seed(1)
+    robot = torch.randn(4, 9, generator=g)
+    robot[:, 4] = 0.3
+    one = {"robot": robot, "humans": torch.randn(4, 1, 5, generator=g), "mask": torch.zeros(4, 1)}
+    if obstacles:
+        one["obstacles"] = torch.randn(4, obstacles, 4, generator=g)
+        one["obstacle_mask"] = torch.tensor([[1.0, 0.0, 1.0]]).expand(4, obstacles)
+    zero = {**one, "humans": one["humans"][:, :0], "mask": one["mask"][:, :0]}
+    torch.manual_seed(0)
+    ex0 = extractor(_space(0, obstacles))
+    torch.manual_seed(0)
+    ex1 = extractor(_space(1, obstacles))
+    with torch.no_grad():
+        torch.testing.assert_close(ex0(zero), ex1(one), rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("extractor", EXTRACTORS, ids=lambda c: c.__name__)
 def test_twenty_humans_and_a_batch_give_finite_features_of_the_declared_size(extractor):
     env = gym.make("CrowdCircle-v0", human_num=20)
     o1, o2 = _obs(env, seed=1, steps=2), _obs(env, seed=2, steps=2)
