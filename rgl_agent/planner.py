@@ -206,7 +206,8 @@ class Planner:
             dt,
         )  # (M, K, N)
         d = d.masked_fill(~(mask > 0.5)[:, None, :], math.inf)
-        min_dist = d.min(dim=-1).values if d.shape[-1] else torch.full(vel.shape[:2], math.inf)
+        # no human slot (N = 0): nothing to collide with, on the device and in the dtype of the step
+        min_dist = d.min(dim=-1).values if d.shape[-1] else vel.new_full(vel.shape[:2], math.inf)
         end = robot[:, None, 0:2] + vel * dt
         if obstacles is not None:
             gaps = self._contact_gaps(robot, end, obstacles)
