@@ -206,7 +206,8 @@ class Planner:
             dt,
         )  # (M, K, N)
         d = d.masked_fill(~(mask > 0.5)[:, None, :], math.inf)
-        min_dist = d.min(dim=-1).values if d.shape[-1] else torch.full(vel.shape[:2], math.inf)
+        # no human slot (N = 0): nothing to collide with, on the device and in the dtype of the step
+        min_dist = d.min(dim=-1).values if d.shape[-1] else vel.new_full(vel.shape[:2], math.inf)
         end = robot[:, None, 0:2] + vel * dt
         if obstacles is not None:
             gaps = self._contact_gaps(robot, end, obstacles)
@@ -367,9 +368,9 @@ class Planner:
         """The successors of the top actions (M, w) as M * w nodes (each inherits its parent's
         obstacles)."""
         m, w = top.shape
-        n = e.next_humans.shape[1]
+        n, f = e.next_humans.shape[1:]  # f named, not -1: a reshape cannot infer it when N = 0
         robot = e.next_robot.gather(1, top[..., None].expand(m, w, e.next_robot.shape[-1])).reshape(m * w, -1)
-        humans = e.next_humans[:, None].expand(m, w, n, e.next_humans.shape[-1]).reshape(m * w, n, -1)
+        humans = e.next_humans[:, None].expand(m, w, n, f).reshape(m * w, n, f)
         sel_mask = mask[:, None].expand(m, w, n).reshape(m * w, n)
         if obstacles is not None:
             obstacles = tuple(t.repeat_interleave(w, dim=0) for t in obstacles)
