@@ -356,7 +356,7 @@ def bench_mix(methods: list[str], updates: int, repeats: int, compiled: bool, ep
         if compiled:
             res["compiled_graphs_warmup"] = graphs_warm
             res["compiled_graphs_timed"] = counters["stats"]["unique_graphs"] - graphs0 - graphs_warm
-            res["compiled_bucket_shapes"] = sorted(trainers["bucketed_compiled"].updater._compiled_shapes)
+            res["compiled_bucket_shapes"] = sorted(trainers["bucketed_compiled"].updater._compiled.bucket_shapes)
         out[method] = res
         print(method, json.dumps(res), flush=True)
     return out

@@ -7,7 +7,8 @@ come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
 :class:`~rgl_agent.training.sarl_grad.SARLGradients` (LM-SARL), without an autograd graph;
 otherwise from autograd on the eager networks. A value network with obstacle nodes reads the
 minibatch's obstacle edges from the memory on either path (:class:`~rgl_agent.training.fused.FusedGraphs`
-adds them to the value graph; ``compile_update`` covers them too). With ``bucket_update`` a minibatch of
+adds them to the value graph; ``compile_update`` covers them too, :mod:`.compiled_update`). With
+``bucket_update`` a minibatch of
 states padded beyond what they use (a mix of worlds) is computed in shape buckets (:mod:`.buckets`):
 :meth:`Updater.step` adds the buckets' shares of the losses and gradients. The target network V_target is a
 frozen copy of f_V; the replay memory caches V_target(s') per transition (see
@@ -18,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import warnings
 from collections.abc import Callable
 
 import torch
@@ -26,6 +26,7 @@ import torch
 from ..nets import MPRGLValueNetwork
 from ..policies import PlanningPolicy
 from .buckets import BucketCost, BucketPlan, bucketed_loss_and_grad, plan_buckets, slots_in_use
+from .compiled_update import MAX_COMPILED_BUCKET_SHAPES, CompiledUpdate
 from .config import TrainConfig
 from .fused import OBSTACLE_SLOT_STEP, FusedGraphs, can_fuse
 from .memory import ReplayMemory, td_targets
@@ -33,11 +34,6 @@ from .sarl_grad import SARLGradients, can_hand_differentiate
 from .shared_step_adam import SharedStepAdam, shared_step_adam_supported
 
 __all__ = ["MAX_COMPILED_BUCKET_SHAPES", "Updater", "flush_denormals"]
-
-#: Under ``compile_update`` the buckets of this many (humans, edges) shapes are compiled (the first
-#: ones met), the rest run eagerly: with the padded update's own shapes this stays under
-#: torch._dynamo's recompile limit (8 per function), past which it would fall back silently.
-MAX_COMPILED_BUCKET_SHAPES = 6
 
 Losses = tuple[list[torch.Tensor], list[torch.Tensor]]
 
@@ -86,18 +82,16 @@ class Updater:
             self.fused = FusedGraphs(self.value_net, self.motion_net)
         elif config.fused_update and can_hand_differentiate(self.value_net, self.motion_net):
             self.fused = SARLGradients(self.value_net)
-        #: the compiled hand-written update (``compile_update``), for minibatches of ``batch_size`` only
-        self._compiled: Callable[..., tuple[torch.Tensor, torch.Tensor]] | None = None
+        #: the compiled hand-written update (``compile_update``): padded minibatches of ``batch_size``
+        #: only, and the shape buckets (one compiled function per shape, :mod:`.compiled_update`)
+        self._compiled: CompiledUpdate | None = None
         self._compiled_batch = config.batch_size
         if config.compile_update and self.fused is not None:
-            self._compiled = torch.compile(self.fused.loss_and_grad, dynamic=False)
+            self._compiled = CompiledUpdate(self.fused.loss_and_grad, MAX_COMPILED_BUCKET_SHAPES)
         #: shape buckets (``bucket_update``): MP-RGL's and RGL-Linear's hand-written update only
         self._bucketed = config.bucket_update and isinstance(self.fused, FusedGraphs)
         #: the cost model that chooses a minibatch's buckets (:func:`~.buckets.plan_buckets`)
         self.bucket_cost = BucketCost()
-        #: the (humans, edges) shapes of buckets compiled so far (:meth:`_bucket_call`), at most
-        #: :data:`MAX_COMPILED_BUCKET_SHAPES`
-        self._compiled_shapes: set[tuple[int, int]] = set()
         if self.fused is not None:
             params = self.fused.optimizer_params()
             self._fused_params = params
@@ -157,7 +151,8 @@ class Updater:
             if plan is not None:
                 loss_v, loss_m = bucketed_loss_and_grad(self._bucket_call, self._fused_params, plan, *args)
             elif self._uses_compiled(robot):
-                loss_v, loss_m = self._compiled_loss_and_grad(*args)
+                assert self._compiled is not None
+                loss_v, loss_m = self._compiled.padded(args)
             else:
                 loss_v, loss_m = self.fused.loss_and_grad(*args)
             self.optimizer.step()
@@ -190,42 +185,16 @@ class Updater:
         whole = len(plan.buckets) == 1 and (plan.buckets[0].humans, plan.buckets[0].edges) == (mask.shape[1], edges)
         return None if whole else plan
 
-    def _bucket_call(self, robot, humans, mask, target, next_humans, motion_weight, obstacle_nodes,
-                     value_norm, motion_norm) -> tuple[torch.Tensor, torch.Tensor]:
-        """One bucket's :meth:`~.fused.FusedGraphs.loss_and_grad` (its arguments), compiled under
-        ``compile_update``: the bucket's batch dim is marked dynamic (bucket sizes change from
-        minibatch to minibatch; one compile per (humans, edges) shape, whatever the size), its slot
-        counts are static. A bucket of one sample (torch specialises size 1) and the shapes beyond the
-        first :data:`MAX_COMPILED_BUCKET_SHAPES` run eagerly (the same function): the compiles stay
-        bounded and under torch._dynamo's recompile limit, past which it would fall back silently."""
-        args = (robot, humans, mask, target, next_humans, motion_weight, obstacle_nodes, value_norm, motion_norm)
+    def _bucket_call(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
+        """One bucket's :meth:`~.fused.FusedGraphs.loss_and_grad` (its arguments), under ``compile_update``
+        compiled for the bucket's (humans, edges) shape with its batch dim dynamic
+        (:meth:`~.compiled_update.CompiledUpdate.bucket`: which buckets run eagerly and why)."""
         assert self.fused is not None
-        shape = (humans.shape[1], 0 if obstacle_nodes is None else obstacle_nodes[0].shape[1])
-        if (self._compiled is None or robot.shape[0] < 2
-                or (shape not in self._compiled_shapes and len(self._compiled_shapes) >= MAX_COMPILED_BUCKET_SHAPES)):
-            return self.fused.loss_and_grad(*args)
-        self._compiled_shapes.add(shape)
-        for t in (robot, humans, mask, target, next_humans, *(obstacle_nodes or ())):
-            if t is not None:
-                torch._dynamo.maybe_mark_dynamic(t, 0)
-        return self._compiled_loss_and_grad(*args)
+        return self.fused.loss_and_grad(*args) if self._compiled is None else self._compiled.bucket(args)
 
     def _uses_compiled(self, robot: torch.Tensor) -> bool:
         # one compiled shape: other batch sizes (the last IL minibatch) would each compile again
         return self._compiled is not None and robot.shape[0] == self._compiled_batch
-
-    def _compiled_loss_and_grad(self, *args) -> tuple[torch.Tensor, torch.Tensor]:
-        """The compiled hand-written update; if compiling fails, a warning, and this run's
-        updates from here on are eager (the same function)."""
-        assert self._compiled is not None and self.fused is not None
-        try:
-            with torch.no_grad():  # one grad mode at every call: a change would compile again
-                return self._compiled(*args)
-        except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
-            warnings.warn(f"compile_update: torch.compile of the update failed ({type(e).__name__}: {e}); "
-                          "the updates run eagerly", RuntimeWarning, stacklevel=2)
-            self._compiled = None
-            return self.fused.loss_and_grad(*args)
 
     def train_on(self, idx: torch.Tensor, target_fn: Callable[[torch.Tensor], torch.Tensor]) -> Losses:
         """Updates on the minibatches idx (U, B) of memory rows: every tensor of all U minibatches

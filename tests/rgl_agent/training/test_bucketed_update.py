@@ -202,9 +202,9 @@ def test_compiled_bucketed_update_steps_as_the_eager_one_and_new_bucket_sizes_co
     la, _ = a._train_on(first, lambda i: a.memory.mc_value[i])
     lb, _ = b._train_on(first, lambda i: b.memory.mc_value[i])
     torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
-    assert a.updater._compiled is not None and 0 < len(a.updater._compiled_shapes) <= MAX_COMPILED_BUCKET_SHAPES
+    assert a.updater._compiled is not None and 0 < len(a.updater._compiled.bucket_shapes) <= MAX_COMPILED_BUCKET_SHAPES
     later = torch.randint(0, len(a.memory), (12, 40), generator=torch.Generator().manual_seed(1))
-    known = [i for i in later if _shapes_of(a, i[None]) <= a.updater._compiled_shapes]
+    known = [i for i in later if _shapes_of(a, i[None]) <= a.updater._compiled.bucket_shapes]
     assert len(known) >= 4  # minibatches of new bucket sizes, known shapes
     graphs = counters["stats"]["unique_graphs"]
     a._train_on(torch.stack(known), lambda i: a.memory.mc_value[i])

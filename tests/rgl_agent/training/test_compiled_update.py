@@ -58,9 +58,9 @@ def _assert_compiled_steps_as_eager(cfg: TrainConfig) -> None:
                                b.updater.update(small, b.memory.mc_value[small])[0], rtol=1e-5, atol=1e-7)
 
 
-def test_a_failing_compile_warns_and_the_updates_run_eagerly():
-    """A compile error (a stand-in that raises, as inductor does without a C++ compiler) gives one
-    warning; that update and the later ones are the eager update's, bit for bit."""
+def test_a_failing_compile_warns_and_the_updates_run_eagerly(monkeypatch):
+    """A compile error (a stand-in torch.compile whose function raises, as inductor does without a C++
+    compiler) gives one warning; that update and the later ones are the eager update's, bit for bit."""
     cfg = _tiny("mp-rgl-multistep")
     a = Trainer(cfg.replace(compile_update=True), None, progress=False).learn()
     b = Trainer(cfg, None, progress=False).learn()
@@ -68,12 +68,12 @@ def test_a_failing_compile_warns_and_the_updates_run_eagerly():
     def broken(*args):
         raise RuntimeError("no C++ compiler")
 
-    a.updater._compiled = broken
+    monkeypatch.setattr(torch, "compile", lambda fn, **kw: broken)
     idx = torch.randint(0, len(a.memory), (3, 20), generator=torch.Generator().manual_seed(0))
     with pytest.warns(RuntimeWarning, match="compile_update: torch.compile of the update failed .*no C\\+\\+ compiler"):
         la, _ = a._train_on(idx, lambda i: a.memory.mc_value[i])
     lb, _ = b._train_on(idx, lambda i: b.memory.mc_value[i])
-    assert a.updater._compiled is None
+    assert a.updater._compiled is not None and a.updater._compiled.failed
     assert torch.equal(torch.stack(la), torch.stack(lb))
     for (k, x), y in zip(a.policy.state_dict().items(), b.policy.state_dict().values()):
         assert torch.equal(x, y), k
