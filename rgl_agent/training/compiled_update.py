@@ -66,7 +66,8 @@ class CompiledUpdate:
         if isinstance(max_bucket_shapes, bool) or not isinstance(max_bucket_shapes, int) or max_bucket_shapes < 0:
             raise ValueError(f"CompiledUpdate: max_bucket_shapes must be an int >= 0, got {max_bucket_shapes!r}")
         if not (isinstance(backend, str) or callable(backend)):
-            raise ValueError(f"CompiledUpdate: backend must be a torch.compile backend name or callable, got {backend!r}")
+            raise ValueError(f"CompiledUpdate: backend must be a torch.compile backend (a name or callable), "
+                             f"got {backend!r}")
         self._eager = loss_and_grad
         self.max_bucket_shapes = max_bucket_shapes
         self._backend = backend
