@@ -88,11 +88,11 @@ class CompiledUpdate:
         """The (human slots, obstacle-node slots) of the buckets compiled so far."""
         return {(h, e) for kind, h, e in self._compiled if kind == "bucket"}
 
-    def padded(self, args: tuple) -> Losses:
+    def padded(self, *args) -> Losses:
         """``loss_and_grad(*args)`` of a whole minibatch, compiled for its shape."""
         return self._call(self._key("padded", args), args)
 
-    def bucket(self, args: tuple) -> Losses:
+    def bucket(self, *args) -> Losses:
         """``loss_and_grad(*args)`` of one bucket, compiled for its (humans, edges) shape with the batch
         dim dynamic; a bucket of one sample and the shapes beyond ``max_bucket_shapes`` run eagerly."""
         key = self._key("bucket", args)

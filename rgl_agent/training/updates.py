@@ -152,7 +152,7 @@ class Updater:
                 loss_v, loss_m = bucketed_loss_and_grad(self._bucket_call, self._fused_params, plan, *args)
             elif self._uses_compiled(robot):
                 assert self._compiled is not None
-                loss_v, loss_m = self._compiled.padded(args)
+                loss_v, loss_m = self._compiled.padded(*args)
             else:
                 loss_v, loss_m = self.fused.loss_and_grad(*args)
             self.optimizer.step()
@@ -190,7 +190,7 @@ class Updater:
         compiled for the bucket's (humans, edges) shape with its batch dim dynamic
         (:meth:`~.compiled_update.CompiledUpdate.bucket`: which buckets run eagerly and why)."""
         assert self.fused is not None
-        return self.fused.loss_and_grad(*args) if self._compiled is None else self._compiled.bucket(args)
+        return self.fused.loss_and_grad(*args) if self._compiled is None else self._compiled.bucket(*args)
 
     def _uses_compiled(self, robot: torch.Tensor) -> bool:
         # one compiled shape: other batch sizes (the last IL minibatch) would each compile again
