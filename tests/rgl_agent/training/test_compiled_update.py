@@ -210,15 +210,13 @@ def test_more_compiled_shapes_than_dynamos_recompile_limit_compile_once_each_and
         warnings.simplefilter("always")
         for b, edges in ((40, 24), (33, 24), (40, 16), (45, 24), (40, 8)):
             robot, humans, mask, target, nxt, nodes = _mixed_minibatch(g, b, edges=edges)
-            nodes = (torch.cat([nodes[0], nodes[0].new_zeros(b, 0, 8)], 1), nodes[1])
-            for fn in (f.loss_and_grad, compiled.bucket):
-                _, losses = _bucketed(fn, params, robot, humans, mask, target, nxt, nodes, EVERY_SHAPE)
-                grads = [p.grad.clone() for p in params]
-                if fn is f.loss_and_grad:
-                    want, want_grads = losses, grads
-            torch.testing.assert_close(losses, want, rtol=1e-10, atol=0.0)
-            for got, exp in zip(grads, want_grads):
-                torch.testing.assert_close(got, exp, rtol=1e-10, atol=1e-12)
+            batch = (robot, humans, mask, target, nxt, nodes, EVERY_SHAPE)
+            _, want = _bucketed(f.loss_and_grad, params, *batch)
+            want_grads = [p.grad.clone() for p in params]
+            _, got = _bucketed(compiled.bucket, params, *batch)
+            torch.testing.assert_close(got, want, rtol=1e-10, atol=0.0)
+            for p, exp in zip(params, want_grads):
+                torch.testing.assert_close(p.grad, exp, rtol=1e-10, atol=1e-12)
             if b == 40:  # a padded minibatch of this edge count
                 torch.testing.assert_close(compiled.padded(robot, humans, mask, target, nxt, 0.5, nodes),
                                            f.loss_and_grad(robot, humans, mask, target, nxt, 0.5, nodes))
