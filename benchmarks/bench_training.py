@@ -308,7 +308,8 @@ def bench_mix(methods: list[str], updates: int, repeats: int, compiled: bool, ep
     ``bucketed`` (shape buckets, :mod:`rgl_agent.training.buckets`), eager and with ``compiled`` also under
     ``compile_update``; interleaved in one process, every path on the same minibatches. Ratios are medians
     of per-repeat ratios bucketed / padded. Compiled: the compiles (torch._dynamo's unique graphs) counted
-    over the warm-up and the timed updates."""
+    over the warm-up and the timed updates, each compiled trainer's compiled shapes and the shapes it ran
+    eagerly (:class:`~rgl_agent.training.compiled_update.CompiledUpdate`)."""
     from torch._dynamo.utils import counters
 
     worlds = json.loads(GENERALIST_WORLDS.read_text())
@@ -357,6 +358,11 @@ def bench_mix(methods: list[str], updates: int, repeats: int, compiled: bool, ep
             res["compiled_graphs_warmup"] = graphs_warm
             res["compiled_graphs_timed"] = counters["stats"]["unique_graphs"] - graphs0 - graphs_warm
             res["compiled_bucket_shapes"] = sorted(trainers["bucketed_compiled"].updater._compiled.bucket_shapes)
+            # every compiled function (one entry each) and the shapes run eagerly, with why
+            for k in ("padded_compiled", "bucketed_compiled"):
+                comp = trainers[k].updater._compiled
+                res[f"compiled_shapes_{k}"] = comp.compiled_shapes
+                res[f"eager_shapes_{k}"] = {" ".join(map(str, key)): why for key, why in comp.eager_shapes.items()}
         out[method] = res
         print(method, json.dumps(res), flush=True)
     return out
