@@ -55,7 +55,8 @@ def _assert_compiled_steps_as_eager(cfg: TrainConfig) -> None:
     idx = torch.randint(0, len(a.memory), (5, 20), generator=torch.Generator().manual_seed(0))
     la, ma = a._train_on(idx, lambda i: a.memory.mc_value[i])
     lb, mb = b._train_on(idx, lambda i: b.memory.mc_value[i])
-    assert a.updater._compiled is not None  # compiled, no fallback
+    assert a.updater._compiled is not None and not a.updater._compiled.failed  # compiled, no fallback
+    assert a.updater._compiled.eager_shapes == {}
     torch.testing.assert_close(torch.stack(la), torch.stack(lb), rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(torch.stack(ma), torch.stack(mb), rtol=1e-5, atol=1e-7)
     sa, sb = a.policy.state_dict(), b.policy.state_dict()
