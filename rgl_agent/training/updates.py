@@ -8,8 +8,8 @@ come from :class:`~rgl_agent.training.fused.FusedGraphs` (MP-RGL, RGL-Linear) or
 otherwise from autograd on the eager networks. A value network with obstacle nodes reads the
 minibatch's obstacle edges from the memory on either path (:class:`~rgl_agent.training.fused.FusedGraphs`
 adds them to the value graph; ``compile_update`` covers them too, :mod:`.compiled_update`). With
-``bucket_update`` a minibatch of
-states padded beyond what they use (a mix of worlds) is computed in shape buckets (:mod:`.buckets`):
+``bucket_update`` a minibatch of states padded beyond what they use (a mix of worlds) is computed in
+shape buckets (:mod:`.buckets`):
 :meth:`Updater.step` adds the buckets' shares of the losses and gradients. The target network V_target is a
 frozen copy of f_V; the replay memory caches V_target(s') per transition (see
 :meth:`Updater.sync_target`).
