@@ -151,10 +151,12 @@ def bucketed_loss_and_grad(
     ``params`` its :meth:`~.fused.FusedGraphs.optimizer_params`, whose ``.grad`` this sets; the other
     arguments as it takes them for the whole minibatch (B rows, padded). Each bucket's rows are cut to
     its human and obstacle-node slots and normalised by the whole minibatch's B and motion-loss
-    denominator, so the shares add up to the padded update's losses and gradients. Each bucket's rows are
-    gathered into tensors of their own (contiguous, storage offset 0), not views of one reordered
-    minibatch: a compiled update with a dynamic batch dim specialises a view's storage offset (0 against
-    >= 2), so a view would compile a shape again where it is a minibatch's first bucket."""
+    denominator, so the shares add up to the padded update's losses and gradients."""
+    o = plan.order
+    robot, humans, mask, target = robot[o], humans[o], mask[o], target[o]
+    next_humans = None if next_humans is None else next_humans[o]
+    if obstacle_nodes is not None:
+        obstacle_nodes = (obstacle_nodes[0][o], obstacle_nodes[1][o])
     # the padded minibatch's denominators (FusedGraphs.loss_and_grad): the value loss is a mean over B,
     # the motion loss a masked mean over every real human row of the minibatch
     value_norm = torch.tensor(float(robot.shape[0]), dtype=target.dtype)
@@ -162,7 +164,7 @@ def bucketed_loss_and_grad(
     total: list[torch.Tensor | None] = [None] * len(params)
     loss_v = loss_m = None
     for bk in plan.buckets:
-        rows, h = plan.order[bk.start : bk.stop], bk.humans
+        rows, h = slice(bk.start, bk.stop), bk.humans
         # a bucket without obstacle nodes runs the graph without them (the same function): f_o's share is 0
         nodes = None if obstacle_nodes is None or bk.edges == 0 else \
             (obstacle_nodes[0][rows, : bk.edges], obstacle_nodes[1][rows, : bk.edges])

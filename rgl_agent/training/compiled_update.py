@@ -9,14 +9,15 @@ made the compiled update reach that limit on a mix of worlds:
   puts it behind ``torch._dynamo.external_utils.wrap_inline``, whose one ``inner`` code object all such
   compiles share: the padded minibatch's shapes, every bucket shape (:mod:`.buckets`) and every
   :class:`~.updates.Updater` of the process counted against one limit of 8;
-- a bucket was a view into the reordered minibatch, at storage offset 0 when it was the first bucket and
-  further in otherwise: with its batch dim dynamic dynamo specialises the offset (0 against >= 2), so a
-  shape met in both places compiled twice.
+- a bucket is a view into the reordered minibatch (:func:`~.buckets.bucketed_loss_and_grad`), at storage
+  offset 0 when it is the first bucket and further in otherwise: with its batch dim dynamic dynamo
+  specialises the offset (0 against >= 2), so a shape met in both places compiled twice.
 
 :class:`CompiledUpdate` gives every shape its own ``torch.compile`` (``isolate_recompiles=True``: its own
 entries and limit) with a limit of :data:`ENTRIES_PER_SHAPE` and ``fullgraph=True``, so a compile beyond
-it raises instead of falling back silently, and :func:`~.buckets.bucketed_loss_and_grad` gathers each
-bucket's rows into tensors of their own (offset 0, contiguous). The compiled entries of an update are
+it raises instead of falling back silently, and :meth:`CompiledUpdate.bucket` copies a bucket's views into
+tensors of their own (offset 0, contiguous; the eager buckets stay views: copying them all cost 1.4 % of an
+eager bucketed update). The compiled entries of an update are
 then one per shape met, at most :data:`MAX_COMPILED_BUCKET_SHAPES` bucket shapes plus the padded
 minibatch's shapes (its obstacle-node slots are a multiple of :data:`~.fused.OBSTACLE_SLOT_STEP`, so at
 most ``1 + ceil(O / OBSTACLE_SLOT_STEP)`` of them for O edge slots of the memory).
@@ -49,6 +50,13 @@ ENTRIES_PER_SHAPE = 1
 #: ("padded" or "bucket", human slots, obstacle-node slots) of one compiled function
 ShapeKey = tuple[str, int, int]
 Losses = tuple[torch.Tensor, torch.Tensor]
+
+
+def _own(t: torch.Tensor | None) -> torch.Tensor | None:
+    """``t`` as a tensor of its own: contiguous at storage offset 0 (a copy where it is a view further in)."""
+    if t is None or (t.storage_offset() == 0 and t.is_contiguous()):
+        return t
+    return t.clone(memory_format=torch.contiguous_format)
 
 
 class CompiledUpdate:
@@ -101,12 +109,15 @@ class CompiledUpdate:
         if key not in self._compiled and key not in self.eager_shapes and \
                 len(self.bucket_shapes) >= self.max_bucket_shapes:
             self.eager_shapes[key] = f"beyond the first {self.max_bucket_shapes} bucket shapes"
-        if key not in self.eager_shapes:
-            robot, humans, mask, target, next_humans, _, nodes = args[:7]
-            for t in (robot, humans, mask, target, next_humans, *(nodes or ())):
-                if t is not None:
-                    torch._dynamo.maybe_mark_dynamic(t, 0)
-        return self._call(key, args)
+        if key in self.eager_shapes:
+            return self._call(key, args)
+        robot, humans, mask, target, next_humans, weight, nodes, *norms = args
+        robot, humans, mask, target, next_humans = map(_own, (robot, humans, mask, target, next_humans))
+        nodes = None if nodes is None else (_own(nodes[0]), _own(nodes[1]))
+        for t in (robot, humans, mask, target, next_humans, *(nodes or ())):
+            if t is not None:
+                torch._dynamo.maybe_mark_dynamic(t, 0)
+        return self._call(key, (robot, humans, mask, target, next_humans, weight, nodes, *norms))
 
     @staticmethod
     def _key(kind: str, args: tuple) -> ShapeKey:
