@@ -17,10 +17,10 @@ made the compiled update reach that limit on a mix of worlds:
 entries and limit) with a limit of :data:`ENTRIES_PER_SHAPE` and ``fullgraph=True``, so a compile beyond
 it raises instead of falling back silently, and :meth:`CompiledUpdate.bucket` copies a bucket's views into
 tensors of their own (offset 0, contiguous; the eager buckets stay views, no copy on the default path).
-The compiled entries of an update are
-then one per shape met, at most :data:`MAX_COMPILED_BUCKET_SHAPES` bucket shapes plus the padded
-minibatch's shapes (its obstacle-node slots are a multiple of :data:`~.fused.OBSTACLE_SLOT_STEP`, so at
-most ``1 + ceil(O / OBSTACLE_SLOT_STEP)`` of them for O edge slots of the memory).
+The compiled entries of an update are then one per shape met, at most :data:`MAX_COMPILED_BUCKET_SHAPES`
+bucket shapes plus the padded minibatch's shapes (its obstacle-node slots are a multiple of
+:data:`~.fused.OBSTACLE_SLOT_STEP`, so at most ``1 + ceil(O / OBSTACLE_SLOT_STEP)`` of them for O edge
+slots of the memory).
 
 Run eagerly, by decision (the same function, so the same numbers): a padded minibatch of another size
 than the training's batch (the last IL minibatch: each size would compile again), a bucket of one sample
