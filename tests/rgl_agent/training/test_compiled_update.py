@@ -1,4 +1,7 @@
-"""compile_update: the hand-written update under torch.compile equals the eager one (float32 rounding)."""
+"""compile_update: the hand-written update under torch.compile equals the eager one (float32 rounding);
+one compiled function per shape (:mod:`rgl_agent.training.compiled_update`): each compiles one graph, the
+bucket shapes beyond the cap run eagerly, a shape that would compile again warns and runs eagerly, and
+(slow) the real update over more shapes than torch._dynamo's recompile limit never falls back."""
 
 from __future__ import annotations
 
