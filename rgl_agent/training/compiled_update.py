@@ -14,11 +14,13 @@ made the compiled update reach that limit on a mix of worlds:
   specialises the offset (0 against >= 2), so a shape met in both places compiled twice.
 
 :class:`CompiledUpdate` gives every shape its own ``torch.compile`` (``isolate_recompiles=True``: its own
-entries and limit) with a limit of :data:`ENTRIES_PER_SHAPE` and ``fullgraph=True``, so a compile beyond
-it raises instead of falling back silently, and :meth:`CompiledUpdate.bucket` copies a bucket's views into
-tensors of their own (offset 0, contiguous; the eager buckets stay views, no copy on the default path).
-The compiled entries of an update are then one per shape met, at most :data:`MAX_COMPILED_BUCKET_SHAPES`
-bucket shapes plus the padded minibatch's shapes (its obstacle-node slots are a multiple of
+entries and limit) with a limit of :data:`ENTRIES_PER_SHAPE` (a padded minibatch) or
+:data:`ENTRIES_PER_BUCKET_SHAPE` (a bucket: inductor may split its dynamic batch size at a threshold) and
+``fullgraph=True``, so a compile beyond it raises instead of falling back silently, and
+:meth:`CompiledUpdate.bucket` copies a bucket's views into tensors of their own (offset 0, contiguous; the
+eager buckets stay views, no copy on the default path). The compiled entries of an update are then bounded:
+at most :data:`MAX_COMPILED_BUCKET_SHAPES` bucket shapes, each with at most
+:data:`ENTRIES_PER_BUCKET_SHAPE` entries, plus one per padded minibatch shape (its obstacle-node slots are a multiple of
 :data:`~.fused.OBSTACLE_SLOT_STEP`, so at most ``1 + ceil(O / OBSTACLE_SLOT_STEP)`` of them for O edge
 slots of the memory).
 
@@ -39,13 +41,19 @@ from collections.abc import Callable
 import torch
 from torch._dynamo.exc import FailOnRecompileLimitHit
 
-__all__ = ["ENTRIES_PER_SHAPE", "MAX_COMPILED_BUCKET_SHAPES", "CompiledUpdate", "ShapeKey"]
+__all__ = ["ENTRIES_PER_BUCKET_SHAPE", "ENTRIES_PER_SHAPE", "MAX_COMPILED_BUCKET_SHAPES", "CompiledUpdate", "ShapeKey"]
 
 #: Compiled bucket shapes per update (the first ones met); later shapes run eagerly (see the module docstring).
 MAX_COMPILED_BUCKET_SHAPES = 6
-#: Compiled entries of one shape's function: a bucket's batch dim is dynamic from its first call and a
-#: padded minibatch has one size, so one entry serves every call of the shape.
+#: Compiled entries of a padded minibatch's function: it has one size (the training's batch), so one
+#: entry serves every call of the shape.
 ENTRIES_PER_SHAPE = 1
+#: Compiled entries of a bucket shape's function. Its batch dim B is dynamic from the first call, but
+#: inductor's C++ code generation guards B where a tensor's element count crosses a threshold (seen on a
+#: generalist run: ``75*B <= 4096`` for the (B, 15, 5) humans, whether a reduction uses its accumulation
+#: helper), so a shape can need one entry on each side of each such threshold: one per input size (humans,
+#: obstacle nodes) that crosses it within the batch sizes met, a few at most.
+ENTRIES_PER_BUCKET_SHAPE = 4
 
 #: ("padded" or "bucket", human slots, obstacle-node slots) of one compiled function
 ShapeKey = tuple[str, int, int]
@@ -132,14 +140,18 @@ class CompiledUpdate:
             # dynamic=False: only the dims marked dynamic (a bucket's batch) are symbolic
             fn = self._compiled[key] = torch.compile(
                 self._eager, dynamic=False, fullgraph=True, backend=self._backend,
-                isolate_recompiles=True, recompile_limit=ENTRIES_PER_SHAPE)
+                isolate_recompiles=True,
+                recompile_limit=ENTRIES_PER_BUCKET_SHAPE if key[0] == "bucket" else ENTRIES_PER_SHAPE)
         try:
             with torch.no_grad():  # one grad mode at every call: a change would compile again
                 return fn(*args)
         except FailOnRecompileLimitHit:
-            self.eager_shapes[key] = "its compiled entry's guards failed (TORCH_LOGS=recompiles names them)"
+            limit = ENTRIES_PER_BUCKET_SHAPE if key[0] == "bucket" else ENTRIES_PER_SHAPE
+            entries = "1 entry" if limit == 1 else f"{limit} entries"
+            self.eager_shapes[key] = "its compiled entries' guards failed (TORCH_LOGS=recompiles names them)"
             warnings.warn(f"compile_update: the {key[0]} shape of {key[1]} human and {key[2]} obstacle-node slots "
-                          f"would compile a second time; it runs eagerly from here on", RuntimeWarning, stacklevel=3)
+                          f"would compile past its {entries}; it runs eagerly from here on", RuntimeWarning,
+                          stacklevel=3)
             return self._eager(*args)
         except Exception as e:  # noqa: BLE001 - inductor raises many kinds (compiler missing, codegen, ...)
             cause = getattr(e, "inner_exception", None) or e  # the backend's own error, not dynamo's wrapper

@@ -17,7 +17,7 @@ from rgl_agent.nets import RGLLinearValueNetwork, RobotCentricMotionNetwork
 from rgl_agent.policies import make_policy
 from rgl_agent.training import ReplayMemory, TrainConfig, Trainer
 from rgl_agent.training.buckets import BucketCost, bucketed_loss_and_grad, plan_buckets, slots_in_use
-from rgl_agent.training.compiled_update import CompiledUpdate
+from rgl_agent.training.compiled_update import ENTRIES_PER_BUCKET_SHAPE, CompiledUpdate
 from rgl_agent.training.config import TrainConfigError
 from rgl_agent.training.fused import OBSTACLE_SLOT_STEP, FusedGraphs
 from rgl_agent.training.updates import Updater
@@ -210,12 +210,49 @@ def test_a_shape_that_would_compile_again_warns_and_runs_eagerly():
     torch.testing.assert_close(compiled.padded(*first[:5], 0.5, first[5]), toy.loss_and_grad(*first[:5], 0.5, first[5]))
     other = _mixed_minibatch(g, 21)
     with pytest.warns(RuntimeWarning, match="compile_update: the padded shape of 15 human and 24 obstacle-node slots "
-                                            "would compile a second time; it runs eagerly from here on"):
+                                            "would compile past its 1 entry; it runs eagerly from here on"):
         got = compiled.padded(*other[:5], 0.5, other[5])
     torch.testing.assert_close(got, toy.loss_and_grad(*other[:5], 0.5, other[5]))
     assert backend.graphs == 1 and ("padded", 15, 24) in compiled.eager_shapes
     compiled.padded(*other[:5], 0.5, other[5])  # eager from now on: no second warning, no compile
     assert backend.graphs == 1
+
+
+class _ThresholdToy(_Toy):
+    """:class:`_Toy` with a branch on the batch size at every multiple of 10: dynamo guards each compiled entry
+    on its interval, as inductor's code generation guards a bucket's dynamic batch size at element-count
+    thresholds (``75*B <= 4096``)."""
+
+    def loss_and_grad(self, robot, *args, **kwargs):
+        out = super().loss_and_grad(robot, *args, **kwargs)
+        for k in range(1, 10):
+            if robot.shape[0] > 10 * k:
+                out = (out[0] + 0.0, out[1])
+        return out
+
+
+def test_a_bucket_shape_split_by_batch_size_guards_gets_its_entries_then_warns():
+    """A bucket shape whose compiled entries are guarded on intervals of the batch size compiles one entry
+    per interval up to ENTRIES_PER_BUCKET_SHAPE, silently; the next interval is named in a warning and runs
+    eagerly (the same losses), and nothing compiles after it."""
+    backend, toy = _CountingBackend(), _ThresholdToy()
+    compiled = CompiledUpdate(toy.loss_and_grad, backend=backend)
+    g = torch.Generator().manual_seed(2)
+    sizes = [5 + 10 * i for i in range(ENTRIES_PER_BUCKET_SHAPE)]  # one in each interval
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for b in sizes:
+            robot, humans, mask, target, nxt, _ = _mixed_minibatch(g, b, real_humans=(5,))
+            got = compiled.bucket(robot, humans, mask, target, nxt, 0.5, None)
+            torch.testing.assert_close(got, toy.loss_and_grad(robot, humans, mask, target, nxt, 0.5, None))
+    assert [str(w.message) for w in caught if "compile_update" in str(w.message)] == []
+    assert backend.graphs == ENTRIES_PER_BUCKET_SHAPE and compiled.eager_shapes == {}
+    robot, humans, mask, target, nxt, _ = _mixed_minibatch(g, 10 * ENTRIES_PER_BUCKET_SHAPE + 5, real_humans=(5,))
+    with pytest.warns(RuntimeWarning, match="compile_update: the bucket shape of 15 human and 0 obstacle-node slots "
+                                            f"would compile past its {ENTRIES_PER_BUCKET_SHAPE} entries"):
+        got = compiled.bucket(robot, humans, mask, target, nxt, 0.5, None)
+    torch.testing.assert_close(got, toy.loss_and_grad(robot, humans, mask, target, nxt, 0.5, None))
+    assert backend.graphs == ENTRIES_PER_BUCKET_SHAPE and ("bucket", 15, 0) in compiled.eager_shapes
 
 
 def test_a_bad_bucket_shape_cap_names_the_value():
