@@ -358,7 +358,7 @@ def bench_mix(methods: list[str], updates: int, repeats: int, compiled: bool, ep
             res["compiled_graphs_warmup"] = graphs_warm
             res["compiled_graphs_timed"] = counters["stats"]["unique_graphs"] - graphs0 - graphs_warm
             res["compiled_bucket_shapes"] = sorted(trainers["bucketed_compiled"].updater._compiled.bucket_shapes)
-            # every compiled function (one entry each) and the shapes run eagerly, with why
+            # every compiled function (one per shape) and the shapes run eagerly, with why
             for k in ("padded_compiled", "bucketed_compiled"):
                 comp = trainers[k].updater._compiled
                 res[f"compiled_shapes_{k}"] = comp.compiled_shapes
