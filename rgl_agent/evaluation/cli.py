@@ -61,8 +61,8 @@ from .resolve import PolicySpec
 from .suite import SUITES, suite_jobs, suite_result, write_suite
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
-__all__ = ["main", "build_parser", "default_specs", "default_rows", "pretrained_seeds", "shipped_methods", "LEARNED",
-           "ALL_METHODS", "DEFAULT_OUT", "CHUNK_DIR"]
+__all__ = ["main", "build_parser", "default_specs", "default_rows", "parse_checkpoints", "pretrained_seeds",
+           "shipped_methods", "LEARNED", "ALL_METHODS", "DEFAULT_OUT", "CHUNK_DIR"]
 
 LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc", "ppo-rgl")
 ALL_METHODS = ("orca",) + LEARNED
@@ -162,7 +162,7 @@ def _parse_set(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def _parse_checkpoints(items: Sequence[str]) -> dict[Row, list[str]]:
+def parse_checkpoints(items: Sequence[str]) -> dict[Row, list[str]]:
     """``METHOD[:VARIANT]=PATH`` items -> {(method, variant): [paths]} (variant default specialist)."""
     out: dict[Row, list[str]] = defaultdict(list)
     for item in items:
@@ -240,7 +240,7 @@ def _body(argv: Sequence[str] | None) -> int:
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out)
-    specs = default_specs(default_rows(args.methods, args.variants, suite=False), _parse_checkpoints(args.checkpoint),
+    specs = default_specs(default_rows(args.methods, args.variants, suite=False), parse_checkpoints(args.checkpoint),
                           args.train_seeds, args.orca_margins)
     t0 = time.perf_counter()
     evaluations, chunk_counts = _evaluate_resumably([EvalJob(spec, env_kwargs, tuple(seeds)) for spec in specs],
@@ -325,7 +325,7 @@ def _suite_body(args, argv: Sequence[str] | None) -> int:
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
     out = writable_dir(args.out if args.out is not None else Path("crowdnav-results") / args.suite)
-    specs = default_specs(default_rows(args.methods, args.variants, suite=True), _parse_checkpoints(args.checkpoint),
+    specs = default_specs(default_rows(args.methods, args.variants, suite=True), parse_checkpoints(args.checkpoint),
                           args.train_seeds, args.orca_margins)
     t0 = time.perf_counter()
     evaluations, chunk_counts = _evaluate_resumably(suite_jobs(specs, worlds, seeds), args, out,

@@ -68,7 +68,7 @@ from crowdnav_env import CrowdNavConfig, benchmark_seeds  # noqa: E402
 from crowdnav_env.atomic import atomic_write  # noqa: E402
 from crowdnav_env.obstacle_geometry import point_segment_distance  # noqa: E402
 from rgl_agent.cli_common import ArgumentParser, CLIError, int_at_least, run, writable_dir  # noqa: E402
-from rgl_agent.evaluation.cli import ALL_METHODS, _parse_checkpoints, default_rows, default_specs  # noqa: E402
+from rgl_agent.evaluation.cli import ALL_METHODS, default_rows, default_specs, parse_checkpoints  # noqa: E402
 from rgl_agent.evaluation.evaluate import Trajectory, trajectories  # noqa: E402
 from rgl_agent.evaluation.provenance import git_rev, machine_line  # noqa: E402
 from rgl_agent.evaluation.resolve import PolicySpec  # noqa: E402
@@ -368,7 +368,7 @@ def _body(argv: Sequence[str] | None) -> int:
     seeds = seeds[: args.episodes]
     if any(m < 0 for m in args.orca_margins):
         raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
-    specs = default_specs(default_rows(args.methods, args.variants, suite=True), _parse_checkpoints(args.checkpoint),
+    specs = default_specs(default_rows(args.methods, args.variants, suite=True), parse_checkpoints(args.checkpoint),
                           args.train_seeds, args.orca_margins)
     names = [spec_name(s) for s in specs]
     if len(set(names)) != len(names):

@@ -29,7 +29,7 @@ from crowdnav_env.config import CrowdNavConfig
 from crowdnav_env.gym_env import CrowdNavEnv
 from rgl_agent.cli_common import ArgumentParser, CLIError, int_at_least, run, writable_dir
 from rgl_agent.evaluation import PolicySpec, evaluate_specs
-from rgl_agent.evaluation.cli import _parse_checkpoints, pretrained_seeds
+from rgl_agent.evaluation.cli import parse_checkpoints, pretrained_seeds
 from rgl_agent.evaluation.paper import PLANNING
 from rgl_agent.evaluation.provenance import git_rev, machine_line
 from rgl_agent.evaluation.table import aggregate
@@ -74,7 +74,7 @@ def _body(argv: list[str] | None) -> int:
     if bad:
         raise CLIError(f"methods must be mp-rgl-onestep or mp-rgl-multistep, got {bad}")
     out = writable_dir(args.out)
-    checkpoints = _parse_checkpoints(args.checkpoint)
+    checkpoints = parse_checkpoints(args.checkpoint)
     env_kwargs = dict(crowdnav_env.ENV_IDS["CrowdCircle-v0"])
     config = CrowdNavConfig.from_kwargs(**env_kwargs)
     seeds = crowdnav_env.benchmark_seeds("test")[: args.episodes]

@@ -10,7 +10,7 @@ import pytest
 from crowdnav_env import benchmark_seeds
 from rgl_agent.evaluation import PolicySpec, evaluate_specs
 from rgl_agent.evaluation.chunk_store import ChunkStore
-from rgl_agent.evaluation.cli import _parse_checkpoints, default_rows, default_specs
+from rgl_agent.evaluation.cli import default_rows, default_specs, parse_checkpoints
 from rgl_agent.evaluation.cli import main as bench
 from rgl_agent.evaluation.resolve import row_name
 from rgl_agent.evaluation.suite import GENERALISATION, World, run_suite, suite_result
@@ -81,7 +81,7 @@ def test_a_tiny_suite_of_a_variant_labels_its_row_and_gives_it_no_paper_number(g
 def test_a_checkpoint_named_with_a_variant_stands_in_for_that_rows_shipped_files(tmp_path, capsys):
     path = tmp_path / "best.safetensors"
     path.write_bytes(b"")
-    checkpoints = _parse_checkpoints([f"rgl-linear:unicycle-generalist={path}"])
+    checkpoints = parse_checkpoints([f"rgl-linear:unicycle-generalist={path}"])
     assert checkpoints == {("rgl-linear", "unicycle-generalist"): [str(path)]}
     (spec,) = default_specs([("rgl-linear", "unicycle-generalist")], checkpoints, None, [0.0])
     assert (spec.checkpoint, spec.variant, spec.row) == (str(path), "unicycle-generalist",
