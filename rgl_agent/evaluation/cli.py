@@ -61,7 +61,8 @@ from .resolve import PolicySpec
 from .suite import SUITES, suite_jobs, suite_result, write_suite
 from .table import aggregate, bar_chart_png, markdown_table, records_csv
 
-__all__ = ["main", "build_parser", "default_specs", "default_rows", "parse_checkpoints", "pretrained_seeds",
+__all__ = ["main", "build_parser", "default_specs", "default_rows", "parse_checkpoints", "add_policy_arguments",
+           "policy_specs", "first_seeds", "pretrained_seeds",
            "shipped_methods", "LEARNED", "ALL_METHODS", "DEFAULT_OUT", "CHUNK_DIR"]
 
 LEARNED = ("lm-sarl-linear", "rgl-linear", "mp-rgl-onestep", "mp-rgl-multistep", "mp-rgl-rc", "ppo-rgl")
@@ -179,6 +180,42 @@ def parse_checkpoints(items: Sequence[str]) -> dict[Row, list[str]]:
     return dict(out)
 
 
+def add_policy_arguments(ap: ArgumentParser, variants_default: str, orca_margins: Sequence[float]) -> None:
+    """The options that name the policies (``--methods``, ``--train-seeds``, ``--variants``, ``--checkpoint``,
+    ``--orca-margins``), as :func:`policy_specs` reads them; ``variants_default`` says in the help what no
+    ``--variants`` means, ``orca_margins`` (m) is ``--orca-margins``' default."""
+    ap.add_argument("--methods", nargs="+", default=None, choices=ALL_METHODS, metavar="METHOD",
+                    help=f"subset of {list(ALL_METHODS)} (default: ORCA and every method with a shipped checkpoint)")
+    ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
+                    help="training seeds of the shipped checkpoints (default: all shipped)")
+    ap.add_argument("--variants", nargs="+", default=None, choices=VARIANTS, metavar="VARIANT",
+                    help=f"checkpoint variants of the learned methods, of {list(VARIANTS)} "
+                         f"(default: {variants_default})")
+    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD[:VARIANT]=PATH",
+                    help="evaluate these policy files instead of the shipped ones of that method and variant "
+                         "(repeat for several seeds)")
+    ap.add_argument("--orca-margins", type=float, nargs="+", default=list(orca_margins),
+                    help="ORCA safety margins (m) to report")
+
+
+def policy_specs(args, suite: bool) -> list[PolicySpec]:
+    """The specs the options of :func:`add_policy_arguments` name (``suite``: the suite's default rows, every
+    shipped variant); a negative ORCA margin is refused."""
+    if any(m < 0 for m in args.orca_margins):
+        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
+    return default_specs(default_rows(args.methods, args.variants, suite=suite), parse_checkpoints(args.checkpoint),
+                         args.train_seeds, args.orca_margins)
+
+
+def first_seeds(seeds: Sequence[int], episodes: int | None, split: str) -> list[int]:
+    """The first ``episodes`` of a split's ``seeds`` (None: all of them); more than the split has is refused."""
+    if episodes is None:
+        return list(seeds)
+    if episodes > len(seeds):
+        raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {split!r}, got {episodes}")
+    return list(seeds[:episodes])
+
+
 def build_parser() -> ArgumentParser:
     ap = ArgumentParser(prog="crowdnav-bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--env", default=None, choices=sorted(crowdnav_env.ENV_IDS),
@@ -194,18 +231,8 @@ def build_parser() -> ArgumentParser:
                     help="seeds: the benchmark's seeded episodes; legacy: the original code's own 500 test / 100 "
                          "val cases (add --set legacy=true for the originals' step rules too)")
     ap.add_argument("--episodes", type=int_at_least(1), default=None, help="first N seeds of the split (default: all)")
-    ap.add_argument("--methods", nargs="+", default=None, choices=ALL_METHODS, metavar="METHOD",
-                    help=f"subset of {list(ALL_METHODS)} (default: ORCA and every method with a shipped checkpoint)")
-    ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
-                    help="training seeds of the shipped checkpoints (default: all shipped)")
-    ap.add_argument("--variants", nargs="+", default=None, choices=VARIANTS, metavar="VARIANT",
-                    help=f"checkpoint variants of the learned methods, of {list(VARIANTS)} (default: specialist; "
-                         "with --suite every variant shipped)")
-    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD[:VARIANT]=PATH",
-                    help="evaluate these policy files instead of the shipped ones of that method and variant "
-                         "(repeat for several seeds)")
-    ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0, 0.2],
-                    help="ORCA safety margins (m) to report")
+    add_policy_arguments(ap, variants_default="specialist; with --suite every variant shipped",
+                         orca_margins=(0.0, 0.2))
     ap.add_argument("--workers", type=int_at_least(1), default=None, help="worker processes (default: all cores)")
     ap.add_argument("--backend", default="local", choices=BACKENDS,
                     help="local worker processes, or Ray tasks (pip install 'crowdnav-rgl[distributed]')")
@@ -232,16 +259,9 @@ def _body(argv: Sequence[str] | None) -> int:
     env_kwargs = {**crowdnav_env.ENV_IDS[args.env], "human_num": args.human_num, "robot_visible": args.robot_visible,
                   **_parse_set(args.set)}
     config = CrowdNavConfig.from_kwargs(**env_kwargs)  # validates every setting before any work
-    seeds = case_seeds(args.cases, args.split)
-    if args.episodes is not None:
-        if args.episodes > len(seeds):
-            raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {args.split!r}, got {args.episodes}")
-        seeds = seeds[: args.episodes]
-    if any(m < 0 for m in args.orca_margins):
-        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
+    seeds = first_seeds(case_seeds(args.cases, args.split), args.episodes, args.split)
+    specs = policy_specs(args, suite=False)
     out = writable_dir(args.out)
-    specs = default_specs(default_rows(args.methods, args.variants, suite=False), parse_checkpoints(args.checkpoint),
-                          args.train_seeds, args.orca_margins)
     t0 = time.perf_counter()
     evaluations, chunk_counts = _evaluate_resumably([EvalJob(spec, env_kwargs, tuple(seeds)) for spec in specs],
                                                     args, out, "crowdnav-bench")
@@ -317,16 +337,9 @@ def _suite_body(args, argv: Sequence[str] | None) -> int:
     if given:
         raise CLIError(f"--suite {args.suite} sets each world itself; drop {' '.join(given)}")
     worlds = SUITES[args.suite]
-    seeds = case_seeds("seeds", args.split)
-    if args.episodes is not None:
-        if args.episodes > len(seeds):
-            raise CLIError(f"--episodes must be in [1, {len(seeds)}] for split {args.split!r}, got {args.episodes}")
-        seeds = seeds[: args.episodes]
-    if any(m < 0 for m in args.orca_margins):
-        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
+    seeds = first_seeds(case_seeds("seeds", args.split), args.episodes, args.split)
+    specs = policy_specs(args, suite=True)
     out = writable_dir(args.out if args.out is not None else Path("crowdnav-results") / args.suite)
-    specs = default_specs(default_rows(args.methods, args.variants, suite=True), parse_checkpoints(args.checkpoint),
-                          args.train_seeds, args.orca_margins)
     t0 = time.perf_counter()
     evaluations, chunk_counts = _evaluate_resumably(suite_jobs(specs, worlds, seeds), args, out,
                                                     f"crowdnav-bench {args.suite}")

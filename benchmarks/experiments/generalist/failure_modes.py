@@ -68,12 +68,11 @@ from crowdnav_env import CrowdNavConfig, benchmark_seeds  # noqa: E402
 from crowdnav_env.atomic import atomic_write  # noqa: E402
 from crowdnav_env.obstacle_geometry import point_segment_distance  # noqa: E402
 from rgl_agent.cli_common import ArgumentParser, CLIError, int_at_least, run, writable_dir  # noqa: E402
-from rgl_agent.evaluation.cli import ALL_METHODS, default_rows, default_specs, parse_checkpoints  # noqa: E402
+from rgl_agent.evaluation.cli import add_policy_arguments, first_seeds, policy_specs  # noqa: E402
 from rgl_agent.evaluation.evaluate import Trajectory, trajectories  # noqa: E402
 from rgl_agent.evaluation.provenance import git_rev, machine_line  # noqa: E402
 from rgl_agent.evaluation.resolve import PolicySpec  # noqa: E402
 from rgl_agent.evaluation.suite import GENERALISATION, World, suite_jobs  # noqa: E402
-from rgl_agent.pretrained import VARIANTS  # noqa: E402
 
 DEFAULT_OUT = HERE / "failure_modes"
 DEFAULT_EPISODES = 50
@@ -264,13 +263,13 @@ def markdown(name: str, result: dict[str, Any], meta: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot_failures(folder: Path, world: World, spec: PolicySpec, failed: list[tuple[Trajectory, dict[str, Any]]],
-                  count: int) -> list[str]:
-    """The first ``count`` failed episodes of a world, one PNG each (``plot_trajectory``, the view
-    widened to hold the robot's whole path, obstacle edges in grey). Returns the file names."""
+def plot_failures(folder: Path, world: World, config: CrowdNavConfig,
+                  failed: list[tuple[Trajectory, dict[str, Any]]], count: int) -> list[str]:
+    """The first ``count`` failed episodes of a world (its episodes' ``config``), one PNG each
+    (``plot_trajectory``, the view widened to hold the robot's whole path, obstacle edges in grey).
+    Returns the file names."""
     from rgl_agent.viz.episode import Episode, plot_trajectory
 
-    config = CrowdNavConfig.from_kwargs(**{**world.env_kwargs(), **spec.env_overrides})
     names = []
     folder.mkdir(parents=True, exist_ok=True)
     for trajectory, row in failed[:count]:
@@ -314,7 +313,7 @@ def analyse(spec: PolicySpec, worlds: Sequence[World], seeds: Sequence[int], plo
         result["episodes"][world.name] = rows
         failed = [(t, r) for t, r in zip(runs, rows) if r["class"] != "success"]
         if can_plot and failed:
-            result["plots"] += [f"plots/{n}" for n in plot_failures(out / "plots", world, spec, failed, plots)]
+            result["plots"] += [f"plots/{n}" for n in plot_failures(out / "plots", world, config, failed, plots)]
         if progress:
             s = result["worlds"][world.name]
             failures = "".join(f", {c} {n}" for c, n in s["counts"].items() if n)
@@ -325,15 +324,7 @@ def analyse(spec: PolicySpec, worlds: Sequence[World], seeds: Sequence[int], plo
 
 def build_parser() -> ArgumentParser:
     ap = ArgumentParser(prog="failure_modes.py", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--methods", nargs="+", default=None, choices=ALL_METHODS, metavar="METHOD",
-                    help=f"subset of {list(ALL_METHODS)} (default: ORCA and every method with a shipped checkpoint)")
-    ap.add_argument("--variants", nargs="+", default=None, choices=VARIANTS, metavar="VARIANT",
-                    help=f"checkpoint variants, of {list(VARIANTS)} (default: every variant shipped)")
-    ap.add_argument("--checkpoint", nargs="*", default=[], metavar="METHOD[:VARIANT]=PATH",
-                    help="these policy files instead of the shipped ones of that method and variant")
-    ap.add_argument("--train-seeds", type=int_at_least(0), nargs="+", default=None,
-                    help="training seeds of the shipped checkpoints (default: all shipped)")
-    ap.add_argument("--orca-margins", type=float, nargs="+", default=[0.0], help="ORCA safety margins (m)")
+    add_policy_arguments(ap, variants_default="every variant shipped", orca_margins=(0.0,))
     ap.add_argument("--worlds", nargs="+", default=None, metavar="WORLD",
                     help=f"worlds of the generalisation suite by name, of {[w.name for w in GENERALISATION]} "
                          "(default: all)")
@@ -362,14 +353,8 @@ def _body(argv: Sequence[str] | None) -> int:
 
     args = build_parser().parse_args(argv)
     worlds = pick_worlds(args.worlds)
-    seeds = benchmark_seeds("test")
-    if args.episodes > len(seeds):
-        raise CLIError(f"--episodes must be in [1, {len(seeds)}], got {args.episodes}")
-    seeds = seeds[: args.episodes]
-    if any(m < 0 for m in args.orca_margins):
-        raise CLIError(f"--orca-margins must be >= 0 m, got {args.orca_margins}")
-    specs = default_specs(default_rows(args.methods, args.variants, suite=True), parse_checkpoints(args.checkpoint),
-                          args.train_seeds, args.orca_margins)
+    seeds = first_seeds(benchmark_seeds("test"), args.episodes, "test")
+    specs = policy_specs(args, suite=True)
     names = [spec_name(s) for s in specs]
     if len(set(names)) != len(names):
         raise CLIError(f"two policy specs share an output name in {names}: give each checkpoint its own run")
